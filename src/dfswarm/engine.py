@@ -1,0 +1,351 @@
+"""The numerical core: from agent poses to fields, costs and per-agent integrals.
+
+One step of the data flow (DESIGN.md): splat every agent's DF onto the grid (Eq. 4), form the
+error E = D* − D (Eq. 6) and the cost J (Eq. 7) of every task, then answer the laws' questions
+for any set of agents: −∂J/∂p_i (Eq. 8), C_i^R and ∫D_i (Eq. 16), the potential-field
+integral (Eq. 15). Two backends give the same answers:
+
+* ``"fast"`` — compiled kernels that touch only each agent's support, and the potential-field
+  integral by direct sum over the cells where E > 0 or by FFT, whichever is cheaper;
+* ``"reference"`` — every agent over every cell, written plainly in NumPy (for tests and as
+  the benchmark's dense baseline).
+
+Everything here is pure: arrays in, arrays out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from . import kernels
+from .footprints import Footprint
+from .grid import Grid
+from .potential_fft import PotentialFFT, near_radii
+from .tasks import Task
+
+BACKENDS = ("fast", "reference")
+PF_METHODS = ("auto", "direct", "fft")
+# Rough costs on one core (seconds per pair or per FFT point·log2), for choosing a PF method.
+_DIRECT_PAIR_S = 2.0e-9
+_FFT_POINT_S = 2.5e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Slot:
+    """Agent ``agent`` serves task ``task`` with DF ``footprint``; its command weight is ω."""
+
+    agent: int
+    task: int
+    footprint: Footprint
+    weight: float = 1.0
+
+
+class Local(NamedTuple):
+    """Per-agent integrals over the agent's own neighbourhood (combined over its tasks)."""
+
+    descent: np.ndarray  # (n, 2): Σ_k ω_ik (−∂J_k/∂p_i)
+    descent_heading: np.ndarray  # (n,): Σ_k ω_ik (−∂J_k/∂θ_i)
+    capacity: np.ndarray  # (n,): Σ_k ω_ik ∫_Q D_i^k dq
+    contribution: np.ndarray  # (n,): Σ_k ω_ik C_i^{R,k}
+
+
+class _Group(NamedTuple):
+    task: int
+    footprint: Footprint
+    prm: np.ndarray
+    ras: np.ndarray
+    agents: np.ndarray
+    weights: np.ndarray
+
+
+class Engine:
+    """Fields and per-agent integrals for a fixed grid and set of tasks."""
+
+    def __init__(
+        self,
+        grid: Grid,
+        tasks: Sequence[Task],
+        *,
+        backend: str = "fast",
+        pf_method: str = "auto",
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r} (choose one of {BACKENDS})")
+        if pf_method not in PF_METHODS:
+            raise ValueError(f"unknown pf_method {pf_method!r} (choose one of {PF_METHODS})")
+        self.grid = grid
+        self.tasks = tuple(tasks)
+        self.backend = backend
+        self.pf_method = pf_method
+        self.sigma = [task.weighting(grid) for task in self.tasks]
+        self._regions: dict[int, np.ndarray] = {}
+        self._static: dict[int, np.ndarray] = {}
+        self._fft: dict[tuple[float, float], PotentialFFT] = {}
+        self._mesh: tuple[np.ndarray, np.ndarray] | None = None
+        self.groups: list[_Group] = []
+        self.slots: tuple[Slot, ...] = ()
+        self.last_pf_method = ""
+
+    # ----------------------------------------------------------------- binding
+    def bind(self, slots: Sequence[Slot]) -> None:
+        """Set which agent serves which task with which DF (call again after any change)."""
+        self.slots = tuple(slots)
+        by_key: dict[tuple[int, int], list[Slot]] = {}
+        fps: dict[int, Footprint] = {}
+        for s in self.slots:
+            by_key.setdefault((s.task, id(s.footprint)), []).append(s)
+            fps[id(s.footprint)] = s.footprint
+        self.groups = []
+        h = min(self.grid.dx, self.grid.dy)
+        for (k, fid), members in by_key.items():
+            fp = fps[fid].resolve(h)
+            self.groups.append(
+                _Group(
+                    k,
+                    fp,
+                    np.ascontiguousarray(fp.params(h), dtype=float),
+                    np.ascontiguousarray(fp.raster_values(), dtype=float),
+                    np.array([s.agent for s in members], dtype=np.int64),
+                    np.array([s.weight for s in members], dtype=float),
+                )
+            )
+
+    # ----------------------------------------------------------------- fields
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._mesh is None:
+            self._mesh = self.grid.mesh()
+        return self._mesh
+
+    def splat(self, footprint: Footprint, positions, headings=None, out=None) -> np.ndarray:
+        """Σ of ``footprint`` placed at each of ``positions`` (n, 2), on the grid."""
+        g = self.grid
+        out = np.zeros(g.shape) if out is None else out
+        pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
+        th = np.zeros(len(pos)) if headings is None else np.asarray(headings, float)
+        if len(pos) == 0:
+            return out
+        fp = footprint.resolve(min(g.dx, g.dy))
+        if self.backend == "reference":
+            X, Y = self.mesh()
+            for p, a in zip(pos, th, strict=True):
+                out += fp.evaluate(X - p[0], Y - p[1], a)[0]
+            return out
+        x0, y0 = g.origin
+        kernels.splat(
+            fp.kind,
+            np.ascontiguousarray(fp.params(min(g.dx, g.dy)), dtype=float),
+            np.ascontiguousarray(fp.raster_values(), dtype=float),
+            pos,
+            np.ascontiguousarray(th),
+            x0,
+            y0,
+            g.dx,
+            g.dy,
+            out,
+        )
+        return out
+
+    def desired(self, k: int, t: float) -> np.ndarray:
+        """D*_k(q, t): every active target and region term of task k (Eq. 5, 17)."""
+        task = self.tasks[k]
+        if task.is_static and k in self._static:
+            return self._static[k]
+        out = np.zeros(self.grid.shape)
+        for region in task.regions:
+            if region.schedule.active(t):
+                key = id(region)
+                if key not in self._regions:
+                    self._regions[key] = region.values(self.grid)
+                out += self._regions[key]
+        for tg in task.targets:
+            if tg.schedule.active(t):
+                self.splat(tg.footprint, tg.position_at(t)[None, :], [tg.heading], out=out)
+        if task.is_static:
+            self._static[k] = out
+        return out
+
+    def evaluate(self, positions: np.ndarray, headings: np.ndarray, t: float = 0.0) -> FieldState:
+        """Fields and costs of every task with the bound agents at the given poses."""
+        pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
+        th = np.ascontiguousarray(np.asarray(headings, float).reshape(-1))
+        current = [np.zeros(self.grid.shape) for _ in self.tasks]
+        for grp in self.groups:
+            self.splat(grp.footprint, pos[grp.agents], th[grp.agents], out=current[grp.task])
+        return FieldState(self, pos, th, t, current)
+
+    # ----------------------------------------------------------------- potential field
+    def _fft_for(self, gamma_pf: float, gamma_d: float) -> PotentialFFT:
+        key = (float(gamma_pf), float(gamma_d))
+        if key not in self._fft:
+            self._fft[key] = PotentialFFT(self.grid, *key)
+        return self._fft[key]
+
+    def potential(self, rho: np.ndarray, pos: np.ndarray, gamma_pf: float, gamma_d: float):
+        """Σ_q K(q − p) ρ_q for each point (Eq. 15 without β), ρ = max(0, E)·σ·ΔA."""
+        n = len(pos)
+        out = np.zeros((n, 2))
+        if n == 0:
+            return out
+        if self.backend == "reference":
+            X, Y = self.mesh()
+            for a, p in enumerate(pos):
+                ox, oy = X - p[0], Y - p[1]
+                d2 = ox * ox + oy * oy
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    k = np.where(
+                        d2 > 0, gamma_pf * rho / (np.sqrt(d2) * (gamma_d + gamma_pf**2 * d2)), 0.0
+                    )
+                out[a] = (np.sum(k * ox), np.sum(k * oy))
+            self.last_pf_method = "dense"
+            return out
+        method = self.pf_method
+        idx = np.flatnonzero(rho > 0.0)
+        if method == "auto":
+            method = "direct" if self._direct_cheaper(n, idx.size) else "fft"
+        self.last_pf_method = method
+        if idx.size == 0:
+            return out
+        if method == "direct":
+            X, Y = self.mesh()
+            kernels.pf_direct(
+                np.ascontiguousarray(pos),
+                X.ravel()[idx],
+                Y.ravel()[idx],
+                rho.ravel()[idx],
+                float(gamma_pf),
+                float(gamma_d),
+                out,
+            )
+            return out
+        return self._fft_for(gamma_pf, gamma_d)(rho, pos)
+
+    def _direct_cheaper(self, n_agents: int, n_positive: int) -> bool:
+        direct = _DIRECT_PAIR_S * n_agents * n_positive
+        g = self.grid
+        lx, ly = 2 * g.nx + 1, 2 * g.ny + 1
+        r1, r2 = near_radii(g)
+        near = n_agents * np.pi * (r2 / g.dx) * (r2 / g.dy)
+        fft = _FFT_POINT_S * 3 * lx * ly * np.log2(lx * ly) + _DIRECT_PAIR_S * near
+        return direct <= fft
+
+
+class FieldState:
+    """The fields of one instant and the per-agent questions the laws ask of them."""
+
+    def __init__(self, engine: Engine, pos, th, t, current: list[np.ndarray]):
+        self.engine = engine
+        self.positions = pos
+        self.headings = th
+        self.time = t
+        self.current = current
+        self.desired = [engine.desired(k, t) for k in range(len(engine.tasks))]
+        self.error = [d - c for d, c in zip(self.desired, current, strict=True)]
+        area = engine.grid.cell_area
+        self.task_cost = np.array(
+            [
+                _weighted_sum(task.penalty.value(e), s) * area
+                for task, e, s in zip(engine.tasks, self.error, engine.sigma, strict=True)
+            ]
+        )
+        self.cost = float(np.dot([t.weight for t in engine.tasks], self.task_cost))
+        self._w: dict[int, np.ndarray] = {}
+        self._rho: dict[int, np.ndarray] = {}
+
+    def descent_weight(self, k: int) -> np.ndarray:
+        """W_k = w_k f_k′(E_k) σ_k ΔA, so that Σ ∂D_i/∂p · W_k = −w_k ∂J_k/∂p_i."""
+        if k not in self._w:
+            eng = self.engine
+            w = eng.tasks[k].penalty.derivative(self.error[k])
+            if eng.sigma[k] is not None:
+                w = w * eng.sigma[k]
+            self._w[k] = np.ascontiguousarray(w * eng.grid.cell_area)
+        return self._w[k]
+
+    def density(self, k: int) -> np.ndarray:
+        """ρ_k = max(0, E_k) σ_k ΔA, the error that attracts the potential-field law."""
+        if k not in self._rho:
+            eng = self.engine
+            r = np.maximum(self.error[k], 0.0)
+            if eng.sigma[k] is not None:
+                r = r * eng.sigma[k]
+            self._rho[k] = np.ascontiguousarray(r * eng.grid.cell_area)
+        return self._rho[k]
+
+    def _members(self, agents: np.ndarray):
+        """For each bound group: (group, rows of `agents` it covers, the matching agents)."""
+        agents = np.asarray(agents, dtype=np.int64)
+        where = np.full(len(self.positions), -1, dtype=np.int64)
+        where[agents] = np.arange(len(agents))
+        for grp in self.engine.groups:
+            rows = where[grp.agents]
+            sel = rows >= 0
+            if sel.any():
+                yield grp, rows[sel], sel
+
+    def local(self, agents: np.ndarray, radius: float = 0.0) -> Local:
+        """−∂J/∂p, −∂J/∂θ, ∫D_i and C_i^R (R = ``radius``; 0 skips C) for the agents."""
+        agents = np.asarray(agents, dtype=np.int64)
+        n = len(agents)
+        acc = np.zeros((n, 5))
+        eng = self.engine
+        area = eng.grid.cell_area
+        for grp, rows, sel in self._members(agents):
+            ids = grp.agents[sel]
+            w = self.descent_weight(grp.task)
+            e = self.error[grp.task]
+            if eng.backend == "reference":
+                out = _local_dense(eng, grp.footprint, self.positions[ids], self.headings[ids], w, e,
+                                   radius)
+            else:
+                out = np.zeros((len(ids), 5))
+                g = eng.grid
+                kernels.local(
+                    grp.footprint.kind, grp.prm, grp.ras,
+                    np.ascontiguousarray(self.positions[ids]),
+                    np.ascontiguousarray(self.headings[ids]),
+                    g.origin[0], g.origin[1], g.dx, g.dy, w, e, float(radius), out,
+                )  # fmt: skip
+            np.add.at(acc, rows, grp.weights[sel, None] * out)
+        return Local(acc[:, 0:2], acc[:, 2], acc[:, 3] * area, acc[:, 4] * area)
+
+    def potential(self, agents: np.ndarray, gamma_pf: float, gamma_d: float) -> np.ndarray:
+        """Σ_k ω_ik ∫ K(q − p_i) max(0, E_k) σ_k dq (Eq. 15 with β = 1) for the agents."""
+        agents = np.asarray(agents, dtype=np.int64)
+        acc = np.zeros((len(agents), 2))
+        by_task: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for grp, rows, sel in self._members(agents):
+            by_task.setdefault(grp.task, []).append((rows, grp.weights[sel]))
+        for k, parts in by_task.items():
+            rows = np.concatenate([r for r, _ in parts])
+            wts = np.concatenate([w for _, w in parts])
+            # an agent may carry several DFs for one task: evaluate each agent once
+            uniq, inv = np.unique(rows, return_inverse=True)
+            u = self.engine.potential(
+                self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d
+            )
+            np.add.at(acc, rows, wts[:, None] * u[inv])
+        return acc
+
+
+def _weighted_sum(values: np.ndarray, sigma: np.ndarray | None) -> float:
+    return float(np.sum(values if sigma is None else values * sigma))
+
+
+def _local_dense(eng: Engine, fp: Footprint, pos, th, W, E, radius) -> np.ndarray:
+    """Reference for :func:`kernels.local`: every cell of the grid, plain NumPy."""
+    X, Y = eng.mesh()
+    out = np.zeros((len(pos), 5))
+    for a, (p, h) in enumerate(zip(pos, th, strict=True)):
+        ox, oy = X - p[0], Y - p[1]
+        v, dx, dy, dt = fp.evaluate(ox, oy, h)
+        out[a, 0] = np.sum(dx * W)
+        out[a, 1] = np.sum(dy * W)
+        out[a, 2] = np.sum(dt * W)
+        out[a, 3] = np.sum(v)
+        if radius > 0:
+            out[a, 4] = np.sum(np.where(ox * ox + oy * oy <= radius * radius, E + v, 0.0))
+    return out

@@ -1,0 +1,228 @@
+"""A mission in Python: domain, tasks, agent groups, control law, events and run settings.
+
+A :class:`Scenario` reads as plainly as its TOML file (see :mod:`dfswarm.schema`): the loader
+is a thin layer that builds these objects. Agents are numbered in the order their groups are
+given (then agents added by events, in event order); every per-agent array uses that order.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .engine import Engine, FieldState, Local, Slot
+from .footprints import Footprint
+from .grid import Grid
+from .laws import Law, SwitchingLaw, make_law
+from .tasks import Task
+
+
+@dataclass(frozen=True, eq=False)
+class AgentGroup:
+    """Agents that share DFs, gains and a speed limit.
+
+    ``footprints`` maps each task the group serves to its DF for that task (a single-task
+    mission may pass one Footprint). How an agent's per-task commands combine: by default each
+    task k contributes with its mission weight w_k (so the gradient law descends the mission
+    cost J = Σ w_k J_k); ``primary`` makes the agent move for that task alone while its DFs
+    still count in every task it serves (multitasking, optimised for one task, Section 3);
+    ``weights`` sets the per-task command weights explicitly.
+    """
+
+    positions: np.ndarray
+    footprints: Mapping[str, Footprint] | Footprint
+    law: Law | None = None
+    max_speed: float | None = None
+    headings: np.ndarray | None = None
+    primary: str | None = None
+    weights: Mapping[str, float] | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.positions, dtype=float).reshape(-1, 2)
+        if len(p) == 0:
+            raise ValueError("an agent group needs at least one position")
+        object.__setattr__(self, "positions", p)
+        h = np.zeros(len(p)) if self.headings is None else np.asarray(self.headings, float)
+        object.__setattr__(self, "headings", np.broadcast_to(h, (len(p),)).copy())
+        if self.max_speed is not None and not (self.max_speed > 0):
+            raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    def task_footprints(self, default_task: str) -> dict[str, Footprint]:
+        if isinstance(self.footprints, Footprint):
+            return {default_task: self.footprints}
+        return dict(self.footprints)
+
+
+@dataclass(frozen=True, eq=False)
+class Event:
+    """Something that happens at ``time``: agents lost, added, or given other tasks.
+
+    ``lose``: agent indices; ``add``: a group that joins; ``reassign``: agent indices whose
+    task map becomes ``tasks`` (task name → DF), with optional ``primary``.
+    """
+
+    time: float
+    lose: Sequence[int] = ()
+    add: AgentGroup | None = None
+    reassign: Sequence[int] = ()
+    tasks: Mapping[str, Footprint] | None = None
+    primary: str | None = None
+
+
+@dataclass(frozen=True)
+class RandomLosses:
+    """Each active agent is lost with rate ``rate`` per second (seeded, reproducible)."""
+
+    rate: float
+    seed: int = 0
+    start: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything a simulation needs. Build it in code or load it with ``load_scenario``."""
+
+    grid: Grid
+    agents: Sequence[AgentGroup]
+    tasks: Sequence[Task]
+    law: Law = field(default_factory=SwitchingLaw)
+    dt: float = 0.05
+    duration: float = 40.0
+    stop_tolerance: float | None = None
+    events: Sequence[Event] = ()
+    random_losses: RandomLosses | None = None
+    name: str = "scenario"
+    footprints: Mapping[str, Footprint] = field(default_factory=dict)
+    source: str = ""
+    notes: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "agents", tuple(self.agents))
+        object.__setattr__(self, "tasks", tuple(self.tasks))
+        object.__setattr__(
+            self, "events", tuple(sorted(self.events, key=lambda e: e.time))
+        )
+        if not self.agents:
+            raise ValueError("a scenario needs at least one agent group")
+        if not self.tasks:
+            raise ValueError("a scenario needs at least one task")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be > 0 (got {self.dt})")
+        if not (math.isfinite(self.duration) and self.duration >= 0):
+            raise ValueError(f"duration must be >= 0 (got {self.duration})")
+        names = [t.name for t in self.tasks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"task names must be distinct (got {names})")
+
+    # ------------------------------------------------------------ agents
+    @property
+    def task_names(self) -> list[str]:
+        return [t.name for t in self.tasks]
+
+    @property
+    def initial_positions(self) -> np.ndarray:
+        """Positions of the agents present at t = 0, shape (N0, 2)."""
+        return np.concatenate([g.positions for g in self.agents])
+
+    @property
+    def initial_headings(self) -> np.ndarray:
+        return np.concatenate([g.headings for g in self.agents])
+
+    @property
+    def n_agents(self) -> int:
+        return sum(len(g) for g in self.agents)
+
+    def all_groups(self) -> list[AgentGroup]:
+        """The initial groups, then the groups added by events (in time order)."""
+        return list(self.agents) + [e.add for e in self.events if e.add is not None]
+
+    def target_positions(self, t: float = 0.0) -> np.ndarray:
+        from .tasks import target_positions
+
+        return np.concatenate([target_positions(k, t) for k in self.tasks]).reshape(-1, 2)
+
+    def group_of(self) -> np.ndarray:
+        """Index (into ``all_groups()``) of the group of every agent, in agent order."""
+        return np.concatenate([np.full(len(g), i) for i, g in enumerate(self.all_groups())])
+
+    def laws(self) -> list[Law]:
+        return [g.law or self.law for g in self.all_groups()]
+
+    def slots_for(self, agent: int, group: AgentGroup, taskmap=None, primary=None) -> list[Slot]:
+        """The (task, DF, weight) slots of one agent."""
+        index = {t.name: k for k, t in enumerate(self.tasks)}
+        taskmap = group.task_footprints(self.tasks[0].name) if taskmap is None else taskmap
+        primary = group.primary if primary is None else primary
+        slots = []
+        for name, fp in taskmap.items():
+            k = index[name]
+            w = self.tasks[k].weight
+            if group.weights is not None:
+                w = float(group.weights.get(name, 0.0))
+            elif primary is not None:
+                w = self.tasks[k].weight if name == primary else 0.0
+            slots.append(Slot(agent, k, fp, w))
+        return slots
+
+    # ------------------------------------------------------------ evaluation without a run
+    @cached_property
+    def engine(self) -> Engine:
+        return Engine(self.grid, self.tasks)
+
+    def _field(self, positions, headings=None, t: float = 0.0) -> FieldState:
+        pos = np.asarray(positions, float).reshape(-1, 2)
+        groups = self.all_groups()
+        slots, a = [], 0
+        for g in groups:
+            for _ in range(len(g)):
+                if a < len(pos):
+                    slots += self.slots_for(a, g)
+                a += 1
+        if len(pos) > a:
+            raise ValueError(f"got {len(pos)} positions for {a} agents")
+        eng = self.engine
+        eng.bind(slots)
+        th = np.zeros(len(pos)) if headings is None else np.asarray(headings, float)
+        return eng.evaluate(pos, th, t)
+
+    def fields(self, positions, headings=None, t: float = 0.0) -> FieldState:
+        """Desired, current and error fields (per task) with agents at ``positions``."""
+        return self._field(positions, headings, t)
+
+    def cost(self, positions, headings=None, t: float = 0.0) -> float:
+        """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there."""
+        return self._field(positions, headings, t).cost
+
+    def control(self, positions, law: str | Law | None = None, headings=None, t: float = 0.0):
+        """Velocity command u (N, 2) of one law at one configuration, without simulating."""
+        fs = self._field(positions, headings, t)
+        n = len(fs.positions)
+        u = np.zeros((n, 2))
+        laws = self.laws()
+        group = self.group_of()[:n]
+        for gi in np.unique(group):
+            ag = np.flatnonzero(group == gi)
+            lw = _resolve_law(law, laws[gi])
+            u[ag] = lw.step(lw.init(len(ag)), fs, ag)[0]
+        return u
+
+    def local(self, positions, radius: float = 0.0, headings=None) -> Local:
+        fs = self._field(positions, headings)
+        return fs.local(np.arange(len(fs.positions)), radius)
+
+
+def _resolve_law(law: str | Law | None, group_law: Law) -> Law:
+    """The law to use for a group: its own, another object, or a named law with its gains."""
+    if law is None:
+        return group_law
+    if isinstance(law, str):
+        return make_law(law, **group_law.gains())
+    return law
