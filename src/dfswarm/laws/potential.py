@@ -2,11 +2,13 @@
 
     u_i = β ∫_Q γ_PF (q − p_i)/d · max(0, E(q)) σ(q) / (γ_D + γ_PF² d²) dq,   d = |q − p_i|.
 
-β = 1 is the paper's law. Far from the error the integrand decays like 1/(γ_PF d), so on the
-paper's scale (targets of total capability ≈ 3 units at 10–15 units) the paper's law moves at
-≈ 0.2–0.3 units/s and needs minutes to arrive. The default β = 4 brings that to about one
-unit per second, which lets a switching mission of the paper's size converge within a minute,
-while the speed near a target (where the gradient law takes over) stays stable at dt = 0.05.
+β = 1 is the paper's law. Its integrand decays like 1/(γ_PF d²) (the derivative of arctan), so
+far from the error it is very weak: one target of the paper (∫E ≈ 3.1) pulls an agent 15 units
+away at 3.1/225 ≈ 0.014 units/s, and the trip takes about d³/(3βm) ≈ 6 minutes. The default
+β = 10 cuts that to ≈ 36 s, so a switching mission of the paper's size converges within a
+minute. Larger β is faster still, but near a target the law's stiffness grows like β and, at
+dt = 0.05, the pure potential-field law starts to chatter: on the Fig. 4a setting β = 10 drives
+the cost to 0, β = 20 leaves it at ≈ 0.1 and β = 40 at ≈ 1.8 (measured, 800 steps).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 
 from .base import POTENTIAL, LawState, check_gain
 
-DEFAULT_BETA = 4.0
+DEFAULT_BETA = 10.0
 
 
 @dataclass(frozen=True)
