@@ -93,10 +93,10 @@ def test_footprint_pose_derivatives_match_finite_differences(name):
     o = rng.uniform(-1.4, 1.4, (200, 2))
     th = 0.4
     h = 1e-6
-    v, dx, dy, dth = fp.evaluate(o[:, 0], o[:, 1], th)
+    _, dx, dy, dth = fp.evaluate(o[:, 0], o[:, 1], th)
     # moving the agent by +h moves the offset q − p by −h
-    fdx = (fp.evaluate(o[:, 0] - h, o[:, 1], th)[0] - fp.evaluate(o[:, 0] + h, o[:, 1], th)[0])
-    fdy = (fp.evaluate(o[:, 0], o[:, 1] - h, th)[0] - fp.evaluate(o[:, 0], o[:, 1] + h, th)[0])
+    fdx = fp.evaluate(o[:, 0] - h, o[:, 1], th)[0] - fp.evaluate(o[:, 0] + h, o[:, 1], th)[0]
+    fdy = fp.evaluate(o[:, 0], o[:, 1] - h, th)[0] - fp.evaluate(o[:, 0], o[:, 1] + h, th)[0]
     fdt = fp.evaluate(o[:, 0], o[:, 1], th + h)[0] - fp.evaluate(o[:, 0], o[:, 1], th - h)[0]
     # skip points within h of a kink (truncation edge, ramp ends, pixel edges)
     smooth = (np.abs(fdx / (2 * h) - dx) < 1e-3) | (np.abs(fdx) < 1e-12)
@@ -149,7 +149,7 @@ def test_gradient_law_is_minus_alpha_grad_J(name):
 def test_gradient_law_descends_with_a_non_default_penalty_and_weighting():
     fp = dfs.GaussianFootprint(1.0, 1.0, None)
     g = dfs.Grid(BOX, 0.1)
-    X, Y = g.mesh()
+    X, _ = g.mesh()
     task = dfs.Task(
         "task",
         [dfs.Target(fp, (0.5, 0.5))],

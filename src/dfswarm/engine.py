@@ -227,7 +227,7 @@ class Engine:
         direct = _DIRECT_PAIR_S * n_agents * n_positive
         g = self.grid
         lx, ly = 2 * g.nx + 1, 2 * g.ny + 1
-        r1, r2 = near_radii(g)
+        _, r2 = near_radii(g)
         near = n_agents * np.pi * (r2 / g.dx) * (r2 / g.dy)
         fft = _FFT_POINT_S * 3 * lx * ly * np.log2(lx * ly) + _DIRECT_PAIR_S * near
         return direct <= fft
@@ -298,8 +298,9 @@ class FieldState:
             w = self.descent_weight(grp.task)
             e = self.error[grp.task]
             if eng.backend == "reference":
-                out = _local_dense(eng, grp.footprint, self.positions[ids], self.headings[ids], w, e,
-                                   radius)
+                out = _local_dense(
+                    eng, grp.footprint, self.positions[ids], self.headings[ids], w, e, radius
+                )
             else:
                 out = np.zeros((len(ids), 5))
                 g = eng.grid

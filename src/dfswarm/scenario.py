@@ -107,9 +107,7 @@ class Scenario:
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))
         object.__setattr__(self, "tasks", tuple(self.tasks))
-        object.__setattr__(
-            self, "events", tuple(sorted(self.events, key=lambda e: e.time))
-        )
+        object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda e: e.time)))
         if not self.agents:
             raise ValueError("a scenario needs at least one agent group")
         if not self.tasks:

@@ -223,7 +223,7 @@ def simulate(
         if done:
             stopped_early = k < steps
             break
-        # Eq. 1 with an optional speed limit; Q is closed: a step that would leave it ends on its edge
+        # Eq. 1 with an optional speed limit; Q is closed: a step leaving it ends on its edge
         norm = np.hypot(u[:, 0], u[:, 1])
         scale = np.where(norm > speed, speed / np.where(norm > 0, norm, 1.0), 1.0)
         moving = active

@@ -18,7 +18,7 @@ def make_law(name: str, **gains: float) -> Law:
     grad = GradientLaw(
         **{k: g[k] for k in ("alpha", "alpha_heading") if k in g},
     )
-    pot = PotentialLaw(**{k: g[k] for k in ("beta", "gamma_pf", "gamma_d") if k in g})
+    pot = PotentialLaw(**{k: g[k] for k in ("beta", "gamma_pf", "gamma_d", "turn_gain") if k in g})
     if name == "gradient":
         return grad
     if name == "potential":

@@ -31,8 +31,10 @@ class GradientLaw:
 
     def step(self, state, field, agents):
         loc = field.local(agents, 0.0)
-        return self.command(loc), self.turn(loc), LawState(
-            np.full(len(agents), GRADIENT, dtype=np.int8)
+        return (
+            self.command(loc),
+            self.turn(loc),
+            LawState(np.full(len(agents), GRADIENT, dtype=np.int8)),
         )
 
     def command(self, loc) -> np.ndarray:

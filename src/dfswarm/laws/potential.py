@@ -27,22 +27,37 @@ class PotentialLaw:
     beta: float = DEFAULT_BETA
     gamma_pf: float = 1.0
     gamma_d: float = 1e-6
+    turn_gain: float = 2.0
     name: str = "potential"
 
     def __post_init__(self) -> None:
         check_gain("beta", self.beta)
         check_gain("gamma_pf", self.gamma_pf)
         check_gain("gamma_d", self.gamma_d)
+        check_gain("turn_gain", self.turn_gain, strict=False)
 
     def gains(self) -> dict[str, float | None]:
-        return {"beta": self.beta, "gamma_pf": self.gamma_pf, "gamma_d": self.gamma_d}
+        return {
+            "beta": self.beta,
+            "gamma_pf": self.gamma_pf,
+            "gamma_d": self.gamma_d,
+            "turn_gain": self.turn_gain,
+        }
 
     def init(self, n: int) -> LawState:
         return LawState(np.full(n, POTENTIAL, dtype=np.int8))
 
     def step(self, state, field, agents):
         u = self.command(field, agents)
-        return u, np.zeros(len(agents)), LawState(np.full(len(agents), POTENTIAL, dtype=np.int8))
+        turn = self.turn(field.headings[agents], u)
+        return u, turn, LawState(np.full(len(agents), POTENTIAL, dtype=np.int8))
 
     def command(self, field, agents) -> np.ndarray:
         return self.beta * field.potential(agents, self.gamma_pf, self.gamma_d)
+
+    def turn(self, headings: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """An agent on the move faces where it goes: θ̇ = k·wrap(∠u − θ) (oriented DFs only
+        feel it). The potential field has no ∂/∂θ of its own to follow."""
+        speed = np.hypot(u[:, 0], u[:, 1])
+        err = np.angle(np.exp(1j * (np.arctan2(u[:, 1], u[:, 0]) - headings)))
+        return np.where(speed > 1e-9, self.turn_gain * err, 0.0)

@@ -54,4 +54,5 @@ class SwitchingLaw:
         pf = mode == POTENTIAL
         if pf.any():
             u[pf] = self.potential.command(field, agents[pf])
+            turn[pf] = self.potential.turn(field.headings[agents[pf]], u[pf])
         return u, turn, LawState(mode)
