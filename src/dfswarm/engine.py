@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import kernels
+from .fieldpass import error_fields
 from .footprints import Footprint
 from .grid import Grid
 from .potential_fft import PotentialFFT, near_radii
@@ -72,6 +73,7 @@ class Engine:
         *,
         backend: str = "fast",
         pf_method: str = "auto",
+        reuse_buffers: bool = False,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r} (choose one of {BACKENDS})")
@@ -84,11 +86,16 @@ class Engine:
         self.sigma = [task.weighting(grid) for task in self.tasks]
         self._regions: dict[int, np.ndarray] = {}
         self._static: dict[int, np.ndarray] = {}
+        self._need: dict[int, np.ndarray] = {}
         self._fft: dict[tuple[float, float], PotentialFFT] = {}
         self._mesh: tuple[np.ndarray, np.ndarray] | None = None
         self.groups: list[_Group] = []
         self.slots: tuple[Slot, ...] = ()
         self.last_pf_method = ""
+        # with reuse_buffers, each evaluate() overwrites the arrays of the previous FieldState
+        self.reuse_buffers = reuse_buffers
+        self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
+        self._last_need: dict[int, np.ndarray] = {}
 
     # ----------------------------------------------------------------- binding
     def bind(self, slots: Sequence[Slot]) -> None:
@@ -168,14 +175,47 @@ class Engine:
             self._static[k] = out
         return out
 
+    def need_cells(self, k: int, dstar: np.ndarray) -> np.ndarray:
+        """Flat indices of the cells where D*_k > 0 (cached while D*_k is static)."""
+        if self.tasks[k].is_static:
+            if k not in self._need:
+                self._need[k] = np.flatnonzero(dstar > 0.0)
+            return self._need[k]
+        return np.flatnonzero(dstar > 0.0)
+
     def evaluate(self, positions: np.ndarray, headings: np.ndarray, t: float = 0.0) -> FieldState:
         """Fields and costs of every task with the bound agents at the given poses."""
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
         th = np.ascontiguousarray(np.asarray(headings, float).reshape(-1))
-        current = [np.zeros(self.grid.shape) for _ in self.tasks]
+        current = [self._buffer(k)[0] for k in range(len(self.tasks))]
+        for c in current:
+            c.fill(0.0)
         for grp in self.groups:
             self.splat(grp.footprint, pos[grp.agents], th[grp.agents], out=current[grp.task])
         return FieldState(self, pos, th, t, current)
+
+    def _buffer(self, k: int) -> tuple[np.ndarray, ...]:
+        """(D, E, W, ρ) arrays for task k: reused with ``reuse_buffers``, else fresh."""
+        if not self.reuse_buffers:
+            return (np.zeros(self.grid.shape), np.empty(self.grid.shape), None, None)
+        if k not in self._buffers:
+            self._buffers[k] = tuple(np.zeros(self.grid.shape) for _ in range(4))
+        return self._buffers[k]
+
+    def error_fields(self, k: int, dstar: np.ndarray, current: np.ndarray):
+        """(E, W, ρ, J) of task k (compiled pass over the need cells)."""
+        task = self.tasks[k]
+        need = self.need_cells(k, dstar)
+        area = self.grid.cell_area
+        if not self.reuse_buffers:
+            return error_fields(dstar, current, need, self.sigma[k], task.penalty.power, area)
+        _, E, W, rho = self._buffer(k)
+        last = self._last_need.get(k)
+        stale = None if last is None or last is need else last
+        self._last_need[k] = need
+        return error_fields(
+            dstar, current, need, self.sigma[k], task.penalty.power, area, (E, W, rho), stale
+        )
 
     # ----------------------------------------------------------------- potential field
     def _fft_for(self, gamma_pf: float, gamma_d: float) -> PotentialFFT:
@@ -243,20 +283,29 @@ class FieldState:
         self.time = t
         self.current = current
         self.desired = [engine.desired(k, t) for k in range(len(engine.tasks))]
-        self.error = [d - c for d, c in zip(self.desired, current, strict=True)]
         area = engine.grid.cell_area
-        self.task_cost = np.array(
-            [
-                _weighted_sum(task.penalty.value(e), s) * area
-                for task, e, s in zip(engine.tasks, self.error, engine.sigma, strict=True)
-            ]
-        )
-        self.cost = float(np.dot([t.weight for t in engine.tasks], self.task_cost))
         self._w: dict[int, np.ndarray] = {}
         self._rho: dict[int, np.ndarray] = {}
+        if engine.backend == "fast":
+            self.error, costs = [], []
+            for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):
+                e, w, rho, j = engine.error_fields(k, d, c)
+                self.error.append(e)
+                self._w[k], self._rho[k] = w, rho
+                costs.append(j)
+            self.task_cost = np.array(costs)
+        else:
+            self.error = [d - c for d, c in zip(self.desired, current, strict=True)]
+            self.task_cost = np.array(
+                [
+                    _weighted_sum(task.penalty.value(e), s) * area
+                    for task, e, s in zip(engine.tasks, self.error, engine.sigma, strict=True)
+                ]
+            )
+        self.cost = float(np.dot([t.weight for t in engine.tasks], self.task_cost))
 
     def descent_weight(self, k: int) -> np.ndarray:
-        """W_k = w_k f_k′(E_k) σ_k ΔA, so that Σ ∂D_i/∂p · W_k = −w_k ∂J_k/∂p_i."""
+        """W_k = f_k′(E_k) σ_k ΔA, so that Σ ∂D_i/∂p · W_k = −∂J_k/∂p_i."""
         if k not in self._w:
             eng = self.engine
             w = eng.tasks[k].penalty.derivative(self.error[k])

@@ -133,7 +133,7 @@ def simulate(
     starts = np.cumsum([0] + [len(g) for g in groups])
     added = {id(g): starts[i] for i, g in enumerate(groups)}
 
-    engine = Engine(sc.grid, sc.tasks, backend=backend, pf_method=pf_method)
+    engine = Engine(sc.grid, sc.tasks, backend=backend, pf_method=pf_method, reuse_buffers=True)
     states = [lw.init(int(np.sum(group_of == gi))) for gi, lw in enumerate(laws)]
     members = [np.flatnonzero(group_of == gi) for gi in range(len(groups))]
     rng = np.random.default_rng(sc.random_losses.seed) if sc.random_losses else None
