@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,19 +21,8 @@ def grid(spacing=0.1):
 
 # ------------------------------------------------------------ several tasks, two teams
 def test_two_teams_end_on_their_own_tasks_targets_and_each_task_cost_falls():
-    wide = dfs.GaussianFootprint(1.0, 1.5, 3.0)
-    narrow = dfs.GaussianFootprint(1.0, 0.8, 1.6)
-    survey = dfs.Task("survey", [dfs.Target(wide, p) for p in [(-6, 5), (-6, -5)]])
-    track = dfs.Task("track", [dfs.Target(narrow, p) for p in [(6, 6), (6, 0), (6, -6)]])
-    sc = dfs.Scenario(
-        grid(),
-        [
-            dfs.AgentGroup([[2, 8], [3, -8]], {"survey": wide}, name="surveyors"),
-            dfs.AgentGroup([[-3, 0], [-8, 9], [0, -9]], {"track": narrow}, name="trackers"),
-        ],
-        [survey, track],
-        duration=60.0,
-    )
+    sc = dfs.load_scenario("teams")
+    survey, track = sc.tasks
     res = dfs.simulate(sc)
     end = res.final_positions()
     for team, task in ((slice(0, 2), survey), (slice(2, 5), track)):
@@ -81,12 +71,7 @@ def test_primary_task_agent_moves_for_it_alone_but_counts_in_both():
 
 # ------------------------------------------------------------ moving and appearing targets
 def test_a_moving_target_stays_covered_after_capture():
-    wp = np.array([[0, -6, -6], [15, 6, -6], [30, 6, 6], [45, -6, 6], [60, -6, -6]], float)
-    task = dfs.Task("t", [dfs.Target(FP, waypoints=wp)])
-    sc = dfs.Scenario(
-        grid(), [dfs.AgentGroup([[-8.0, 0.0]], FP)], [task],
-        law=dfs.make_law("switching", alpha=4.0), duration=60.0,
-    )  # fmt: skip
+    sc = dfs.load_scenario("moving")
     res = dfs.simulate(sc)
     bound = 0.02 * res.cost[0]
     captured = np.flatnonzero(res.cost < bound)
@@ -121,7 +106,9 @@ def loss_scenario(**kw):
 
 
 def test_a_lost_agents_target_is_covered_again_by_the_spare():
-    res = dfs.simulate(loss_scenario(events=[dfs.Event(20.0, lose=[2])]))
+    sc = dfs.load_scenario("loss")
+    assert [(e.time, list(e.lose)) for e in sc.events] == [(20.0, [2])]
+    res = dfs.simulate(sc)
     i = np.searchsorted(res.time, 20.0)
     assert res.cost[i - 1] < 1e-6  # all covered before the loss
     assert res.cost[i] > 1.0  # the lost agent's target is uncovered
@@ -169,22 +156,18 @@ def test_reinforcements_join_and_agents_are_reassigned():
 
 # ------------------------------------------------------------ heterogeneous swarm
 def test_a_region_that_needs_wide_and_narrow_footprints():
-    wide = dfs.GaussianFootprint(0.5, 2.5, 5.0)
-    narrow = dfs.GaussianFootprint(1.5, 0.6, 1.2)
-    regions = [dfs.DiskRegion((-3, 0), 4.5, 0.5)] + [
-        dfs.DiskRegion(h, 0.6, 1.5) for h in [(6, 5), (6, -5)]
-    ]
-    task = dfs.Task("cover", [], regions)
-    pw, pn = [[-9, -9], [0, -9], [0, 9], [-9, 9]], [[9, 9], [9, -9]]
-    # the narrow agents' switching neighbourhood matches their reach
-    narrow_law = dfs.make_law("switching", neighborhood=1.2)
+    """The mixed swarm beats a swarm of the same size made of either kind alone."""
+    sc = dfs.load_scenario("hetero")
+    wide_group, narrow_group = sc.agents
+    everyone = np.concatenate([wide_group.positions, narrow_group.positions])
 
-    def final(groups):
-        return dfs.simulate(dfs.Scenario(grid(), groups, [task], duration=60.0)).cost[[0, -1]]
+    def costs(groups):
+        res = dfs.simulate(dataclasses.replace(sc, agents=groups))
+        return res.cost[0], res.cost[-1]
 
-    mixed = final([dfs.AgentGroup(pw, wide), dfs.AgentGroup(pn, narrow, law=narrow_law)])
-    all_wide = final([dfs.AgentGroup(pw + pn, wide)])
-    all_narrow = final([dfs.AgentGroup(pw + pn, narrow, law=narrow_law)])
+    mixed = costs(sc.agents)
+    all_wide = costs([dataclasses.replace(wide_group, positions=everyone)])
+    all_narrow = costs([dataclasses.replace(narrow_group, positions=everyone)])
     assert mixed[1] < 0.1 * mixed[0]
     assert mixed[1] < 0.5 * all_wide[1] and mixed[1] < 0.5 * all_narrow[1]
 
@@ -200,11 +183,10 @@ def camera(cell=0.1):
 
 
 def test_an_oriented_camera_ends_facing_and_covering_its_target():
-    target = dfs.GaussianFootprint(1.0, 0.6, 1.2)
-    sc = dfs.Scenario(
-        grid(), [dfs.AgentGroup([[-2.0, -3.0]], camera(), headings=[math.pi])],
-        [dfs.Task("t", [dfs.Target(target, (3.0, 2.0))])], duration=40.0,
-    )  # fmt: skip
+    sc = dfs.load_scenario("camera")
+    fp = sc.footprints["camera"]
+    assert fp.oriented and fp.values.shape == (41, 41)
+    assert abs(sc.initial_headings[0] - math.pi) < 1e-3  # starts facing away
     res = dfs.simulate(sc)
     p, th = res.positions[-1, 0], res.headings[-1, 0]
     bearing = math.atan2(2.0 - p[1], 3.0 - p[0])

@@ -97,6 +97,7 @@ class Scenario:
     dt: float = 0.05
     duration: float = 40.0
     stop_tolerance: float | None = None
+    record_every: int = 1
     events: Sequence[Event] = ()
     random_losses: RandomLosses | None = None
     name: str = "scenario"

@@ -93,7 +93,7 @@ def simulate(
     pf_method: str = "auto",
     duration: float | None = None,
     dt: float | None = None,
-    record_every: int = 1,
+    record_every: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Result:
     """Run a scenario and return its :class:`Result`.
@@ -108,6 +108,7 @@ def simulate(
     duration = sc.duration if duration is None else float(duration)
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt must be > 0 (got {dt})")
+    record_every = sc.record_every if record_every is None else int(record_every)
     if record_every < 1:
         raise ValueError("record_every must be >= 1")
     steps = int(round(duration / dt))
