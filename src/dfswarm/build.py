@@ -1,0 +1,460 @@
+"""Build :mod:`dfswarm.scenario` objects from a validated spec, checking what types cannot."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel
+
+from .footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint, load_raster
+from .grid import Grid
+from .laws import Law, make_law
+from .scenario import AgentGroup, Event, RandomLosses, Scenario
+from .spec import (
+    _FOOTPRINT_KEYS,
+    _FOOTPRINT_REQUIRED,
+    _REGION_COMMON,
+    _REGION_KEYS,
+    MAX_CELLS,
+    MAX_STEPS,
+    AgentSpec,
+    ControllerSpec,
+    FootprintSpec,
+    Invalid,
+    Loc,
+    RegionSpec,
+    ScenarioSpec,
+    TargetSpec,
+    TaskSettings,
+    _show,
+)
+from .tasks import (
+    DiskRegion,
+    HingePenalty,
+    PolygonRegion,
+    RasterRegion,
+    Schedule,
+    Target,
+    Task,
+)
+
+
+def _given(model: BaseModel) -> list[str]:
+    """Keys the file set on ``model``, in schema order."""
+    return [k for k in type(model).model_fields if k in model.model_fields_set]
+
+
+class Builder:
+    """Builds the Scenario objects from a validated spec, checking what types cannot."""
+
+    def __init__(self, spec: ScenarioSpec, source: str, base: Path) -> None:
+        self.spec, self.source, self.base = spec, source, base
+
+    # ---------------------------------------------------------------- top level
+    def build(self) -> Scenario:
+        s = self.spec
+        self.grid = self._grid()
+        self.footprints = {n: self._footprint(n, f) for n, f in s.footprints.items()}
+        self.tasks = self._tasks()
+        self.task_names = [t.name for t in self.tasks]
+        self.served: set[str] = set()
+        law = self._law(s.controller, None, ("controller",))
+        groups = [self._group(g, ("agents", i)) for i, g in enumerate(s.agents)]
+        events = self._events(sum(len(g) for g in groups))
+        for k, name in enumerate(self.task_names):
+            if name not in self.served:
+                loc: Loc = ("tasks", k) if s.tasks is not None else ("agents",)
+                raise Invalid(loc, f"no agent group serves task {name!r}")
+        sim = s.simulation
+        if sim.dt * MAX_STEPS < sim.duration:
+            raise Invalid(
+                ("simulation", "dt"),
+                f"the run would take {sim.duration / sim.dt:.3g} steps (at most {MAX_STEPS:,})",
+            )
+        losses = None
+        if s.losses is not None:
+            losses = RandomLosses(s.losses.rate, s.losses.seed, s.losses.start)
+        name = s.name or (Path(self.source).stem if not self.source.startswith("<") else "")
+        try:
+            sc = Scenario(
+                grid=self.grid,
+                agents=groups,
+                tasks=self.tasks,
+                law=law,
+                dt=sim.dt,
+                duration=sim.duration,
+                stop_tolerance=sim.stop_tolerance,
+                events=events,
+                random_losses=losses,
+                name=name or "scenario",
+                footprints=self.footprints,
+                source=self.source,
+                notes=s.description,
+                record_every=sim.record_every,
+            )
+        except ValueError as exc:
+            raise Invalid((), str(exc)) from None
+        return sc
+
+    def _grid(self) -> Grid:
+        d = self.spec.domain
+        for axis, (lo, hi) in zip("xy", d.bounds, strict=True):
+            if not lo < hi:
+                raise Invalid(
+                    ("domain", "bounds"),
+                    f"{axis}min must be < {axis}max (got {_show(d.bounds)})",
+                )
+        size = min(hi - lo for lo, hi in d.bounds)
+        if d.spacing > size:
+            raise Invalid(
+                ("domain", "spacing"), f"must not exceed the box size {size:g} (got {d.spacing!r})"
+            )
+        cells = np.prod([round((hi - lo) / d.spacing) for lo, hi in d.bounds])
+        if cells > MAX_CELLS:
+            raise Invalid(
+                ("domain", "spacing"),
+                f"too fine: {cells:.3g} cells (at most {MAX_CELLS:,}) (got {d.spacing!r})",
+            )
+        return Grid(((d.bounds[0][0], d.bounds[0][1]), (d.bounds[1][0], d.bounds[1][1])), d.spacing)
+
+    def _inside(self, points: Sequence[Sequence[float]], loc: Loc) -> np.ndarray:
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        ok = self.grid.contains(p)
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            b = [list(r) for r in self.grid.bounds]
+            raise Invalid(
+                (*loc, i), f"outside the domain {_show(b, 200)} (got {_show(list(p[i]))})"
+            )
+        return p
+
+    def _path(self, name: str, loc: Loc) -> Path:
+        p = Path(name).expanduser()
+        p = p if p.is_absolute() else self.base / p
+        if not p.is_file():
+            raise Invalid(loc, f"file not found: {p}")
+        return p
+
+    def _image(self, name: str, loc: Loc) -> np.ndarray:
+        """A raster for a region or σ: 2-D, finite, >= 0."""
+        path = self._path(name, loc)
+        try:
+            img = load_raster(path)
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+        if img.size == 0 or not np.isfinite(img).all() or (img < 0).any():
+            raise Invalid(loc, f"raster {path} must be non-empty with finite values >= 0")
+        return img
+
+    # ---------------------------------------------------------------- footprints
+    def _footprint(self, name: str, f: FootprintSpec) -> Footprint:
+        loc: Loc = ("footprints", name)
+        allowed = _FOOTPRINT_KEYS[f.shape]
+        for key in _given(f):
+            if key != "shape" and key not in allowed:
+                raise Invalid(
+                    (*loc, key),
+                    f"unknown key for a {f.shape!r} footprint (keys: {', '.join(allowed)})",
+                )
+        for key in _FOOTPRINT_REQUIRED[f.shape]:
+            if getattr(f, key) is None:
+                raise Invalid((*loc, key), f"missing required key (for a {f.shape!r} footprint)")
+        try:
+            if f.shape == "gaussian":
+                return GaussianFootprint(f.amplitude, f.sigma, f.radius)
+            if f.shape == "disk":
+                return DiskFootprint(f.amplitude, f.radius, f.edge)
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+        path = self._path(f.file, (*loc, "file"))
+        try:
+            values = load_raster(path)
+            return RasterFootprint(values * f.scale, f.cell, f.oriented, source=str(path))
+        except ValueError as exc:
+            raise Invalid((*loc, "file"), str(exc)) from None
+
+    def _named_footprint(self, name: str, loc: Loc) -> Footprint:
+        if name not in self.footprints:
+            known = ", ".join(sorted(self.footprints)) or "none defined"
+            raise Invalid(loc, f"unknown footprint {name!r} (known: {known})")
+        return self.footprints[name]
+
+    # ---------------------------------------------------------------- tasks
+    def _tasks(self) -> list[Task]:
+        s = self.spec
+        if s.tasks is None:
+            settings = s.task or TaskSettings()
+            targets, regions = s.targets or [], s.regions or []
+            if not targets and not regions:
+                raise Invalid(
+                    ("targets",),
+                    "the task needs at least one [[targets]] or [[regions]] table (none given)",
+                )
+            return [self._task(settings, targets, regions, ("task",), (), ())]
+        for key in ("targets", "regions", "task"):
+            if getattr(s, key) is not None:
+                raise Invalid(
+                    (key,),
+                    "cannot be combined with [[tasks]] (put it inside each [[tasks]] table)",
+                )
+        seen: dict[str, int] = {}
+        tasks = []
+        for k, t in enumerate(s.tasks):
+            loc: Loc = ("tasks", k)
+            if t.name in seen:
+                raise Invalid(
+                    (*loc, "name"), f"duplicate task name {t.name!r} (tasks[{seen[t.name]}])"
+                )
+            seen[t.name] = k
+            if not t.targets and not t.regions:
+                raise Invalid(loc, f"task {t.name!r} needs at least one target or region")
+            tasks.append(self._task(t, t.targets, t.regions, loc, loc, loc))
+        return tasks
+
+    def _task(self, settings, targets, regions, loc: Loc, tloc: Loc, rloc: Loc) -> Task:
+        tg = [x for i, t in enumerate(targets) for x in self._targets(t, (*tloc, "targets", i))]
+        rg = [self._region(r, (*rloc, "regions", i)) for i, r in enumerate(regions)]
+        sigma = self._sigma(settings.sigma, (*loc, "sigma"))
+        try:
+            return Task(
+                settings.name, tg, rg, settings.weight, HingePenalty(settings.penalty_power), sigma
+            )
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+
+    def _sigma(self, value: Any, loc: Loc) -> float | np.ndarray:
+        if isinstance(value, str) and value:
+            img = self._image(value, loc)
+            return RasterRegion(img, 1.0).values(self.grid)
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            raise Invalid(loc, f"expected a number >= 0 or an image file name (got {_show(value)})")
+        if not math.isfinite(value):
+            raise Invalid(loc, f"must be a finite number (got {_show(value)})")
+        if value < 0:
+            raise Invalid(loc, f"must be >= 0 (got {_show(value)})")
+        return float(value)
+
+    def _schedule(self, spec: TargetSpec | RegionSpec, loc: Loc) -> Schedule:
+        appear = -math.inf if spec.appear is None else spec.appear
+        vanish = math.inf if spec.vanish is None else spec.vanish
+        if not vanish > appear:
+            raise Invalid((*loc, "vanish"), f"must be > appear ({appear!r}) (got {vanish!r})")
+        return Schedule(appear, vanish)
+
+    def _targets(self, t: TargetSpec, loc: Loc) -> list[Target]:
+        fp = self._named_footprint(t.footprint, (*loc, "footprint"))
+        sched = self._schedule(t, loc)
+        if t.waypoints is not None:
+            for key in ("positions", "velocity"):
+                if getattr(t, key) is not None:
+                    raise Invalid(
+                        (*loc, key), "cannot be combined with waypoints (they set the path)"
+                    )
+            w = np.asarray(t.waypoints, dtype=float)
+            self._inside(w[:, 1:], (*loc, "waypoints"))
+            bad = np.flatnonzero(np.diff(w[:, 0]) <= 0)
+            if len(bad):
+                i = int(bad[0]) + 1
+                t1, t0 = float(w[i, 0]), float(w[i - 1, 0])
+                raise Invalid(
+                    (*loc, "waypoints", i), f"times must increase (got t = {t1!r} after {t0!r})"
+                )
+            return [Target(fp, tuple(w[0, 1:]), waypoints=w, heading=t.heading, schedule=sched)]
+        if t.positions is None:
+            raise Invalid((*loc, "positions"), "missing required key (or give waypoints)")
+        pts = self._inside(t.positions, (*loc, "positions"))
+        vel = (0.0, 0.0) if t.velocity is None else (t.velocity[0], t.velocity[1])
+        return [
+            Target(fp, (float(x), float(y)), vel, heading=t.heading, schedule=sched) for x, y in pts
+        ]
+
+    def _region(self, r: RegionSpec, loc: Loc):
+        allowed = _REGION_KEYS[r.shape]
+        for key in _given(r):
+            if key != "shape" and key not in allowed and key not in _REGION_COMMON:
+                keys = ", ".join((*allowed, *_REGION_COMMON))
+                raise Invalid((*loc, key), f"unknown key for a {r.shape!r} region (keys: {keys})")
+        required = {"disk": ("center", "radius"), "polygon": ("vertices",), "raster": ("file",)}
+        for key in required[r.shape]:
+            if getattr(r, key) is None:
+                raise Invalid((*loc, key), f"missing required key (for a {r.shape!r} region)")
+        sched = self._schedule(r, loc)
+        if r.shape == "disk":
+            return DiskRegion((r.center[0], r.center[1]), r.radius, r.level, sched)
+        if r.shape == "polygon":
+            return PolygonRegion(np.asarray(r.vertices, dtype=float), r.level, sched)
+        bounds = None
+        if r.bounds is not None:
+            (x0, x1), (y0, y1) = r.bounds
+            if not (x0 < x1 and y0 < y1):
+                raise Invalid((*loc, "bounds"), f"min must be < max (got {_show(r.bounds)})")
+            bounds = ((x0, x1), (y0, y1))
+        img = self._image(r.file, (*loc, "file"))
+        return RasterRegion(img, r.level, bounds, sched)
+
+    # ---------------------------------------------------------------- agents and laws
+    def _law(self, c: ControllerSpec, top: ControllerSpec | None, loc: Loc) -> Law:
+        gains = {k: getattr(c, k) for k in type(c).model_fields if k != "law"}
+        name = c.law
+        if top is not None:  # a group's own gains, falling back to the mission's
+            gains = {k: v if v is not None else getattr(top, k) for k, v in gains.items()}
+            name = name or top.law
+        try:
+            return make_law(name or "switching", **gains)
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+
+    def _taskmap(
+        self, footprint: str | None, tasks: Mapping[str, str] | None, loc: Loc
+    ) -> dict[str, Footprint]:
+        """Task name → DF, from either ``footprint`` (one task) or ``tasks``."""
+        if footprint is not None and tasks is not None:
+            raise Invalid((*loc, "footprint"), "give either footprint or tasks, not both")
+        if footprint is not None:
+            if len(self.task_names) > 1:
+                raise Invalid(
+                    (*loc, "footprint"),
+                    f"this file has {len(self.task_names)} tasks: give "
+                    "tasks = {task name = footprint name} instead",
+                )
+            return {self.task_names[0]: self._named_footprint(footprint, (*loc, "footprint"))}
+        if tasks is None:
+            raise Invalid(
+                (*loc, "footprint"), "missing required key (or tasks = {task = footprint})"
+            )
+        if not tasks:
+            raise Invalid((*loc, "tasks"), "must not be empty")
+        out = {}
+        for task, fp in tasks.items():
+            if task not in self.task_names:
+                known = ", ".join(self.task_names)
+                raise Invalid((*loc, "tasks", task), f"unknown task {task!r} (known: {known})")
+            out[task] = self._named_footprint(fp, (*loc, "tasks", task))
+        return out
+
+    def _primary(self, primary: str | None, taskmap: Mapping[str, Footprint], loc: Loc) -> None:
+        if primary is not None and primary not in taskmap:
+            raise Invalid(
+                (*loc, "primary"),
+                f"{primary!r} is not one of this group's tasks ({', '.join(taskmap)})",
+            )
+
+    def _group(self, g: AgentSpec, loc: Loc) -> AgentGroup:
+        taskmap = self._taskmap(g.footprint, g.tasks, loc)
+        self.served.update(taskmap)
+        self._primary(g.primary, taskmap, loc)
+        for task in g.weights or {}:
+            if task not in taskmap:
+                raise Invalid(
+                    (*loc, "weights", task),
+                    f"{task!r} is not one of this group's tasks ({', '.join(taskmap)})",
+                )
+        pos = self._inside(g.positions, (*loc, "positions"))
+        headings = self._headings(g.headings, len(pos), (*loc, "headings"))
+        law = None
+        if g.controller is not None:
+            law = self._law(g.controller, self.spec.controller, (*loc, "controller"))
+        try:
+            return AgentGroup(
+                positions=pos,
+                footprints=taskmap,
+                law=law,
+                max_speed=g.max_speed,
+                headings=headings,
+                primary=g.primary,
+                weights=g.weights,
+                name=g.name,
+            )
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+
+    def _headings(self, value: Any, n: int, loc: Loc) -> np.ndarray | None:
+        if value is None:
+            return None
+        values = value if isinstance(value, list) else [value]
+        for i, v in enumerate(values):
+            where = (*loc, i) if isinstance(value, list) else loc
+            if not isinstance(v, int | float) or isinstance(v, bool):
+                raise Invalid(where, f"expected a number (got {_show(v)})")
+            if not math.isfinite(v):
+                raise Invalid(where, f"must be a finite number (got {_show(v)})")
+        if isinstance(value, list) and len(values) != n:
+            raise Invalid(
+                loc, f"expected one number or {n} (one per agent) (got {len(values)} numbers)"
+            )
+        return np.asarray(values, dtype=float)
+
+    # ---------------------------------------------------------------- events
+    def _events(self, n_initial: int) -> list[Event]:
+        specs = self.spec.events
+        duration = self.spec.simulation.duration
+        for i, e in enumerate(specs):
+            if not 0.0 <= e.time <= duration:
+                raise Invalid(
+                    ("events", i, "time"),
+                    f"must lie within the run [0, {duration:g}] (got {e.time!r})",
+                )
+            if not e.lose and e.add is None and e.reassign is None:
+                raise Invalid(("events", i), "needs at least one of lose, add or reassign")
+        # agents added by events are numbered after the file's groups, in event time order
+        # (Scenario sorts its events the same way: a stable sort by time)
+        order = sorted(range(len(specs)), key=lambda i: specs[i].time)
+        joined = {a: -1 for a in range(n_initial)}  # agent -> rank of the event that adds it
+        added: dict[int, AgentGroup] = {}
+        n = n_initial
+        for rank, i in enumerate(order):
+            if specs[i].add is not None:
+                group = self._group(specs[i].add, ("events", i, "add"))
+                added[i] = group
+                joined.update({a: rank for a in range(n, n + len(group))})
+                n += len(group)
+        lost: dict[int, int] = {}  # agent -> file index of the event that loses it
+        events = []
+        for rank, i in enumerate(order):
+            e = specs[i]
+            loc: Loc = ("events", i)
+            for j, a in enumerate(e.lose):
+                self._present(a, rank, i, n, joined, lost, order, (*loc, "lose", j), same=False)
+                lost[a] = i
+            taskmap, agents, primary = None, (), None
+            if e.reassign is not None:
+                r, rl = e.reassign, (*loc, "reassign")
+                for j, a in enumerate(r.agents):
+                    self._present(a, rank, i, n, joined, lost, order, (*rl, "agents", j), same=True)
+                taskmap = self._taskmap(r.footprint, r.tasks, rl)
+                self.served.update(taskmap)
+                self._primary(r.primary, taskmap, rl)
+                agents, primary = tuple(r.agents), r.primary
+            events.append(
+                Event(
+                    e.time,
+                    lose=tuple(e.lose),
+                    add=added.get(i),
+                    reassign=agents,
+                    tasks=taskmap,
+                    primary=primary,
+                )
+            )
+        return events
+
+    def _present(self, a, rank, i, n, joined, lost, order, loc: Loc, same: bool) -> None:
+        """Agent ``a`` exists, has joined by event ``i`` (of time rank ``rank``), not lost."""
+        specs = self.spec.events
+        if a >= n:
+            raise Invalid(loc, f"no agent {a} (the mission has {n} agents, numbered 0 to {n - 1})")
+        r = joined[a]
+        # within one event, losses act before additions and additions before reassignments
+        if r > rank or (r == rank and not same):
+            j = order[r]
+            raise Invalid(
+                loc,
+                f"agent {a} only joins at t = {specs[j].time:g} (events[{j}].add), "
+                f"not before this event",
+            )
+        if a in lost:
+            j = lost[a]
+            raise Invalid(loc, f"agent {a} is already lost at t = {specs[j].time:g} (events[{j}])")
