@@ -39,6 +39,9 @@ class Result:
     final_error: list[np.ndarray] = field(default_factory=list)
     wall_time_s: float = 0.0
     stopped_early: bool = False
+    dt: float = 0.0  # the step and duration that actually ran (they may override the scenario's)
+    duration: float = 0.0
+    record_every: int = 1
     pf_methods: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -251,5 +254,8 @@ def simulate(
         final_error=[e.copy() for e in fs.error],
         wall_time_s=_time.perf_counter() - t_start,
         stopped_early=stopped_early,
+        dt=dt,
+        duration=duration,
+        record_every=record_every,
         pf_methods=pf_counts,
     )

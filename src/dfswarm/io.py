@@ -1,0 +1,343 @@
+"""Saving and loading results: a JSON summary, a NetCDF trajectory and a figure.
+
+A run directory holds ``summary.json`` (small, human-readable), ``trajectory.nc`` (every
+recorded array, NetCDF3 via SciPy so no extra dependency) and ``figure.png``. Each file is
+written to a temporary file in the same directory and moved into place with ``os.replace``;
+``summary.json`` goes last, so a directory that has one is complete.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .laws import LAWS, MODE_NAMES, make_law
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+    from .simulate import Result
+
+SUMMARY = "summary.json"
+TRAJECTORY = "trajectory.nc"
+FIGURE = "figure.png"
+
+LENGTH_UNITS = "domain length unit"
+STATUS_CODES = {0: "pending", 1: "active", 2: "lost"}  # as simulate.STATUS_NAMES
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _jsonable(x: Any) -> Any:
+    """Plain Python for JSON: arrays to lists, NaN/inf to None, NumPy scalars to Python."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.bool_ | bool):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    return x
+
+
+def _points(p: np.ndarray) -> list[list[float] | None]:
+    """(n, 2) positions as [x, y] lists; None for an agent with no position (not yet joined)."""
+    return [None if np.isnan(row).any() else [float(row[0]), float(row[1])] for row in p]
+
+
+def _run_settings(result: Result) -> tuple[float, float]:
+    """(dt, duration) of the run as it ran (they may override the scenario's)."""
+    return float(result.dt), float(result.duration)
+
+
+def _gains(result: Result) -> dict[str, float]:
+    """The controller gains of the law that ran (the scenario's gains under its name)."""
+    gains = result.scenario.law.gains()
+    if result.law in LAWS:
+        gains = make_law(result.law, **gains).gains()
+    return {k: float(v) for k, v in gains.items() if v is not None}
+
+
+def initial_target_positions(result: Result) -> np.ndarray:
+    """Every target's position at the first recorded time, (W, 2), scheduled or not."""
+    t0 = float(result.time[0]) if len(result.time) else 0.0
+    pts = [tg.position_at(t0) for task in result.scenario.tasks for tg in task.targets]
+    return np.array(pts, float).reshape(-1, 2)
+
+
+def summary(result: Result) -> dict[str, Any]:
+    """The run in a JSON-safe dict (NaN becomes None: an agent that never joined)."""
+    sc = result.scenario
+    g = sc.grid
+    dt, duration = _run_settings(result)
+    first = result.positions[0] if len(result.positions) else np.empty((0, 2))
+    tasks = {
+        name: {
+            "initial_cost": result.task_cost[0, k],
+            "final_cost": result.task_cost[-1, k],
+            "weight": sc.tasks[k].weight,
+        }
+        for k, name in enumerate(result.task_names)
+    }
+    out = {
+        "scenario": sc.name,
+        "source": str(sc.source),
+        "dfswarm_version": _version(),
+        "law": result.law,
+        "gains": _gains(result),
+        "n_agents": int(result.positions.shape[1]),
+        "n_tasks": len(sc.tasks),
+        "steps": result.steps,
+        "dt": dt,
+        "duration": duration,
+        "time": result.time[-1],
+        "stopped_early": result.stopped_early,
+        "initial_cost": result.cost[0],
+        "final_cost": result.cost[-1],
+        "tasks": tasks,
+        "initial_positions": _points(first),
+        "final_positions": _points(result.final_positions()),
+        "agent_status": result.final_status,
+        "modes_final": [MODE_NAMES[int(m)] for m in result.mode[-1]],
+        "targets": _points(initial_target_positions(result)),
+        "target_tasks": [result.task_names[int(k)] for k in result.target_task],
+        "grid": {"bounds": g.bounds, "spacing": g.spacing, "shape": g.shape},
+        "pf_methods": dict(result.pf_methods),
+        "wall_time_s": result.wall_time_s,
+    }
+    return _jsonable(out)
+
+
+# ------------------------------------------------------------------ NetCDF
+def to_dataset(result: Result) -> xr.Dataset:
+    """The Result as an xarray Dataset (NetCDF3-safe types: float64, int32, int8)."""
+    import xarray as xr
+
+    sc = result.scenario
+    g = sc.grid
+    dt, duration = _run_settings(result)
+    L = LENGTH_UNITS
+    xy = "last axis: 0 = x, 1 = y"
+
+    def var(dims, data, long_name, units, **attrs):
+        return xr.Variable(dims, data, {"long_name": long_name, "units": units, **attrs})
+
+    mode_codes = sorted(MODE_NAMES)
+    data = {
+        "positions": var(
+            ("time", "agent", "xy"),
+            result.positions,
+            "agent position",
+            L,
+            comment="NaN before an agent joins; a lost agent keeps its last position; " + xy,
+        ),
+        "headings": var(("time", "agent"), result.headings, "agent heading", "rad"),
+        "cost": var(("time",), result.cost, "mission cost J = sum_k w_k J_k (Eq. 7)", "1"),
+        "task_cost": var(("time", "task"), result.task_cost, "task cost J_k (Eq. 7)", "1"),
+        "mode": var(
+            ("time", "agent"),
+            result.mode.astype(np.int8),
+            "control mode",
+            "1",
+            flag_values=np.array(mode_codes, np.int8),
+            flag_meanings=" ".join(MODE_NAMES[c] for c in mode_codes),
+        ),
+        "status": var(
+            ("time", "agent"),
+            result.status.astype(np.int8),
+            "agent status",
+            "1",
+            flag_values=np.array(sorted(STATUS_CODES), np.int8),
+            flag_meanings=" ".join(STATUS_CODES[c] for c in sorted(STATUS_CODES)),
+        ),
+        "membership": var(
+            ("time", "agent", "task"),
+            result.membership.astype(np.int8),
+            "agent serves task (1) or not (0)",
+            "1",
+        ),
+        "target_positions": var(
+            ("time", "target", "xy"),
+            result.target_positions,
+            "target position",
+            L,
+            comment="NaN while the target does not exist; " + xy,
+        ),
+        "target_task": var(
+            ("target",),
+            np.asarray(result.target_task, np.int32),
+            "task index of the target",
+            "1",
+        ),
+        "final_desired": var(
+            ("task", "x", "y"),
+            np.asarray(result.final_desired, float).reshape(-1, *g.shape),
+            "desired task DF D* at the final time (Eq. 5, 17)",
+            "1",
+        ),
+        "final_error": var(
+            ("task", "x", "y"),
+            np.asarray(result.final_error, float).reshape(-1, *g.shape),
+            "task error function E = D* - D at the final time (Eq. 6)",
+            "1",
+        ),
+    }
+    coords = {
+        "time": var(("time",), np.asarray(result.time, float), "time", "s"),
+        "agent": var(
+            ("agent",),
+            np.arange(result.positions.shape[1], dtype=np.int32),
+            "agent index (file order, then agents added by events)",
+            "1",
+        ),
+        "task": var(
+            ("task",),
+            np.arange(len(sc.tasks), dtype=np.int32),
+            "task index (names in the global attribute task_names)",
+            "1",
+        ),
+        "target": var(
+            ("target",),
+            np.arange(result.target_task.size, dtype=np.int32),
+            "target index (every target of every task, in task order)",
+            "1",
+        ),
+        "x": var(("x",), g.xs, "cell centre x", L),
+        "y": var(("y",), g.ys, "cell centre y", L),
+    }
+    (x0, x1), (y0, y1) = g.bounds
+    attrs: dict[str, Any] = {
+        "title": f"dfswarm run of scenario {sc.name}",
+        "scenario": sc.name,
+        "source": str(sc.source),
+        "law": result.law,
+        "dt": dt,
+        "duration": duration,
+        "spacing": float(g.spacing),
+        "bounds": np.array([x0, x1, y0, y1], float),
+        "bounds_order": "xmin xmax ymin ymax",
+        "task_names": json.dumps(result.task_names),
+        "task_weights": np.array([t.weight for t in sc.tasks], float),
+        "dfswarm_version": _version(),
+        "mode_codes": ", ".join(f"{c}: {MODE_NAMES[c]}" for c in mode_codes),
+        "status_codes": ", ".join(f"{c}: {n}" for c, n in sorted(STATUS_CODES.items())),
+        "stopped_early": np.int8(result.stopped_early),
+        "wall_time_s": float(result.wall_time_s),
+        "pf_methods": json.dumps(dict(result.pf_methods)),
+    }
+    attrs.update({f"gain_{k}": v for k, v in _gains(result).items()})
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def load_trajectory(path: str | Path) -> xr.Dataset:
+    """Read a trajectory.nc (or the one in a run directory) fully into memory."""
+    import xarray as xr
+
+    p = Path(path)
+    if p.is_dir():
+        p = p / TRAJECTORY
+    with xr.open_dataset(p, engine="scipy") as ds:
+        return ds.load()
+
+
+# ------------------------------------------------------------------ atomic writing
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success move it there, else delete it."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_atomic(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp)`` and move the result to ``path`` only if it returns."""
+    with atomic_path(path) as tmp:
+        write(tmp)
+    return Path(path)
+
+
+def _make_dirs(directory: Path) -> list[Path]:
+    """mkdir -p, returning the directories it created (deepest last)."""
+    created = []
+    d = directory
+    while not d.exists():
+        created.append(d)
+        d = d.parent
+    directory.mkdir(parents=True, exist_ok=True)
+    return created[::-1]
+
+
+def save_result(result: Result, directory: str | Path, figure: bool = True) -> Path:
+    """Write summary.json, trajectory.nc and (if ``figure``) figure.png into ``directory``.
+
+    Each file appears only once complete; summary.json comes last, so a directory with one is
+    a complete result. An existing summary.json (and, without ``figure``, figure.png) is
+    removed first; if anything fails (or is interrupted) the files this call wrote and the
+    directories it created are removed again. Returns the directory.
+    """
+    directory = Path(directory)
+    created = _make_dirs(directory)
+    written: list[Path] = []
+
+    def put(name: str, write: Callable[[Path], None]) -> None:
+        written.append(write_atomic(directory / name, write))
+
+    try:
+        (directory / SUMMARY).unlink(missing_ok=True)
+        if not figure:  # a figure of an earlier run would not match the new data
+            (directory / FIGURE).unlink(missing_ok=True)
+        text = json.dumps(summary(result), indent=2, allow_nan=False) + "\n"
+        ds = to_dataset(result)
+        put(TRAJECTORY, lambda p: ds.to_netcdf(p, engine="scipy"))
+        if figure:
+            put(FIGURE, lambda p: _write_figure(result, p))
+        put(SUMMARY, lambda p: p.write_text(text, encoding="utf-8"))
+    except BaseException:
+        for p in written:
+            p.unlink(missing_ok=True)
+        for d in reversed(created):
+            try:
+                d.rmdir()  # only succeeds when empty
+            except OSError:
+                break
+        raise
+    return directory
+
+
+def _write_figure(result: Result, path: Path) -> None:
+    from .plot import figure_for, render_png
+
+    fig = figure_for(result)
+    render_png(fig, path)
