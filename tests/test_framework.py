@@ -166,8 +166,8 @@ def test_a_region_that_needs_wide_and_narrow_footprints():
         return res.cost[0], res.cost[-1]
 
     mixed = costs(sc.agents)
-    all_wide = costs([dataclasses.replace(wide_group, positions=everyone)])
-    all_narrow = costs([dataclasses.replace(narrow_group, positions=everyone)])
+    all_wide = costs([dataclasses.replace(wide_group, positions=everyone, headings=None)])
+    all_narrow = costs([dataclasses.replace(narrow_group, positions=everyone, headings=None)])
     assert mixed[1] < 0.1 * mixed[0]
     assert mixed[1] < 0.5 * all_wide[1] and mixed[1] < 0.5 * all_narrow[1]
 

@@ -48,7 +48,9 @@ class AgentGroup:
             raise ValueError("an agent group needs at least one position")
         object.__setattr__(self, "positions", p)
         h = np.zeros(len(p)) if self.headings is None else np.asarray(self.headings, float)
-        object.__setattr__(self, "headings", np.broadcast_to(h, (len(p),)).copy())
+        if h.size not in (1, len(p)):
+            raise ValueError(f"headings must be one number or one per agent (got {h.size})")
+        object.__setattr__(self, "headings", np.broadcast_to(h.reshape(-1), (len(p),)).copy())
         if self.max_speed is not None and not (self.max_speed > 0):
             raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
 
