@@ -25,14 +25,11 @@ from . import kernels
 from .fieldpass import error_fields
 from .footprints import Footprint
 from .grid import Grid
-from .potential_fft import PotentialFFT, near_radii
+from .potential_fft import PotentialFFT, direct_is_cheaper
 from .tasks import Task
 
 BACKENDS = ("fast", "reference")
 PF_METHODS = ("auto", "direct", "fft")
-# Rough costs on one core (seconds per pair or per FFT point·log2), for choosing a PF method.
-_DIRECT_PAIR_S = 2.0e-9
-_FFT_POINT_S = 2.5e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,8 +221,19 @@ class Engine:
             self._fft[key] = PotentialFFT(self.grid, *key)
         return self._fft[key]
 
-    def potential(self, rho: np.ndarray, pos: np.ndarray, gamma_pf: float, gamma_d: float):
-        """Σ_q K(q − p) ρ_q for each point (Eq. 15 without β), ρ = max(0, E)·σ·ΔA."""
+    def potential(
+        self,
+        rho: np.ndarray,
+        pos: np.ndarray,
+        gamma_pf: float,
+        gamma_d: float,
+        cells: np.ndarray | None = None,
+    ):
+        """Σ_q K(q − p) ρ_q for each point (Eq. 15 without β), ρ = max(0, E)·σ·ΔA.
+
+        ``cells``: flat indices of the only cells where ρ may be > 0 (e.g. the need cells of
+        the task); None scans the whole grid.
+        """
         n = len(pos)
         out = np.zeros((n, 2))
         if n == 0:
@@ -243,9 +251,13 @@ class Engine:
             self.last_pf_method = "dense"
             return out
         method = self.pf_method
-        idx = np.flatnonzero(rho > 0.0)
+        flat = rho.ravel()
+        if cells is None:
+            idx = np.flatnonzero(flat > 0.0)
+        else:
+            idx = cells[flat[cells] > 0.0]
         if method == "auto":
-            method = "direct" if self._direct_cheaper(n, idx.size) else "fft"
+            method = "direct" if direct_is_cheaper(self.grid, n, idx.size) else "fft"
         self.last_pf_method = method
         if idx.size == 0:
             return out
@@ -255,22 +267,13 @@ class Engine:
                 np.ascontiguousarray(pos),
                 X.ravel()[idx],
                 Y.ravel()[idx],
-                rho.ravel()[idx],
+                flat[idx],
                 float(gamma_pf),
                 float(gamma_d),
                 out,
             )
             return out
         return self._fft_for(gamma_pf, gamma_d)(rho, pos)
-
-    def _direct_cheaper(self, n_agents: int, n_positive: int) -> bool:
-        direct = _DIRECT_PAIR_S * n_agents * n_positive
-        g = self.grid
-        lx, ly = 2 * g.nx + 1, 2 * g.ny + 1
-        _, r2 = near_radii(g)
-        near = n_agents * np.pi * (r2 / g.dx) * (r2 / g.dy)
-        fft = _FFT_POINT_S * 3 * lx * ly * np.log2(lx * ly) + _DIRECT_PAIR_S * near
-        return direct <= fft
 
 
 class FieldState:
@@ -374,8 +377,10 @@ class FieldState:
             wts = np.concatenate([w for _, w in parts])
             # an agent may carry several DFs for one task: evaluate each agent once
             uniq, inv = np.unique(rows, return_inverse=True)
-            u = self.engine.potential(
-                self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d
+            eng = self.engine
+            cells = eng.need_cells(k, self.desired[k]) if eng.backend == "fast" else None
+            u = eng.potential(
+                self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d, cells
             )
             np.add.at(acc, rows, wts[:, None] * u[inv])
         return acc

@@ -2,8 +2,23 @@
 
 Every kernel takes one footprint (``kind``, flat ``prm``, ``ras`` for rasters) and the agents
 that carry it, and loops over the cells of each agent's window: O(N·k²) instead of O(N·G).
-Gaussians use their separability (e^(−d²/σ²) = e^(−dx²/σ²)·e^(−dy²/σ²)), so the inner loop is
-multiplications only. Results match :mod:`dfswarm.reference` (tests compare the two).
+
+Why they are fast (measured, see ``dfswarm bench``):
+* each row of an agent's window is cut to the *chord* of the disk that matters (the DF's
+  support, or the neighbourhood R of C_i^R): estimated from the circle and settled with the
+  very test a cell-by-cell loop would apply, so the cells are exactly the same but the inner
+  loops have no branch and touch no cell outside the disk (π/4 of the square window);
+* Gaussians are separable (e^(−d²/σ²) = e^(−dx²/σ²)·e^(−dy²/σ²)): splatting a row is one
+  multiply-add loop, the local integrals of a row are two dot products; the 1-D factors
+  come from two exponentials per axis and a running product (:func:`_gauss_1d`);
+* inner loops index with unsigned integers and sums are compiled with reassociation allowed
+  (``_SUM``) so that LLVM vectorises them; this changes results only by rounding
+  (≈1e−15 relative);
+* agents are visited in spatial order (:func:`_order`), so consecutive windows overlap and
+  come from cache (1.6× on a 1024² grid with 10,000 agents).
+
+Results match the dense reference (:mod:`dfswarm.engine` ``backend="reference"``; the tests
+compare the two).
 
 Parameter vectors (see ``Footprint.params``):
   gaussian ``[a, σ, R, support]``; disk ``[a, r, edge, support]``;
@@ -18,6 +33,12 @@ import numba as nb
 import numpy as np
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+# Only for loops that add up terms: reassociation (SIMD) and fused multiply-adds, nothing
+# that changes a comparison or a NaN.
+_SUM = dict(_JIT, fastmath={"reassoc", "nsz", "contract"})
+# Inner loops index with unsigned integers: a signed index makes Numba emit the negative-index
+# wrap-around, which keeps LLVM from vectorising the loop (≈3–5× slower). Indices are ≥ 0 here.
+_U = nb.uint64
 
 
 @nb.njit(**_JIT)
@@ -26,6 +47,74 @@ def _span(c, r, o, h, n):
     i0 = max(0, int(math.ceil((c - r - o) / h)))
     i1 = min(n, int(math.floor((c + r - o) / h)) + 1)
     return i0, max(i0, i1)
+
+
+@nb.njit(inline="always", **_JIT)
+def _inside(ox2, oy2, lim, strict):
+    d2 = ox2 + oy2
+    return d2 < lim if strict else d2 <= lim
+
+
+@nb.njit(inline="always", **_JIT)
+def _chord(ox2, oy2, lim, strict, c, inv_h):
+    """The cells [ja, jb) of one window row with ox² + oy²[j] < lim (or ≤ lim, not ``strict``).
+
+    The passing cells form one run (oy grows with j, so d² falls then rises). Its ends are
+    estimated from the circle, |oy| < √(lim − ox²) around the centre ``c`` (window index
+    units, ``inv_h`` = 1/cell), then settled by the exact test, so the run is exactly what a
+    cell-by-cell test gives. Rows do not depend on each other and the settling loops nearly
+    never iterate, so this costs a square root and four tests per row.
+    """
+    n = oy2.shape[0]
+    rem = lim - ox2
+    if rem < 0.0 or n == 0:  # then ox² > lim: no cell of the row passes
+        return 0, 0
+    w = math.sqrt(rem) * inv_h
+    ja = min(max(int(math.ceil(c - w)), 0), n)
+    jb = min(max(int(math.floor(c + w)) + 1, ja), n)
+    while ja > 0 and _inside(ox2, oy2[ja - 1], lim, strict):
+        ja -= 1
+    while ja < jb and not _inside(ox2, oy2[ja], lim, strict):
+        ja += 1
+    jb = max(jb, ja)
+    while jb < n and _inside(ox2, oy2[jb], lim, strict):
+        jb += 1
+    while jb > ja and not _inside(ox2, oy2[jb - 1], lim, strict):
+        jb -= 1
+    return ja, jb
+
+
+@nb.njit(**_JIT)
+def _offsets(p, o, h, j0, j1, off, sq):
+    """Fill off[j − j0] = o + j·h − p and sq = off² for the window's cells j0 … j1−1; return
+    the position of p in window index units."""
+    for j in range(j0, j1):
+        v = o + j * h - p
+        off[j - j0] = v
+        sq[j - j0] = v * v
+    return (p - o) / h - j0
+
+
+@nb.njit(**_JIT)
+def _order(pos, x0, y0, dx, dy, tile):
+    """Agents in strips of ``tile`` cells along x, by y within a strip: neighbours in this
+    order share most of their windows, which then come from cache (1.6× on a 1024² grid).
+    Only the summation order of overlapping DFs changes (rounding)."""
+    n = pos.shape[0]
+    key = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        fx = (pos[a, 0] - x0) / dx
+        fy = (pos[a, 1] - y0) / dy
+        ix = int(min(max(fx, -1.0), 1e9)) // tile
+        iy = int(min(max(fy, -1.0), 1e9))
+        key[a] = ix * 2_000_000_001 + iy
+    return np.argsort(key, kind="mergesort")
+
+
+@nb.njit(**_JIT)
+def _width(r, h):
+    """An upper bound on the number of cells of one window row (see :func:`_span`)."""
+    return int(2.0 * r / h) + 3
 
 
 @nb.njit(**_JIT)
@@ -49,6 +138,14 @@ def _raster_at(ras, cell, lu, lv):
 
 
 @nb.njit(**_JIT)
+def _turn(kind, prm, heading):
+    """(cos θ, sin θ) for an oriented raster; a DF that does not turn ignores the heading."""
+    if kind == 2 and prm[4] != 0.0:
+        return math.cos(heading), math.sin(heading)
+    return 1.0, 0.0
+
+
+@nb.njit(**_JIT)
 def _cell(kind, prm, ras, ox, oy, c, s):
     """Value and pose derivatives (∂/∂px, ∂/∂py, ∂/∂θ) of a non-Gaussian DF at offset o."""
     if kind == 1:  # disk with an edge ramp
@@ -68,35 +165,131 @@ def _cell(kind, prm, ras, ox, oy, c, s):
 
 
 @nb.njit(**_JIT)
+def _gauss_lim(prm):
+    """Squared radius of a Gaussian's cut (strict test d² < lim) and 1/σ²."""
+    supp = prm[3]
+    return (prm[2] * prm[2] if prm[2] < supp else supp * supp), 1.0 / (prm[1] * prm[1])
+
+
+@nb.njit(**_JIT)
+def _gauss_table(h, inv, m):
+    """Q[k] = e^(−(k·h)²/σ²), k = 0 … m−1 (shared by every agent of a call)."""
+    Q = np.empty(m)
+    for k in range(m):
+        Q[k] = math.exp(-(k * h) * (k * h) * inv)
+    return Q
+
+
+@nb.njit(**_JIT)
+def _gauss_1d(off, n, h, inv, Q, out, csum):
+    """out[j] = e^(−off[j]²/σ²) for the n offsets off[j] = o_c + (j − c)·h of a window axis,
+    and running sums csum[j] = Σ_{l<j} out[l].
+
+    With o_c the offset nearest 0: (o_c + k h)² = o_c² + 2 o_c k h + k² h², so
+    out[c + k] = e^(−o_c²/σ²) · g^k · Q[|k|], g = e^(−2 o_c h/σ²): two exponentials per axis
+    instead of n (the products drift by ≈ k ulp, ~1e−14).
+    """
+    if n == 0:
+        csum[0] = 0.0
+        return
+    c = 0
+    for j in range(1, n):
+        if abs(off[j]) < abs(off[c]):
+            c = j
+    oc = off[c]
+    e0 = math.exp(-oc * oc * inv)
+    if abs(oc) <= h and e0 > 0.0 and n <= Q.shape[0]:
+        out[c] = e0
+        g = math.exp(-2.0 * oc * h * inv)
+        p = e0
+        for k in range(1, n - c):
+            p *= g
+            out[c + k] = p * Q[k]
+        g = math.exp(2.0 * oc * h * inv)
+        p = e0
+        for k in range(1, c + 1):
+            p *= g
+            out[c - k] = p * Q[k]
+    else:  # the point is far outside the window: plain exponentials
+        for j in range(n):
+            out[j] = math.exp(-off[j] * off[j] * inv)
+    csum[0] = 0.0
+    for j in range(n):
+        csum[j + 1] = csum[j] + out[j]
+
+
+@nb.njit(**_JIT)
+def _widen(ox2, oy2, lim, ja, jb):
+    """Extend the run [ja, jb) (cells with d² < lim) to the cells with d² ≤ lim."""
+    n = oy2.shape[0]
+    while ja > 0 and _inside(ox2, oy2[ja - 1], lim, False):
+        ja -= 1
+    while jb < n and _inside(ox2, oy2[jb], lim, False):
+        jb += 1
+    return ja, jb
+
+
+@nb.njit(**_SUM)
+def _add_row(out, i, j0, ja, jb, a, ey):
+    for j in range(ja, jb):
+        out[i, _U(j0 + j)] += a * ey[_U(j)]
+
+
+@nb.njit(**_SUM)
+def _wdot2(W, i, j0, ja, jb, x, y):
+    """(Σ W[i, j0 + j]·x[j], Σ W[i, j0 + j]·y[j]) over [ja, jb)."""
+    s0 = s1 = 0.0
+    for j in range(ja, jb):
+        w = W[i, _U(j0 + j)]
+        s0 += w * x[_U(j)]
+        s1 += w * y[_U(j)]
+    return s0, s1
+
+
+@nb.njit(**_SUM)
+def _rsum(F, i, j0, ja, jb):
+    s = 0.0
+    for j in range(ja, jb):
+        s += F[i, _U(j0 + j)]
+    return s
+
+
+@nb.njit(**_JIT)
 def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     """out += Σ_agents D_i on the grid (Eq. 4)."""
     nx, ny = out.shape
     supp = prm[3]
-    for a in range(pos.shape[0]):
+    m = _width(supp, dy)
+    mx = _width(supp, dx)
+    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+    lim, inv = _gauss_lim(prm)
+    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
+    ivy = 1.0 / dy
+    for a in _order(pos, x0, y0, dx, dy, max(mx, 16)):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, supp, x0, dx, nx)
         j0, j1 = _span(py, supp, y0, dy, ny)
+        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+        sq = oy2[: j1 - j0]
         if kind == 0:
-            amp, inv = prm[0], 1.0 / (prm[1] * prm[1])
-            r2 = prm[2] * prm[2] if prm[2] < supp else supp * supp
-            ey = np.empty(j1 - j0)
-            for j in range(j0, j1):
-                oy = y0 + j * dy - py
-                ey[j - j0] = math.exp(-oy * oy * inv)
+            _gauss_1d(oy, j1 - j0, dy, inv, Qy, ey, csum)
+            for i in range(i0, i1):
+                ox_[i - i0] = x0 + i * dx - px
+            _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
             for i in range(i0, i1):
                 ox = x0 + i * dx - px
-                ex = amp * math.exp(-ox * ox * inv)
-                for j in range(j0, j1):
-                    oy = y0 + j * dy - py
-                    if ox * ox + oy * oy < r2:
-                        out[i, j] += ex * ey[j - j0]
+                ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
+                if jb > ja:
+                    _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
         else:
-            c, s = math.cos(th[a]), math.sin(th[a])
+            c, s = _turn(kind, prm, th[a])
             for i in range(i0, i1):
                 ox = x0 + i * dx - px
-                for j in range(j0, j1):
-                    v, _, _, _ = _cell(kind, prm, ras, ox, y0 + j * dy - py, c, s)
-                    out[i, j] += v
+                ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
+                for j in range(ja, jb):
+                    v, _, _, _ = _cell(kind, prm, ras, ox, oy[j], c, s)
+                    out[i, j0 + j] += v
 
 
 @nb.njit(**_JIT)
@@ -107,58 +300,80 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     out[:, 2]   = Σ ∂D_i/∂θ · W
     out[:, 3]   = Σ D_i              (∫_Q D_i / ΔA, the agent's capacity)
     out[:, 4]   = Σ_{|q−p|≤R} (E + D_i)   (C_i^R / ΔA, Eq. 16; only when R > 0)
+
+    A Gaussian's value is e_i·e_j on the window (e_i = a·e^(−o_i²/σ²), e_j = e^(−o_j²/σ²)), so
+    each row needs only Σ_j W_ij e_j and Σ_j W_ij e_j o_j over its chord (two SIMD dot
+    products), Σ_j E_ij over the neighbourhood's chord and, from running sums of e_j, Σ_j e_j.
     """
     nx, ny = W.shape
     supp = prm[3]
     reach = max(supp, R)
     R2 = R * R
     s2 = supp * supp
-    for a in range(pos.shape[0]):
+    m = _width(reach, dy)
+    mx = _width(reach, dx)
+    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+    eyo = np.empty(m)
+    lim, inv = _gauss_lim(prm)
+    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
+    same = R2 == lim  # the neighbourhood is the DF's disk (≤ instead of <)
+    ivy = 1.0 / dy
+    for a in _order(pos, x0, y0, dx, dy, max(mx, 16)):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, reach, x0, dx, nx)
         j0, j1 = _span(py, reach, y0, dy, ny)
+        n = j1 - j0
+        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+        sq = oy2[:n]
         gx = gy = gt = cap = con = 0.0
         if kind == 0:
-            amp, inv = prm[0], 1.0 / (prm[1] * prm[1])
-            r2 = prm[2] * prm[2] if prm[2] < supp else s2
-            ey = np.empty(j1 - j0)
-            for j in range(j0, j1):
-                oy = y0 + j * dy - py
-                ey[j - j0] = math.exp(-oy * oy * inv)
+            _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
+            for i in range(i0, i1):
+                ox_[i - i0] = x0 + i * dx - px
+            _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
+            for j in range(n):
+                eyo[j] = ey[j] * oy[j]
             for i in range(i0, i1):
                 ox = x0 + i * dx - px
-                ex = amp * math.exp(-ox * ox * inv)
-                for j in range(j0, j1):
-                    oy = y0 + j * dy - py
-                    d2 = ox * ox + oy * oy
-                    v = ex * ey[j - j0] if d2 < r2 else 0.0
-                    if v != 0.0:
-                        w = W[i, j] * v
-                        gx += w * ox
-                        gy += w * oy
-                        cap += v
-                    if d2 <= R2:
-                        con += E[i, j] + v
+                ox2 = ox * ox
+                ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+                if same and jb > ja:
+                    ka, kb = _widen(ox2, sq, R2, ja, jb)
+                else:
+                    ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+                if jb > ja:
+                    e = prm[0] * ex[i - i0]
+                    s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
+                    gx += e * ox * s0
+                    gy += e * s1
+                    cap += e * (csum[jb] - csum[ja])
+                    la, lb = max(ja, ka), min(jb, kb)
+                    if lb > la:
+                        con += e * (csum[lb] - csum[la])
+                if kb > ka:
+                    con += _rsum(E, i, j0, ka, kb)
             k = 2.0 * inv
             gx *= k
             gy *= k
         else:
-            c, s = math.cos(th[a]), math.sin(th[a])
+            c, s = _turn(kind, prm, th[a])
             for i in range(i0, i1):
                 ox = x0 + i * dx - px
-                for j in range(j0, j1):
-                    oy = y0 + j * dy - py
-                    d2 = ox * ox + oy * oy
-                    v = 0.0
-                    if d2 <= s2:
-                        v, vx, vy, vt = _cell(kind, prm, ras, ox, oy, c, s)
-                        w = W[i, j]
-                        gx += vx * w
-                        gy += vy * w
-                        gt += vt * w
-                        cap += v
-                    if d2 <= R2:
-                        con += E[i, j] + v
+                ox2 = ox * ox
+                ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+                ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+                for j in range(ja, jb):
+                    v, vx, vy, vt = _cell(kind, prm, ras, ox, oy[j], c, s)
+                    w = W[i, j0 + j]
+                    gx += vx * w
+                    gy += vy * w
+                    gt += vt * w
+                    cap += v
+                    if ka <= j < kb:
+                        con += v
+                if kb > ka:
+                    con += _rsum(E, i, j0, ka, kb)
         out[a, 0] = gx
         out[a, 1] = gy
         out[a, 2] = gt
@@ -166,22 +381,26 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
         out[a, 4] = con
 
 
+@nb.njit(**_SUM)
+def _pf_sum(px, py, qx, qy, rho, gpf, gd):
+    """Σ_q K(q − p) ρ_q over a list of cells; a cell at the point itself adds nothing."""
+    ux = uy = 0.0
+    g2 = gpf * gpf
+    for c in range(qx.shape[0]):
+        ox = qx[c] - px
+        oy = qy[c] - py
+        d2 = ox * ox + oy * oy
+        k = gpf * rho[c] / (math.sqrt(d2) * (gd + g2 * d2)) if d2 > 0.0 else 0.0
+        ux += k * ox
+        uy += k * oy
+    return ux, uy
+
+
 @nb.njit(**_JIT)
 def pf_direct(pos, qx, qy, rho, gpf, gd, out):
     """Eq. 15 summed directly: out_i = Σ_q γ_PF (q − p_i)/d · ρ_q / (γ_D + γ_PF² d²)."""
     for a in range(pos.shape[0]):
-        px, py = pos[a, 0], pos[a, 1]
-        ux = uy = 0.0
-        for c in range(qx.shape[0]):
-            ox = qx[c] - px
-            oy = qy[c] - py
-            d2 = ox * ox + oy * oy
-            if d2 > 0.0:
-                k = gpf * rho[c] / (math.sqrt(d2) * (gd + gpf * gpf * d2))
-                ux += k * ox
-                uy += k * oy
-        out[a, 0] = ux
-        out[a, 1] = uy
+        out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
 
 
 @nb.njit(**_JIT)
@@ -192,26 +411,32 @@ def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`).
     """
     nx, ny = rho.shape
-    for a in range(pos.shape[0]):
+    lim = r2 * r2
+    m = _width(r2, dy)
+    oy, oy2 = np.empty(m), np.empty(m)
+    ivy = 1.0 / dy
+    for a in _order(pos, x0, y0, dx, dy, max(m, 16)):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, r2, x0, dx, nx)
         j0, j1 = _span(py, r2, y0, dy, ny)
+        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+        sq = oy2[: j1 - j0]
+        ja = jb = 0
         ux = uy = 0.0
         for i in range(i0, i1):
             ox = x0 + i * dx - px
-            for j in range(j0, j1):
-                q = rho[i, j]
-                if q <= 0.0:
-                    continue
-                oy = y0 + j * dy - py
-                d2 = ox * ox + oy * oy
-                if d2 <= 0.0 or d2 >= r2 * r2:
+            ox2 = ox * ox
+            ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+            for j in range(ja, jb):
+                q = rho[i, j0 + j]
+                d2 = ox2 + oy2[j]
+                if q <= 0.0 or d2 <= 0.0:
                     continue
                 d = math.sqrt(d2)
                 w = 1.0 if d <= r1 else 0.5 * (1.0 + math.cos(math.pi * (d - r1) / (r2 - r1)))
                 k = w * gpf * q / (d * (gd + gpf * gpf * d2))
                 ux += k * ox
-                uy += k * oy
+                uy += k * oy[j]
         out[a, 0] = ux
         out[a, 1] = uy
 
@@ -234,3 +459,43 @@ def bilinear_sample(F, x0, y0, dx, dy, pos, out):
                 + (1 - tx) * ty * F[i, j + 1, c]
                 + tx * ty * F[i + 1, j + 1, c]
             )
+
+
+@nb.njit(**_JIT)
+def _lagrange(f, n, w):
+    """Start s and weights w[0:m] of the m = min(4, n)-point Lagrange stencil at the
+    fractional index f (cells s … s+m−1, as centred on f as the n cells allow)."""
+    m = min(4, n)
+    s = min(max(int(math.floor(f)) - (m - 1) // 2, 0), n - m)
+    x = f - s
+    for a in range(m):
+        v = 1.0
+        for b in range(m):
+            if b != a:
+                v *= (x - b) / (a - b)
+        w[a] = v
+    return s, m
+
+
+@nb.njit(**_JIT)
+def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
+    """Sample two cell-centre fields (n_x, n_y) at points with 4×4-point Lagrange (cubic)
+    interpolation; in the half cell beyond the outer centres the end stencil extrapolates.
+
+    The far field of Eq. 15 is smooth on the scale of a few cells but not flat on it:
+    bilinear sampling leaves errors of a few 1e−3 next to sharp error edges, cubic ≈ 1e−5.
+    """
+    mx, my = Fx.shape
+    wx = np.empty(4)
+    wy = np.empty(4)
+    for a in range(pos.shape[0]):
+        si, mi = _lagrange((pos[a, 0] - x0) / dx, mx, wx)
+        sj, mj = _lagrange((pos[a, 1] - y0) / dy, my, wy)
+        ux = uy = 0.0
+        for i in range(mi):
+            for j in range(mj):
+                w = wx[i] * wy[j]
+                ux += w * Fx[si + i, sj + j]
+                uy += w * Fy[si + i, sj + j]
+        out[a, 0] = ux
+        out[a, 1] = uy
