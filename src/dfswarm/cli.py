@@ -238,10 +238,10 @@ def reproduce(names: tuple[str, ...], out: Path, quiet: bool) -> None:
     default=None,
     help="Write a scaling plot to this file.",
 )
-@click.option("--quick", is_flag=True, help="Small sizes only (a quick check).")
+@click.option("--quick", is_flag=True, help="A reduced set of cases (about 25 s).")
 @_handled
 def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
-    """Time the numerical core (fast vs reference backend, direct vs FFT potential field)."""
+    """Time dfswarm's control step against a dense NumPy step (every agent over every cell)."""
     from .bench import main as _bench
 
     rc = _bench(json_out=json_out, plot=plot, quick=quick)
