@@ -97,7 +97,7 @@ def _one_error_line(res, *needles: str) -> None:
 def test_validate_ok(mission):
     res = _invoke("validate", mission)
     assert res.exit_code == 0, res.output
-    assert res.stdout.strip() == f"{mission}: ok (3 agents, 1 tasks, grid 24 x 24)"
+    assert res.stdout.strip() == f"{mission}: ok (3 agents, 1 task, grid 24 x 24)"
 
 
 @needs_loader

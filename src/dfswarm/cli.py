@@ -183,7 +183,9 @@ def validate(scenario: str) -> None:
     """Check SCENARIO (a bundled name or a TOML file) without running it."""
     sc = _load(scenario)
     nx, ny = sc.grid.shape
-    click.echo(f"{scenario}: ok ({sc.n_agents} agents, {len(sc.tasks)} tasks, grid {nx} x {ny})")
+    n, m = sc.n_agents, len(sc.tasks)
+    counts = f"{n} agent{'s' * (n != 1)}, {m} task{'s' * (m != 1)}"
+    click.echo(f"{scenario}: ok ({counts}, grid {nx} x {ny})")
 
 
 @main.command(name="list")
