@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .laws import LAWS, MODE_NAMES, make_law
+from .simulate import STATUS_NAMES
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -31,7 +32,6 @@ TRAJECTORY = "trajectory.nc"
 FIGURE = "figure.png"
 
 LENGTH_UNITS = "domain length unit"
-STATUS_CODES = {0: "pending", 1: "active", 2: "lost"}  # as simulate.STATUS_NAMES
 
 
 def _version() -> str:
@@ -165,8 +165,8 @@ def to_dataset(result: Result) -> xr.Dataset:
             result.status.astype(np.int8),
             "agent status",
             "1",
-            flag_values=np.array(sorted(STATUS_CODES), np.int8),
-            flag_meanings=" ".join(STATUS_CODES[c] for c in sorted(STATUS_CODES)),
+            flag_values=np.array(sorted(STATUS_NAMES), np.int8),
+            flag_meanings=" ".join(STATUS_NAMES[c] for c in sorted(STATUS_NAMES)),
         ),
         "membership": var(
             ("time", "agent", "task"),
@@ -238,7 +238,7 @@ def to_dataset(result: Result) -> xr.Dataset:
         "task_weights": np.array([t.weight for t in sc.tasks], float),
         "dfswarm_version": _version(),
         "mode_codes": ", ".join(f"{c}: {MODE_NAMES[c]}" for c in mode_codes),
-        "status_codes": ", ".join(f"{c}: {n}" for c, n in sorted(STATUS_CODES.items())),
+        "status_codes": ", ".join(f"{c}: {n}" for c, n in sorted(STATUS_NAMES.items())),
         "stopped_early": np.int8(result.stopped_early),
         "wall_time_s": float(result.wall_time_s),
         "pf_methods": json.dumps(dict(result.pf_methods)),
