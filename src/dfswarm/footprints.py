@@ -84,7 +84,7 @@ class GaussianFootprint(Footprint):
         cut = _GAUSS_CUT * self.sigma
         return cut if self.radius is None else min(self.radius, cut)
 
-    def evaluate(self, ox, oy, heading=0.0):
+    def evaluate(self, ox, oy, heading: float = 0.0) -> Derivatives:
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         d2 = ox * ox + oy * oy
         v = self.amplitude * np.exp(-d2 / self.sigma**2)
@@ -98,7 +98,7 @@ class GaussianFootprint(Footprint):
         tail = 0.0 if self.radius is None else math.exp(-((self.radius / self.sigma) ** 2))
         return math.pi * self.sigma**2 * self.amplitude * (1.0 - tail)
 
-    def params(self, spacing):
+    def params(self, spacing: float) -> np.ndarray:
         r = math.inf if self.radius is None else self.radius
         return np.array([self.amplitude, self.sigma, r, self.support])
 
@@ -137,7 +137,7 @@ class DiskFootprint(Footprint):
     def support(self) -> float:
         return self.radius + 0.5 * self._edge()
 
-    def evaluate(self, ox, oy, heading=0.0):
+    def evaluate(self, ox, oy, heading: float = 0.0) -> Derivatives:
         w = self._edge()
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         d = np.hypot(ox, oy)
@@ -150,7 +150,7 @@ class DiskFootprint(Footprint):
     def integral(self) -> float:
         return math.pi * self.radius**2 * self.amplitude
 
-    def params(self, spacing):
+    def params(self, spacing: float) -> np.ndarray:
         w = self.resolve(spacing)._edge()
         return np.array([self.amplitude, self.radius, w, self.radius + 0.5 * w])
 
@@ -194,11 +194,11 @@ class RasterFootprint(Footprint):
     def raster_values(self) -> np.ndarray:
         return self.values
 
-    def params(self, spacing):
+    def params(self, spacing: float) -> np.ndarray:
         m, n = self.values.shape
         return np.array([float(m), float(n), self.cell, self.support, float(self.oriented)])
 
-    def evaluate(self, ox, oy, heading=0.0):
+    def evaluate(self, ox, oy, heading: float = 0.0) -> Derivatives:
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         c, s = (math.cos(heading), math.sin(heading)) if self.oriented else (1.0, 0.0)
         lu = c * ox + s * oy

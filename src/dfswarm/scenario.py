@@ -202,7 +202,9 @@ class Scenario:
         """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there."""
         return self._field(positions, headings, t).cost
 
-    def control(self, positions, law: str | Law | None = None, headings=None, t: float = 0.0):
+    def control(
+        self, positions, law: str | Law | None = None, headings=None, t: float = 0.0
+    ) -> np.ndarray:
         """Velocity command u (N, 2) of one law at one configuration, without simulating."""
         fs = self._field(positions, headings, t)
         n = len(fs.positions)

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .base import GRADIENT, LawState, check_gain
+
+if TYPE_CHECKING:
+    from ..engine import FieldState
 
 
 @dataclass(frozen=True)
@@ -29,7 +33,9 @@ class GradientLaw:
     def init(self, n: int) -> LawState:
         return LawState(np.full(n, GRADIENT, dtype=np.int8))
 
-    def step(self, state, field, agents):
+    def step(
+        self, state: LawState, field: FieldState, agents: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, LawState]:
         loc = field.local(agents, 0.0)
         return (
             self.command(loc),

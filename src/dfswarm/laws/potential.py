@@ -14,10 +14,14 @@ the cost to 0, β = 20 leaves it at ≈ 0.1 and β = 40 at ≈ 1.8 (measured, 80
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .base import POTENTIAL, LawState, check_gain
+
+if TYPE_CHECKING:
+    from ..engine import FieldState
 
 DEFAULT_BETA = 10.0
 
@@ -47,7 +51,9 @@ class PotentialLaw:
     def init(self, n: int) -> LawState:
         return LawState(np.full(n, POTENTIAL, dtype=np.int8))
 
-    def step(self, state, field, agents):
+    def step(
+        self, state: LawState, field: FieldState, agents: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, LawState]:
         u = self.command(field, agents)
         turn = self.turn(field.headings[agents], u)
         return u, turn, LawState(np.full(len(agents), POTENTIAL, dtype=np.int8))

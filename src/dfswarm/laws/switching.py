@@ -9,12 +9,16 @@ rule the other way round; Eq. 16 and Section 4.3 are followed here.)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .base import GRADIENT, POTENTIAL, LawState, check_gain
 from .gradient import GradientLaw
 from .potential import PotentialLaw
+
+if TYPE_CHECKING:
+    from ..engine import FieldState
 
 
 @dataclass(frozen=True)
@@ -45,7 +49,9 @@ class SwitchingLaw:
         weak = loc.contribution <= self.gamma * loc.capacity
         return np.where(weak, POTENTIAL, GRADIENT).astype(np.int8)
 
-    def step(self, state, field, agents):
+    def step(
+        self, state: LawState, field: FieldState, agents: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, LawState]:
         agents = np.asarray(agents)
         loc = field.local(agents, self.neighborhood)
         mode = self.modes(loc)
