@@ -4,7 +4,8 @@ The fast backend (compiled kernels over each agent's support, the potential fiel
 sum or FFT) against the reference backend (every agent over every cell, plain NumPy): cost,
 velocity commands, heading rates and switching modes, for every law, every kind of DF, two
 tasks, agents on the domain's edge and agents on top of each other. The FFT evaluation of
-Eq. 15 against the direct sum over the cells: within 1 % for every agent (issue 3).
+Eq. 15 against the direct sum over the cells: within 1 % for every agent (issue 3), for the
+single-level far field and the two-level one (far part on a grid coarsened c times).
 """
 
 from __future__ import annotations
@@ -201,13 +202,14 @@ def _direct(g: dfs.Grid, rho, pos, gpf=1.0, gd=1e-6):
     return out
 
 
+@pytest.mark.parametrize("coarsen", [1, 2], ids=["one-level", "two-level"])
 @pytest.mark.parametrize(
     ("spacing", "seeds"), [(0.2, (1, 2, 3, 4)), (0.05, (5, 6))], ids=["coarse", "fine"]
 )
-def test_fft_potential_matches_the_direct_sum_within_one_percent(spacing, seeds):
+def test_fft_potential_matches_the_direct_sum_within_one_percent(spacing, seeds, coarsen):
     """|u_FFT − u_direct| ≤ 1 % |u_direct| for every point, edges and corners included."""
     g = dfs.Grid(((-10.0, 10.0), (-10.0, 10.0)), spacing)
-    P = PotentialFFT(g, 1.0, 1e-6)
+    P = PotentialFFT(g, 1.0, 1e-6, coarsen=coarsen)
     worst = 0.0
     for seed in seeds:
         rng = np.random.default_rng(seed)
@@ -220,16 +222,63 @@ def test_fft_potential_matches_the_direct_sum_within_one_percent(spacing, seeds)
     assert worst > 1e-8  # a different evaluation, not the direct sum again
 
 
-def test_fft_potential_with_other_gains_and_a_rectangular_grid():
+@pytest.mark.parametrize("coarsen", [1, 2])
+def test_fft_potential_with_other_gains_and_a_rectangular_grid(coarsen):
     g = dfs.Grid(((0.0, 12.0), (-3.0, 5.0)), 0.1)
     rng = np.random.default_rng(9)
     rho = _density(g, rng, 3, 2)
     pos = _points(g, rng, 20)
     for gpf, gd in ((0.5, 1e-6), (2.0, 1e-3)):
         d = _direct(g, rho, pos, gpf, gd)
-        u = PotentialFFT(g, gpf, gd)(rho, pos)
+        u = PotentialFFT(g, gpf, gd, coarsen=coarsen)(rho, pos)
         err = np.linalg.norm(u - d, axis=1) / np.linalg.norm(d, axis=1)
         assert err.max() < 1e-2
+
+
+@pytest.mark.parametrize("coarsen", [2, 3])
+@pytest.mark.parametrize("seed", [1, 3])
+def test_two_level_potential_on_a_grid_not_divisible_by_the_coarsening(coarsen, seed):
+    """121 × 41 cells (neither a multiple of 2 nor of 3): the last blocks are partial, the
+    points on the upper edges and corners lie beyond the last full block; still within 1 %."""
+    g = dfs.Grid(((0.0, 24.2), (-3.0, 5.2)), 0.2)
+    assert g.shape == (121, 41)
+    rng = np.random.default_rng(seed)
+    rho = _density(g, rng, 6, 4)
+    pos = _points(g, rng, 40)
+    d = _direct(g, rho, pos)
+    P = PotentialFFT(g, 1.0, 1e-6, coarsen=coarsen)
+    err = np.linalg.norm(P(rho, pos) - d, axis=1) / np.linalg.norm(d, axis=1)
+    assert err.max() < 1e-2
+    assert err.max() > 1e-8
+
+
+def test_spreading_onto_coarse_nodes_keeps_the_moments_up_to_order_three():
+    """Σ_nodes m f(node) = Σ_cells ρ f(cell) for a cubic f: the spread masses are the
+    adjoint of cubic interpolation, which reproduces cubics."""
+    g = dfs.Grid(((0.0, 9.3), (0.0, 6.1)), 0.1)  # 93 × 61 cells
+    rho = np.random.default_rng(2).random(g.shape)
+    X, Y = g.mesh()
+
+    def f(x, y):
+        return 1.0 + 0.3 * x - 0.2 * y + 0.05 * x * y**2 - 0.01 * x**3 + 0.02 * y**3
+
+    for c in (2, 3):
+        P = PotentialFFT(g, 1.0, 1e-6, coarsen=c)
+        m = np.zeros(P.nodes)
+        kernels.anterpolate_cubic(rho, c, P._f0x, P._f0y, m)
+        nx_, ny_ = P.nodes
+        NX = P.node_origin[0] + np.arange(nx_)[:, None] * P.spacing[0]
+        NY = P.node_origin[1] + np.arange(ny_)[None, :] * P.spacing[1]
+        want = np.sum(rho * f(X, Y))
+        assert np.sum(m * f(NX, NY)) == pytest.approx(want, rel=1e-12)
+        assert np.sum(m) == pytest.approx(np.sum(rho), rel=1e-12)
+
+
+def test_bad_coarsening_is_refused():
+    g = dfs.Grid(BOX, 0.5)
+    for bad in (0, 1.5, -2):
+        with pytest.raises(ValueError, match="coarsen"):
+            PotentialFFT(g, 1.0, 1e-6, coarsen=bad)
 
 
 def test_fft_node_field_is_the_cell_field_with_extrapolated_borders():

@@ -372,15 +372,19 @@ def machine_limits(cells: tuple[int, ...]) -> dict[str, dict[str, float]]:
         g = Grid(((0.0, float(n)), (0.0, float(n))), 1.0)
         a = np.random.default_rng(0).random(g.shape)
         b = np.empty_like(a)
-        L = padded_shape(g)
+        L = padded_shape(g, coarsen=1)
         x = a.astype(np.float32)
-        P = PotentialFFT(g, 1.0, 1e-6)
+        one = PotentialFFT(g, 1.0, 1e-6, coarsen=1)
+        two = PotentialFFT(g, 1.0, 1e-6)  # the default two-level far field
         rho = np.maximum(a - 0.5, 0.0)
         out[f"{n}²"] = {
             "one pass b = a − 1 (s)": med(lambda a=a, b=b: np.subtract(a, 1.0, out=b)),
             f"rfft2 {L[0]}² float32 (s)": med(lambda x=x, L=L: sfft.rfft2(x, s=L, workers=1)),
-            "far field: 1 forward + 2 inverse FFTs (s)": med(
-                lambda P=P, rho=rho: P.cell_fields(rho)
+            "far field, single level: 1 forward + 2 inverse FFTs (s)": med(
+                lambda P=one, rho=rho: P.node_fields(rho)
+            ),
+            f"far field, two-level (coarsen {two.coarsen}): spread + FFTs (s)": med(
+                lambda P=two, rho=rho: P.node_fields(rho)
             ),
         }
     return out

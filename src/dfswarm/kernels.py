@@ -499,3 +499,41 @@ def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
                 uy += w * Fy[si + i, sj + j]
         out[a, 0] = ux
         out[a, 1] = uy
+
+
+@nb.njit(**_JIT)
+def anterpolate_cubic(rho, c, f0x, f0y, out):
+    """Spread a cell field onto the nodes of a grid ``c`` times coarser: fine cell (i, j), at
+    fractional node index (f0x + i/c, f0y + j/c), gives its value to the 4×4 nearest nodes
+    with the weights of 4-point Lagrange (cubic) interpolation; ``out`` (m_x, m_y) is added to.
+
+    This is the adjoint of :func:`cubic_sample_cells`: for any cubic f,
+    Σ_IJ out_IJ f(node_IJ) = Σ_ij rho_ij f(cell_ij), so the coarse masses have the fine
+    field's moments up to order 3 and a smooth kernel convolved with them errs only at 4th
+    order in the coarse spacing (a plain block sum keeps only the mass and errs at 1st order
+    next to sharp edges of the field).
+    """
+    nx, ny = rho.shape
+    mx, my = out.shape
+    w = np.empty(4)
+    sy = np.empty(ny, np.int64)
+    wy = np.zeros((ny, 4))
+    ky = min(4, my)
+    for j in range(ny):
+        s, _ = _lagrange(f0y + j / c, my, w)
+        sy[j] = s
+        for b in range(ky):
+            wy[j, b] = w[b]
+    tmp = np.zeros((mx, ny))
+    for i in range(nx):
+        s, m = _lagrange(f0x + i / c, mx, w)
+        for a in range(m):
+            wa = w[a]
+            for j in range(ny):
+                tmp[s + a, j] += wa * rho[i, j]
+    for i in range(mx):
+        for j in range(ny):
+            v = tmp[i, j]
+            if v != 0.0:
+                for b in range(ky):
+                    out[i, sy[j] + b] += wy[j, b] * v

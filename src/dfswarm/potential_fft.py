@@ -5,12 +5,25 @@ K(o) = γ_PF o/|o| / (γ_D + γ_PF² |o|²). Its near-singular part (K ~ 1/(γ_P
 γ_D = 1e−6 barely tames it) cannot be sampled on grid nodes and interpolated, so the kernel is
 split with a smooth partition of unity w(d) (1 inside r1, cosine taper to 0 at r2):
 
-* far part K·(1 − w): smooth, so its field is computed on every cell centre by one
-  zero-padded FFT (no wrap-around) and interpolated at the agents with a 4×4-point cubic
-  stencil (bilinear interpolation would leave errors of ~1e−2 next to sharp error edges on
-  coarse grids, cubic ~1e−4);
-* near part K·w: summed directly over the few cells within r2 of each agent, at the agent's
+* far part K·(1 − w): smooth, so its field is computed on a grid of nodes by one zero-padded
+  FFT (no wrap-around) and interpolated at the agents with a 4×4-point cubic stencil
+  (bilinear interpolation would leave errors of ~1e−2 next to sharp error edges on coarse
+  grids, cubic ~1e−4);
+* near part K·w: summed directly over the cells within r2 of each agent, at the agent's
   exact position (:func:`dfswarm.kernels.pf_near`).
+
+Two levels (``coarsen = c > 1``, the default c = 2): the far part is computed on nodes c
+cells apart. ρ is spread onto them with the adjoint of cubic interpolation
+(:func:`dfswarm.kernels.anterpolate_cubic`, moments up to order 3 kept; a plain sum over
+c × c blocks errs by ~1.5 % next to the sharp edges of truncated DFs), and the taper is moved
+out to (r1, r2) = (2, 9)·c cells, where the far kernel is smoother on the coarse nodes than
+the single-level one, (3, 8) cells, is on the cells. The FFTs get ~c² smaller, the near sum
+~1.3·c² larger: with c = 2, 400² cells and 667 agents take 3.7 ms instead of 5.8 ms, 1024²
+cells and 6,774 agents 34 ms instead of 49 ms. Against the direct sum the worst point found
+(random missions on 36 × 16 to 242 × 161 cells, edges and corners, three gain pairs; the
+bench's 400² and 1024² missions) is within 3.4e−3, the single-level path's within 9.6e−3
+(1e−2 allowed). :meth:`PotentialFFT.cell_fields` of a two-level evaluation interpolates to
+every cell centre (for inspection; the agents need only :meth:`PotentialFFT.node_fields`).
 
 Single precision FFTs (rfft2 of ρ, two inverse transforms with the last pass pruned to the
 rows needed) keep the far field accurate to ~1e−6 of its size and halve the work.
@@ -20,23 +33,38 @@ evaluation costs less.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.fft as sfft
 
 from . import kernels
 from .grid import Grid
 
-NEAR_CELLS = (3.0, 8.0)  # r1, r2 in cells
+COARSEN = 2  # default coarsening of the far field's grid
+NEAR_CELLS = (3.0, 8.0)  # r1, r2 in cells, single level
+COARSE_NEAR_NODES = (2.0, 9.0)  # r1, r2 in coarse node spacings (c cells), two levels
 # Costs on one core, measured with ``dfswarm bench`` (Xeon, AVX2 code from Numba/pocketfft):
 DIRECT_PAIR_S = 1.3e-9  # one (agent, cell) pair of the direct sum (kernels.pf_direct)
 FFT_POINT_S = 1.6e-10  # per point·log2(points) of one float32 transform of the padded size
 NEAR_CELL_S = 4.0e-9  # one cell of the near part (kernels.pf_near)
 GRID_CELL_S = 1.5e-9  # per grid cell: conversion of ρ, products of spectra
+ANTERP_CELL_S = 2.0e-9  # per fine cell: spreading ρ onto the coarse nodes
 
 
-def near_radii(grid: Grid) -> tuple[float, float]:
+def _coarsen(coarsen: int | None) -> int:
+    c = COARSEN if coarsen is None else coarsen
+    if int(c) != c or c < 1:
+        raise ValueError(f"PotentialFFT: coarsen must be an integer ≥ 1, got {coarsen!r}")
+    return int(c)
+
+
+def near_radii(grid: Grid, coarsen: int = 1) -> tuple[float, float]:
+    """(r1, r2) of the taper for the single-level (``coarsen=1``) or two-level evaluation."""
     h = max(grid.dx, grid.dy)
-    return NEAR_CELLS[0] * h, NEAR_CELLS[1] * h
+    if coarsen == 1:
+        return NEAR_CELLS[0] * h, NEAR_CELLS[1] * h
+    return COARSE_NEAR_NODES[0] * coarsen * h, COARSE_NEAR_NODES[1] * coarsen * h
 
 
 def taper(d: np.ndarray, r1: float, r2: float) -> np.ndarray:
@@ -45,22 +73,45 @@ def taper(d: np.ndarray, r1: float, r2: float) -> np.ndarray:
     return 0.5 * (1.0 + np.cos(np.pi * t))
 
 
-def padded_shape(grid: Grid) -> tuple[int, int]:
-    """The FFT size: fields are needed on the n cell centres of each axis, whose offsets span
-    −(n−1) … n−1, so L ≥ 2n − 1 avoids wrap-around (a fast length: 2047 → 2048)."""
+def node_layout(n: int, coarsen: int) -> tuple[int, float]:
+    """Nodes of one axis of the far field's grid: (count m, fractional node index of cell 0).
+
+    Single level: the n cell centres. Two levels: node k sits at cell (k − 1)·c + (c − 1)/2
+    (the centroid of the block of c cells that starts at cell (k − 1)·c); one node lies below
+    the domain and enough above it that every point of [−½, n − ½] (cells) is between nodes.
+    """
+    if coarsen == 1:
+        return n, 0.0
+    f0 = 1.0 - (coarsen - 1) / (2.0 * coarsen)
+    top = f0 + (n - 0.5) / coarsen  # the domain's upper edge
+    return int(math.floor(top)) + 2, f0
+
+
+def padded_shape(grid: Grid, coarsen: int = 1) -> tuple[int, int]:
+    """The FFT size: fields are needed on the m nodes of each axis, whose offsets span
+    −(m−1) … m−1, so L ≥ 2m − 1 avoids wrap-around (a fast length: 2047 → 2048)."""
+    mx = node_layout(grid.nx, coarsen)[0]
+    my = node_layout(grid.ny, coarsen)[0]
     return (
-        sfft.next_fast_len(2 * grid.nx - 1, real=True),
-        sfft.next_fast_len(2 * grid.ny - 1, real=True),
+        sfft.next_fast_len(2 * mx - 1, real=True),
+        sfft.next_fast_len(2 * my - 1, real=True),
     )
 
 
-def fft_seconds(grid: Grid, n_agents: int) -> float:
+def fft_seconds(grid: Grid, n_agents: int, coarsen: int | None = None) -> float:
     """Estimated time of :class:`PotentialFFT` for ``n_agents`` points (one core)."""
-    lx, ly = padded_shape(grid)
-    r2 = near_radii(grid)[1]
+    c = _coarsen(coarsen)
+    lx, ly = padded_shape(grid, c)
+    r2 = near_radii(grid, c)[1]
     near = n_agents * np.pi * (r2 / grid.dx) * (r2 / grid.dy)
     points = lx * ly
-    return 3 * FFT_POINT_S * points * np.log2(points) + NEAR_CELL_S * near + GRID_CELL_S * points
+    spread = 0.0 if c == 1 else ANTERP_CELL_S * grid.nx * grid.ny
+    return (
+        3 * FFT_POINT_S * points * np.log2(points)
+        + NEAR_CELL_S * near
+        + GRID_CELL_S * points
+        + spread
+    )
 
 
 def direct_is_cheaper(grid: Grid, n_agents: int, n_positive: int) -> bool:
@@ -69,48 +120,86 @@ def direct_is_cheaper(grid: Grid, n_agents: int, n_positive: int) -> bool:
 
 
 class PotentialFFT:
-    """Precomputed kernel spectra for one grid and one (γ_PF, γ_D).
+    """Precomputed kernel spectra for one grid, one (γ_PF, γ_D) and one coarsening.
 
-    The far field is computed on the cell centres and sampled bilinearly; in the half cell
-    between the outer centres and the domain's edge it is extrapolated linearly (it is smooth
-    on the scale of r1 = 3 cells, so that costs far less than the 1 % allowed). An FFT over
-    nodes beyond the centres would need L ≥ 2n + 1, e.g. 2160 instead of 2048 for n = 1024.
+    ``coarsen=1`` is the single-level evaluation: the far field on the cell centres; in the
+    half cell between the outer centres and the domain's edge the cubic stencil extrapolates
+    (the field is smooth on the scale of r1 = 3 cells, so that costs far less than the 1 %
+    allowed). ``coarsen=c > 1`` (default :data:`COARSEN`): the far field on nodes c cells
+    apart that cover the domain, see the module's notes.
     """
 
-    def __init__(self, grid: Grid, gamma_pf: float, gamma_d: float) -> None:
+    def __init__(
+        self, grid: Grid, gamma_pf: float, gamma_d: float, coarsen: int | None = None
+    ) -> None:
         self.grid = grid
         self.gamma_pf = float(gamma_pf)
         self.gamma_d = float(gamma_d)
-        self.r1, self.r2 = near_radii(grid)
-        nx, ny = grid.shape
-        self.shape = padded_shape(grid)
-        ox = np.arange(-(nx - 1), nx)[:, None] * grid.dx
-        oy = np.arange(-(ny - 1), ny)[None, :] * grid.dy
+        self.coarsen = c = _coarsen(coarsen)
+        self.r1, self.r2 = near_radii(grid, c)
+        (mx, self._f0x), (my, self._f0y) = node_layout(grid.nx, c), node_layout(grid.ny, c)
+        self.nodes = (mx, my)
+        self.spacing = (c * grid.dx, c * grid.dy)
+        # position of node 0: cell 0's centre minus its fractional node index
+        self.node_origin = (
+            grid.origin[0] - self._f0x * self.spacing[0],
+            grid.origin[1] - self._f0y * self.spacing[1],
+        )
+        self.shape = padded_shape(grid, c)
+        ox = np.arange(-(mx - 1), mx)[:, None] * self.spacing[0]
+        oy = np.arange(-(my - 1), my)[None, :] * self.spacing[1]
         d2 = ox * ox + oy * oy
         d = np.sqrt(d2)
         with np.errstate(divide="ignore", invalid="ignore"):
             mag = np.where(d > 0, self.gamma_pf / (d * (self.gamma_d + self.gamma_pf**2 * d2)), 0.0)
         mag *= 1.0 - taper(d, self.r1, self.r2)
-        # the field at centre m is Σ_c ρ_c K(c − m) = −(ρ ∗ K)(m) since K is odd
+        # the field at node m is Σ_c ρ_c K(c − m) = −(ρ ∗ K)(m) since K is odd
         kern = np.stack([-mag * ox, -mag * oy]).astype(np.float32)
         self._spec = sfft.rfft2(kern, s=self.shape, axes=(1, 2), workers=1)
 
-    def cell_fields(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The far-part field (x and y components) on the cell centres, each (nx, ny) float32.
+    def node_masses(self, rho: np.ndarray) -> np.ndarray:
+        """ρ on the far field's nodes: ρ itself (single level) or spread onto the coarse nodes."""
+        if self.coarsen == 1:
+            return np.asarray(rho, dtype=np.float32)
+        out = np.zeros(self.nodes)
+        kernels.anterpolate_cubic(
+            np.ascontiguousarray(rho, dtype=float), self.coarsen, self._f0x, self._f0y, out
+        )
+        return out.astype(np.float32)
+
+    def node_fields(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The far-part field (x and y components) on the far field's nodes, each
+        :attr:`nodes` float32 (the cell centres when ``coarsen=1``).
 
         Only the rows of the correlation that are needed go through the last inverse pass.
         """
-        nx, ny = self.grid.shape
+        mx, my = self.nodes
         ly = self.shape[1]
-        r = sfft.rfft2(np.asarray(rho, dtype=np.float32), s=self.shape, workers=1)
+        r = sfft.rfft2(self.node_masses(rho), s=self.shape, workers=1)
         out = []
         prod = np.empty_like(r)
         for c in range(2):
             np.multiply(self._spec[c], r, out=prod)
             cols = sfft.ifft(prod, axis=0, workers=1, overwrite_x=True)
-            rows = sfft.irfft(cols[nx - 1 : 2 * nx - 1], n=ly, axis=1, workers=1)
-            out.append(rows[:, ny - 1 : 2 * ny - 1])
+            rows = sfft.irfft(cols[mx - 1 : 2 * mx - 1], n=ly, axis=1, workers=1)
+            out.append(rows[:, my - 1 : 2 * my - 1])
         return out[0], out[1]
+
+    def far(self, rho: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """The far part of Eq. 15 at points, (N, 2): the node fields, cubically interpolated."""
+        pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
+        out = np.zeros((len(pos), 2))
+        fx, fy = self.node_fields(rho)
+        kernels.cubic_sample_cells(fx, fy, *self.node_origin, *self.spacing, pos, out)
+        return out
+
+    def cell_fields(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The far-part field (x and y components) on the cell centres, each (nx, ny)."""
+        if self.coarsen == 1:
+            return self.node_fields(rho)
+        X, Y = self.grid.mesh()
+        f = self.far(rho, np.column_stack([X.ravel(), Y.ravel()]))
+        return f[:, 0].reshape(self.grid.shape), f[:, 1].reshape(self.grid.shape)
 
     def node_field(self, rho: np.ndarray) -> np.ndarray:
         """The far-part field on nodes −1 … n of each axis, shape (nx + 2, ny + 2, 2): the cell
@@ -139,9 +228,7 @@ class PotentialFFT:
     def __call__(self, rho: np.ndarray, positions: np.ndarray) -> np.ndarray:
         g = self.grid
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
-        far = np.zeros((len(pos), 2))
-        fx, fy = self.cell_fields(rho)
-        kernels.cubic_sample_cells(fx, fy, *g.origin, g.dx, g.dy, pos, far)
+        far = self.far(rho, pos)
         near = np.zeros((len(pos), 2))
         kernels.pf_near(
             pos, *g.origin, g.dx, g.dy, np.ascontiguousarray(rho, dtype=float),
