@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -173,9 +174,9 @@ class Task:
         if not (math.isfinite(self.weight) and self.weight >= 0):
             raise ValueError(f"task weight must be >= 0 (got {self.weight})")
 
-    @property
+    @cached_property
     def is_static(self) -> bool:
-        """True when D* never changes in time."""
+        """True when D* never changes in time (computed once: the terms are immutable)."""
         terms = [*self.targets, *self.regions]
         return not any(t.moving for t in self.targets) and not any(
             x.schedule.changes for x in terms
