@@ -132,25 +132,21 @@ class Engine:
         th = np.zeros(len(pos)) if headings is None else np.asarray(headings, float)
         if len(pos) == 0:
             return out
-        fp = footprint.resolve(min(g.dx, g.dy))
+        h = min(g.dx, g.dy)
+        fp = footprint.resolve(h)
+        prm = np.ascontiguousarray(fp.params(h), dtype=float)
+        ras = np.ascontiguousarray(fp.raster_values(), dtype=float)
+        return self._splat(fp, prm, ras, pos, np.ascontiguousarray(th), out)
+
+    def _splat(self, fp: Footprint, prm, ras, pos, th, out) -> np.ndarray:
+        """out += Σ_i D_i for a resolved footprint and its kernel parameters."""
         if self.backend == "reference":
             X, Y = self.mesh()
             for p, a in zip(pos, th, strict=True):
                 out += fp.evaluate(X - p[0], Y - p[1], a)[0]
             return out
-        x0, y0 = g.origin
-        kernels.splat(
-            fp.kind,
-            np.ascontiguousarray(fp.params(min(g.dx, g.dy)), dtype=float),
-            np.ascontiguousarray(fp.raster_values(), dtype=float),
-            pos,
-            np.ascontiguousarray(th),
-            x0,
-            y0,
-            g.dx,
-            g.dy,
-            out,
-        )
+        g = self.grid
+        kernels.splat(fp.kind, prm, ras, pos, th, *g.origin, g.dx, g.dy, out)
         return out
 
     def desired(self, k: int, t: float) -> np.ndarray:
@@ -188,7 +184,8 @@ class Engine:
         for c in current:
             c.fill(0.0)
         for grp in self.groups:
-            self.splat(grp.footprint, pos[grp.agents], th[grp.agents], out=current[grp.task])
+            a = grp.agents
+            self._splat(grp.footprint, grp.prm, grp.ras, pos[a], th[a], current[grp.task])
         return FieldState(self, pos, th, t, current)
 
     def _buffer(self, k: int) -> tuple[np.ndarray, ...]:
@@ -199,10 +196,9 @@ class Engine:
             self._buffers[k] = tuple(np.zeros(self.grid.shape) for _ in range(4))
         return self._buffers[k]
 
-    def error_fields(self, k: int, dstar: np.ndarray, current: np.ndarray):
-        """(E, W, ρ, J) of task k (compiled pass over the need cells)."""
+    def error_fields(self, k: int, dstar: np.ndarray, current: np.ndarray, need: np.ndarray):
+        """(E, W, ρ, J) of task k (compiled pass over the need cells ``need``)."""
         task = self.tasks[k]
-        need = self.need_cells(k, dstar)
         area = self.grid.cell_area
         if not self.reuse_buffers:
             return error_fields(dstar, current, need, self.sigma[k], task.penalty.power, area)
@@ -289,10 +285,12 @@ class FieldState:
         area = engine.grid.cell_area
         self._w: dict[int, np.ndarray] = {}
         self._rho: dict[int, np.ndarray] = {}
+        self.need: list[np.ndarray] = []  # per task: flat cells where D* > 0 (fast backend)
         if engine.backend == "fast":
             self.error, costs = [], []
             for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):
-                e, w, rho, j = engine.error_fields(k, d, c)
+                self.need.append(engine.need_cells(k, d))
+                e, w, rho, j = engine.error_fields(k, d, c, self.need[k])
                 self.error.append(e)
                 self._w[k], self._rho[k] = w, rho
                 costs.append(j)
@@ -378,7 +376,7 @@ class FieldState:
             # an agent may carry several DFs for one task: evaluate each agent once
             uniq, inv = np.unique(rows, return_inverse=True)
             eng = self.engine
-            cells = eng.need_cells(k, self.desired[k]) if eng.backend == "fast" else None
+            cells = self.need[k] if self.need else None
             u = eng.potential(
                 self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d, cells
             )
