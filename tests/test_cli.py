@@ -49,21 +49,6 @@ lose = [1]
 """
 
 
-def _loader_ready() -> bool:
-    from dfswarm import schema
-
-    try:
-        schema.load_scenario(str(Path(__file__).with_name("no-such-file.toml")))
-    except NotImplementedError:
-        return False
-    except (ValueError, OSError):
-        return True
-    return True
-
-
-needs_loader = pytest.mark.skipif(not _loader_ready(), reason="schema.load_scenario not ready")
-
-
 @pytest.fixture
 def mission(tmp_path) -> Path:
     path = tmp_path / "mission.toml"
@@ -93,20 +78,17 @@ def _one_error_line(res, *needles: str) -> None:
 
 
 # ------------------------------------------------------------------ validate / list
-@needs_loader
 def test_validate_ok(mission):
     res = _invoke("validate", mission)
     assert res.exit_code == 0, res.output
     assert res.stdout.strip() == f"{mission}: ok (3 agents, 1 task, grid 24 x 24)"
 
 
-@needs_loader
 def test_validate_bad_value_is_one_line(bad_mission):
     res = _invoke("validate", bad_mission)
     _one_error_line(res, "bad.toml", "footprints.sensor.sigma", "> 0")
 
 
-@needs_loader
 def test_validate_invalid_toml_and_missing_file(tmp_path):
     broken = tmp_path / "broken.toml"
     broken.write_text("[domain\nbounds = 1\n")
@@ -114,7 +96,6 @@ def test_validate_invalid_toml_and_missing_file(tmp_path):
     _one_error_line(_invoke("validate", tmp_path / "nope.toml"), "nope.toml")
 
 
-@needs_loader
 def test_list_shows_bundled_scenarios():
     from dfswarm.schema import bundled_scenarios, load_scenario
 
@@ -130,7 +111,6 @@ def test_list_shows_bundled_scenarios():
 
 
 # ------------------------------------------------------------------ run
-@needs_loader
 def test_run_writes_result_and_reports(mission, tmp_path):
     out = tmp_path / "runs" / "m1"
     res = _invoke("run", mission, "--out", out)
@@ -147,7 +127,6 @@ def test_run_writes_result_and_reports(mission, tmp_path):
     assert res.stderr == ""  # not a terminal: no progress bar
 
 
-@needs_loader
 def test_run_overrides(mission, tmp_path):
     out = tmp_path / "o"
     res = _invoke(
@@ -172,21 +151,18 @@ def test_run_overrides(mission, tmp_path):
     assert set(s["modes_final"]) == {"gradient"}
 
 
-@needs_loader
 def test_run_bad_file_writes_nothing(bad_mission, tmp_path):
     out = tmp_path / "out"
     _one_error_line(_invoke("run", bad_mission, "--out", out), "footprints.sensor.sigma")
     assert not out.exists()
 
 
-@needs_loader
 def test_run_unknown_scenario_name(tmp_path):
     out = tmp_path / "out"
     _one_error_line(_invoke("run", "no-such-scenario", "--out", out), "no-such-scenario")
     assert not out.exists()
 
 
-@needs_loader
 def test_run_out_is_a_file(mission, tmp_path):
     out = tmp_path / "taken"
     out.write_text("x")
@@ -194,7 +170,6 @@ def test_run_out_is_a_file(mission, tmp_path):
     assert out.read_text() == "x"
 
 
-@needs_loader
 def test_run_interrupted_exits_130_and_writes_nothing(mission, tmp_path, monkeypatch):
     import importlib
 
@@ -213,7 +188,6 @@ def test_run_interrupted_exits_130_and_writes_nothing(mission, tmp_path, monkeyp
     assert not out.exists()
 
 
-@needs_loader
 def test_run_interrupted_while_saving(mission, tmp_path, monkeypatch):
     from dfswarm import plot
 
@@ -247,7 +221,11 @@ def test_reproduce_is_wired(tmp_path, monkeypatch):
     assert "REPRODUCTION.md" in res.stdout
     res = _invoke("reproduce", "fig2a", "fig4b", "--out", tmp_path / "r", "--quiet")
     assert res.exit_code == 0, res.output
-    assert calls == [(None, tmp_path / "r", False), (["fig2a", "fig4b"], tmp_path / "r", True)]
+    assert calls == [(["all"], tmp_path / "r", False), (["fig2a", "fig4b"], tmp_path / "r", True)]
+    monkeypatch.undo()
+    from dfswarm.reproduce import FIGURES, figure_names
+
+    assert figure_names(["all"]) == figure_names(None) == list(FIGURES)
 
 
 def test_reproduce_unknown_name_is_bad_input(tmp_path, monkeypatch):
@@ -272,7 +250,6 @@ def test_bench_is_wired(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------ the real console script
-@needs_loader
 def test_console_script_reports_bad_file_without_traceback(bad_mission, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(

@@ -217,3 +217,18 @@ def test_raster_desired_field_from_an_image():
     X, Y = grid(0.5).mesh()
     assert d[(X > 1) & (Y > 1)].min() == pytest.approx(2.0)
     assert d[(X < -1) | (Y < -1)].max() == pytest.approx(0.0)
+
+
+def test_summary_reports_each_groups_law_and_the_steps_that_ran():
+    sc = dfs.load_scenario("hetero")
+    res = dfs.simulate(sc, duration=1.0, record_every=4)
+    assert res.steps == 20 and len(res.time) == 6
+    s = res.summary()
+    assert (s["steps"], s["record_every"], s["samples"]) == (20, 4, 6)
+    wide, narrow = s["groups"]
+    assert (wide["group"], narrow["group"]) == ("wide", "narrow")
+    assert wide["gains"]["neighborhood"] == pytest.approx(2.0)
+    assert narrow["gains"]["neighborhood"] == pytest.approx(1.2)
+    # an override law object is what gets reported
+    res = dfs.simulate(sc, law=dfs.PotentialLaw(beta=99.0), duration=0.1)
+    assert res.summary()["gains"]["beta"] == pytest.approx(99.0)

@@ -677,6 +677,18 @@ BAD = [
         "unknown task 'hunt' (known: survey, track)",
     ),
     (
+        "grid-too-fine",  # 2e10 × 2e10 cells: refused before anything is allocated
+        [("spacing = 0.5", "spacing = 1e-9")],
+        "domain.spacing",
+        "too fine",
+    ),
+    (
+        "too-many-steps",
+        [("dt = 0.05", "dt = 1e-9")],
+        "simulation.dt",
+        "steps (at most",
+    ),
+    (
         "2:primary-not-served",
         [('tasks = { survey = "sensor" }', 'tasks = { survey = "sensor" }\nprimary = "track"')],
         "agents[0].primary",

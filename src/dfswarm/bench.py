@@ -23,7 +23,6 @@ import platform
 import resource
 import statistics
 import sys
-import tempfile
 import time
 import tracemalloc
 from dataclasses import dataclass
@@ -35,10 +34,10 @@ import numpy as np
 from .engine import Engine, Slot
 from .footprints import GaussianFootprint
 from .grid import Grid
-from .laws import GRADIENT, POTENTIAL, GradientLaw, PotentialLaw, SwitchingLaw
+from .laws import GRADIENT, LAWS, POTENTIAL, PotentialLaw, make_law
 from .tasks import Target, Task
 
-LAW_NAMES = ("gradient", "potential", "switching")
+LAW_NAMES = LAWS
 DT = 0.05
 
 
@@ -66,12 +65,7 @@ class Case:
         return 2.0 * self.footprint.support / min(self.grid.dx, self.grid.dy)
 
     def law(self):
-        grad, pot = GradientLaw(), PotentialLaw()
-        if self.law_name == "gradient":
-            return grad
-        if self.law_name == "potential":
-            return pot
-        return SwitchingLaw(neighborhood=self.neighborhood, gradient=grad, potential=pot)
+        return make_law(self.law_name, neighborhood=self.neighborhood)
 
     def task(self) -> Task:
         return Task("targets", [Target(self.footprint, tuple(p)) for p in self.targets])
@@ -133,10 +127,7 @@ class FastStep:
 
     def __init__(self, case: Case) -> None:
         self.case = case
-        try:
-            self.engine = Engine(case.grid, [case.task()], reuse_buffers=True)
-        except TypeError:  # an engine without buffer reuse
-            self.engine = Engine(case.grid, [case.task()])
+        self.engine = Engine(case.grid, [case.task()], reuse_buffers=True)
         self.engine.bind([Slot(a, 0, case.footprint) for a in range(case.n)])
         self.law = case.law()
         self.state = self.law.init(case.n)
@@ -391,17 +382,12 @@ def machine_limits(cells: tuple[int, ...]) -> dict[str, dict[str, float]]:
 
 
 def fig4a_wall(quick: bool) -> dict[str, Any]:
-    """Wall time of the Figure 4a simulation (800 steps), JIT warmed up first."""
+    """Wall time of the bundled Figure 4a simulation, JIT warmed up first."""
+    from .schema import load_scenario
     from .simulate import simulate
 
-    try:
-        from .schema import load_scenario
-
-        sc = load_scenario("fig4a")
-        source = "bundled fig4a scenario"
-    except Exception:  # no bundled file: the paper's agents with five targets of its figure
-        sc = _fig4a_like()
-        source = "built-in Fig-4a-like scenario (paper agents, five targets)"
+    sc = load_scenario("fig4a")
+    source = "bundled fig4a scenario"
     simulate(sc, duration=10 * sc.dt)  # warm up
     reps = 2 if quick else 5
     runs, res = [], None
@@ -421,17 +407,6 @@ def fig4a_wall(quick: bool) -> dict[str, Any]:
         "final_cost": float(res.cost[-1]),
         "pf_methods": dict(res.pf_methods),
     }
-
-
-def _fig4a_like():
-    from .scenario import AgentGroup, Scenario
-
-    g = Grid(((-10.0, 10.0), (-10.0, 10.0)), 0.05)
-    fp = GaussianFootprint(1.0, 1.0, 2.0)
-    tg = [(-5.0, -6.0), (5.0, 6.0), (6.0, -5.0), (-6.0, 5.0), (0.0, 0.0)]
-    agents = np.array([[9.0, 4.0], [-7.5, 9.5], [-0.5, -4.0], [7.0, 0.0], [-6.0, 0.0]])
-    task = Task("ta", [Target(fp, p) for p in tg])
-    return Scenario(g, [AgentGroup(agents, fp)], [task], law=SwitchingLaw(), dt=0.05)
 
 
 def machine_info() -> dict[str, Any]:
@@ -564,22 +539,21 @@ def format_report(res: dict) -> str:
 # ------------------------------------------------------------------ plot
 def plot_scaling(res: dict, path: str | Path) -> Path:
     """Step time against N (at 400² cells) and against G (at 128 agents), log-log."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    from .plot import save_figure
 
     rows = res["cases"] + res.get("scaling", [])
     sw = [r for r in rows if r["law"] == "switching"]
-    by_n = sorted(
-        (r for r in sw if r["cells"] == 160000 and r["grid"] == [400, 400]),
-        key=lambda r: r["n_agents"],
-    )
-    by_n_big = sorted((r for r in sw if r["grid"] == [1024, 1024]), key=lambda r: r["n_agents"])
-    by_g = sorted(
-        (r for r in sw if r["n_agents"] == 128 and r["k"] == 64), key=lambda r: r["cells"]
-    )
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+
+    def series(prefixes: tuple[str, ...], key: str) -> list[dict]:
+        return sorted((r for r in sw if r["case"].startswith(prefixes)), key=lambda r: r[key])
+
+    by_n = series(("paper ", "1000 agents ", "N sweep "), "n_agents")
+    by_n_big = series(("1024² ",), "n_agents")
+    by_g = series(("G sweep ",), "cells")
+    fig = Figure(figsize=(11, 4.2))
+    axes = fig.subplots(1, 2)
     for ax, series, key, xlabel in (
         (axes[0], ((by_n, "400² cells, k = 80"), (by_n_big, "1024² cells, k = 64")), "n_agents",
          "agents N"),
@@ -601,16 +575,7 @@ def plot_scaling(res: dict, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix or ".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120, format=(path.suffix.lstrip(".") or "png"))
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 # ------------------------------------------------------------------ entry point

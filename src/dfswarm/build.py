@@ -14,13 +14,13 @@ from .footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootp
 from .grid import Grid
 from .laws import Law, make_law
 from .scenario import AgentGroup, Event, RandomLosses, Scenario
+from .simulate import MAX_STEPS
 from .spec import (
     _FOOTPRINT_KEYS,
     _FOOTPRINT_REQUIRED,
     _REGION_COMMON,
     _REGION_KEYS,
     MAX_CELLS,
-    MAX_STEPS,
     AgentSpec,
     ControllerSpec,
     FootprintSpec,
@@ -58,6 +58,12 @@ class Builder:
     def build(self) -> Scenario:
         s = self.spec
         self.grid = self._grid()
+        sim = s.simulation
+        if sim.duration / sim.dt > MAX_STEPS:
+            raise Invalid(
+                ("simulation", "dt"),
+                f"the run would take {sim.duration / sim.dt:.3g} steps (at most {MAX_STEPS:,})",
+            )
         self.footprints = {n: self._footprint(n, f) for n, f in s.footprints.items()}
         self.tasks = self._tasks()
         self.task_names = [t.name for t in self.tasks]
@@ -69,12 +75,6 @@ class Builder:
             if name not in self.served:
                 loc: Loc = ("tasks", k) if s.tasks is not None else ("agents",)
                 raise Invalid(loc, f"no agent group serves task {name!r}")
-        sim = s.simulation
-        if sim.dt * MAX_STEPS < sim.duration:
-            raise Invalid(
-                ("simulation", "dt"),
-                f"the run would take {sim.duration / sim.dt:.3g} steps (at most {MAX_STEPS:,})",
-            )
         losses = None
         if s.losses is not None:
             losses = RandomLosses(s.losses.rate, s.losses.seed, s.losses.start)
@@ -113,13 +113,13 @@ class Builder:
             raise Invalid(
                 ("domain", "spacing"), f"must not exceed the box size {size:g} (got {d.spacing!r})"
             )
-        cells = np.prod([round((hi - lo) / d.spacing) for lo, hi in d.bounds])
-        if cells > MAX_CELLS:
+        grid = Grid(((d.bounds[0][0], d.bounds[0][1]), (d.bounds[1][0], d.bounds[1][1])), d.spacing)
+        if grid.size > MAX_CELLS:  # Grid only counts cells (Python ints): nothing is allocated
             raise Invalid(
                 ("domain", "spacing"),
-                f"too fine: {cells:.3g} cells (at most {MAX_CELLS:,}) (got {d.spacing!r})",
+                f"too fine: {grid.size:.3g} cells (at most {MAX_CELLS:,}) (got {d.spacing!r})",
             )
-        return Grid(((d.bounds[0][0], d.bounds[0][1]), (d.bounds[1][0], d.bounds[1][1])), d.spacing)
+        return grid
 
     def _inside(self, points: Sequence[Sequence[float]], loc: Loc) -> np.ndarray:
         p = np.asarray(points, dtype=float).reshape(-1, 2)

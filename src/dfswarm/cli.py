@@ -7,7 +7,6 @@ results are written atomically, so an interrupted run leaves nothing that looks 
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import os
 import sys
@@ -150,17 +149,16 @@ def run(
     from .simulate import simulate
 
     sc = _load(scenario)
-    if duration is not None:  # a new Scenario, so that the saved summary states the new duration
-        try:
-            sc = dataclasses.replace(sc, duration=duration)
-        except ValueError as exc:  # e.g. inf
-            raise _BadInput(f"--duration: {exc}") from None
     _check_out_dir(out)
     progress = None
     if not quiet and sys.stderr.isatty():
         progress = _Progress(sc.name)
     try:
-        result = simulate(sc, law=law, backend=backend, progress=progress)
+        result = simulate(sc, law=law, backend=backend, duration=duration, progress=progress)
+    except ValueError as exc:  # the file was validated: only --duration can be refused here
+        if duration is None:
+            raise
+        raise _BadInput(f"--duration: {exc}") from None
     finally:
         if progress is not None:
             progress.close()
@@ -221,9 +219,8 @@ def reproduce(names: tuple[str, ...], out: Path, quiet: bool) -> None:
     from .reproduce import reproduce as _reproduce
 
     _check_out_dir(out)
-    wanted = None if not names or "all" in names else list(names)
-    try:
-        report = _reproduce(wanted, out, quiet=quiet)
+    try:  # no names, or "all": every figure (reproduce.figure_names decides)
+        report = _reproduce(list(names) or None, out, quiet=quiet)
     except (ValueError, LookupError) as exc:  # an unknown name, a scenario that fails to load
         raise _BadInput(exc) from None
     except OSError as exc:
@@ -246,9 +243,7 @@ def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
     """Time dfswarm's control step against a dense NumPy step (every agent over every cell)."""
     from .bench import main as _bench
 
-    rc = _bench(json_out=json_out, plot=plot, quick=quick)
-    if isinstance(rc, int) and rc:
-        sys.exit(rc)
+    _bench(json_out=json_out, plot=plot, quick=quick)
 
 
 if __name__ == "__main__":  # pragma: no cover

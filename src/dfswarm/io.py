@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .laws import LAWS, MODE_NAMES, make_law
+from .laws import MODE_NAMES
 from .simulate import STATUS_NAMES
 
 if TYPE_CHECKING:
@@ -63,19 +63,6 @@ def _points(p: np.ndarray) -> list[list[float] | None]:
     return [None if np.isnan(row).any() else [float(row[0]), float(row[1])] for row in p]
 
 
-def _run_settings(result: Result) -> tuple[float, float]:
-    """(dt, duration) of the run as it ran (they may override the scenario's)."""
-    return float(result.dt), float(result.duration)
-
-
-def _gains(result: Result) -> dict[str, float]:
-    """The controller gains of the law that ran (the scenario's gains under its name)."""
-    gains = result.scenario.law.gains()
-    if result.law in LAWS:
-        gains = make_law(result.law, **gains).gains()
-    return {k: float(v) for k, v in gains.items() if v is not None}
-
-
 def initial_target_positions(result: Result) -> np.ndarray:
     """Every target's position at the first recorded time, (W, 2), scheduled or not."""
     t0 = float(result.time[0]) if len(result.time) else 0.0
@@ -87,7 +74,7 @@ def summary(result: Result) -> dict[str, Any]:
     """The run in a JSON-safe dict (NaN becomes None: an agent that never joined)."""
     sc = result.scenario
     g = sc.grid
-    dt, duration = _run_settings(result)
+    dt, duration = result.dt, result.duration
     first = result.positions[0] if len(result.positions) else np.empty((0, 2))
     tasks = {
         name: {
@@ -102,10 +89,13 @@ def summary(result: Result) -> dict[str, Any]:
         "source": str(sc.source),
         "dfswarm_version": _version(),
         "law": result.law,
-        "gains": _gains(result),
+        "gains": result.gains()[0]["gains"],  # the first group's; every group's in "groups"
+        "groups": result.gains(),
         "n_agents": int(result.positions.shape[1]),
         "n_tasks": len(sc.tasks),
         "steps": result.steps,
+        "record_every": result.record_every,
+        "samples": len(result.time),
         "dt": dt,
         "duration": duration,
         "time": result.time[-1],
@@ -133,7 +123,7 @@ def to_dataset(result: Result) -> xr.Dataset:
 
     sc = result.scenario
     g = sc.grid
-    dt, duration = _run_settings(result)
+    dt, duration = result.dt, result.duration
     L = LENGTH_UNITS
     xy = "last axis: 0 = x, 1 = y"
 
@@ -243,7 +233,8 @@ def to_dataset(result: Result) -> xr.Dataset:
         "wall_time_s": float(result.wall_time_s),
         "pf_methods": json.dumps(dict(result.pf_methods)),
     }
-    attrs.update({f"gain_{k}": v for k, v in _gains(result).items()})
+    attrs.update({f"gain_{k}": v for k, v in result.gains()[0]["gains"].items()})
+    attrs["groups"] = json.dumps(result.gains())
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 

@@ -100,7 +100,7 @@ def _draw_error(ax, result: Result) -> None:
     Ep = np.maximum(E, 0.0)  # the paper shows what is still missing
     ax.plot_surface(X, Y, Ep, cmap="viridis", vmin=0.0, vmax=max(Ep.max(), 1e-12), linewidth=0,
                     antialiased=True, rcount=140, ccount=140)  # fmt: skip
-    ax.set_zlim(0, 1.0)
+    ax.set_zlim(0, max(1.0, float(Ep.max())))
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("max(0, E)")

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .laws import GRADIENT, POTENTIAL
+from .simulate import LOST
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -214,7 +215,7 @@ def plot_trajectories(
     # agents
     pos = result.positions
     n = pos.shape[1]
-    lost = result.status[-1] == 2
+    lost = result.status[-1] == LOST
     oriented = _oriented_agents(result)
     (x0, x1), (y0, y1) = g.bounds
     span = max(x1 - x0, y1 - y0)
@@ -381,7 +382,7 @@ def plot_modes(result: Result, ax: Axes | None = None):
     codes = np.zeros(result.mode.shape, dtype=int)
     codes[result.mode == GRADIENT] = 1
     codes[result.mode == POTENTIAL] = 2
-    codes[result.status == 2] = 3
+    codes[result.status == LOST] = 3
     colours = [c for _, c in _MODE_CATS]
     im = _raster(ax, result, codes, colours, [n for n, _ in _MODE_CATS])
     ax.set_title("control mode", loc="left")

@@ -261,10 +261,11 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
         d = r["fig2d"]
         far = _far_agents(d)
         reached = bool(far) and all(_inside_need(d, d.positions[-1, a]) for a in far)
-        dist = [float(np.linalg.norm(d.positions[-1, a])) for a in far]
+        disk = d.scenario.tasks[0].regions[0]
+        dist = [float(np.linalg.norm(d.positions[-1, a] - disk.center)) for a in far]
         add(Claim("fig2d", "under the switching law the far agent reaches the region",
                   f"agent(s) {far} end {', '.join(f'{x:.2f}' for x in dist)} from the centre "
-                  "(region radius 4)", len(far) == 1 and reached))  # fmt: skip
+                  f"(region radius {disk.radius:g})", len(far) == 1 and reached))  # fmt: skip
         if "fig2b" in r:
             jb, jd = r["fig2b"].cost[-1], d.cost[-1]
             add(Claim("fig2d", "the final cost under switching (2d) is lower than under the "
@@ -302,10 +303,12 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
                   "the others already cover their targets; then the cost falls again", text,
                   bool(p is not None and p[1] - p[0] >= 5.0 and falls), "behaviour"))  # fmt: skip
         gain, a, w, holder, t = _detour(res)
+        cov = covered(res)
         add(Claim("fig4a", "although initially more agents go to the same target, full "
                   "assignment is achieved", f"agent {a} first closes {gain:.1f} on target {w} "
-                  f"(closest at {t:.1f} s), which agent {holder} takes; all 5 targets covered",
-                  bool(gain >= 2.0 and covered(res).all()), "behaviour"))  # fmt: skip
+                  f"(closest at {t:.1f} s), which agent {holder} takes; "
+                  f"{int(cov.sum())}/{len(cov)} targets covered",
+                  bool(gain >= 2.0 and cov.all()), "behaviour"))  # fmt: skip
     if "fig4b" in r:
         res = r["fig4b"]
         n = _per_target(res, 1.5)
@@ -321,7 +324,7 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
                   bool(distinct and dist.max() <= ON_TARGET)))  # fmt: skip
         add(Claim("fig4c", "the final cost stays above 0 (five agents cannot cover ten targets)",
                   f"J {_fmt_j(res.cost[0])} → {_fmt_j(res.cost[-1])}; "
-                  f"{int(covered(res).sum())}/10 targets covered",
+                  f"{int(covered(res).sum())}/{len(res.target_task)} targets covered",
                   bool(res.cost[-1] > 0.1 * res.cost[0])))  # fmt: skip
 
     if "fig5" in r and "fig6" in r:
@@ -391,7 +394,7 @@ def _setting(result: Result) -> str:
     sc = result.scenario
     g = sc.grid
     W = target_positions(result)
-    gains = ", ".join(f"{k} = {v:g}" for k, v in sc.law.gains().items() if v is not None)
+    gains = ", ".join(f"{k} = {v:g}" for k, v in result.gains()[0]["gains"].items())
     (x0, x1), (y0, y1) = g.bounds
     rows = [
         f"- law: **{result.law}**; gains: {gains}",

@@ -93,9 +93,6 @@ def load_scenario(source: str | os.PathLike) -> Scenario:
     return scenario_from_dict(data, source=label, base_dir=path.resolve().parent)
 
 
-validate = load_scenario
-
-
 def _toml_error(label: str, exc: tomllib.TOMLDecodeError) -> ScenarioError:
     msg = str(exc)
     m = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", msg)
@@ -141,5 +138,4 @@ __all__ = [
     "key_path",
     "load_scenario",
     "scenario_from_dict",
-    "validate",
 ]

@@ -16,6 +16,7 @@ from .laws import INACTIVE, Law
 from .scenario import Scenario, _resolve_law
 
 PENDING, ACTIVE, LOST = 0, 1, 2
+MAX_STEPS = 10_000_000  # past this the record alone would not fit in memory
 STATUS_NAMES = {PENDING: "pending", ACTIVE: "active", LOST: "lost"}
 
 
@@ -39,6 +40,7 @@ class Result:
     final_error: list[np.ndarray] = field(default_factory=list)
     wall_time_s: float = 0.0
     stopped_early: bool = False
+    laws: list[Law] = field(default_factory=list)  # the law each group ran (all_groups order)
     dt: float = 0.0  # the step and duration that actually ran (they may override the scenario's)
     duration: float = 0.0
     record_every: int = 1
@@ -46,7 +48,8 @@ class Result:
 
     @property
     def steps(self) -> int:
-        return len(self.time) - 1
+        """Integration steps that ran (samples are recorded every ``record_every`` steps)."""
+        return int(round(self.time[-1] / self.dt)) if self.dt > 0 else len(self.time) - 1
 
     @property
     def task_names(self) -> list[str]:
@@ -59,6 +62,16 @@ class Result:
     def final_positions(self) -> np.ndarray:
         """Each agent's last known position (a lost agent keeps where it was lost)."""
         return last_valid(self.positions)
+
+    def gains(self) -> list[dict[str, Any]]:
+        """Per group: its name, size, the law it ran and that law's gains."""
+        groups = self.scenario.all_groups()
+        laws = self.laws or [g.law or self.scenario.law for g in groups]
+        return [
+            {"group": g.name or f"group {i}", "n_agents": len(g), "law": lw.name,
+             "gains": {k: float(v) for k, v in lw.gains().items() if v is not None}}
+            for i, (g, lw) in enumerate(zip(groups, laws, strict=True))
+        ]  # fmt: skip
 
     def summary(self) -> dict[str, Any]:
         from .io import summary
@@ -114,6 +127,10 @@ def simulate(
     record_every = sc.record_every if record_every is None else int(record_every)
     if record_every < 1:
         raise ValueError("record_every must be >= 1")
+    if not (duration >= 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be finite and >= 0 (got {duration})")
+    if duration / dt > MAX_STEPS:
+        raise ValueError(f"the run would take {duration / dt:.3g} steps (at most {MAX_STEPS:,})")
     steps = int(round(duration / dt))
 
     groups = sc.all_groups()
@@ -254,6 +271,7 @@ def simulate(
         final_error=[e.copy() for e in fs.error],
         wall_time_s=_time.perf_counter() - t_start,
         stopped_early=stopped_early,
+        laws=laws,
         dt=dt,
         duration=duration,
         record_every=record_every,

@@ -17,7 +17,6 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 from pydantic_core import PydanticCustomError
 
 MAX_CELLS = 100_000_000  # 800 MB per float field: past this a run cannot fit in memory
-MAX_STEPS = 10_000_000
 
 Loc = tuple[str | int, ...]
 
