@@ -170,19 +170,22 @@ def plot_trajectories(
         )
         im.set_label(label)
         artists["background"] = im
-    # every task's D* outlined at half its maximum (in the task's colour when M > 1)
+    # every task's D* outlined (in the task's colour when M > 1): at half its maximum, or at
+    # half the faintest region's level so that a broad low region shows beside strong spots
     multi = len(result.task_names) > 1
     if min(g.shape) > 1:
         X, Y = g.mesh()
         for k, dk in enumerate(result.final_desired):
             dk = np.asarray(dk)
+            levels = [r.level for r in sc.tasks[k].regions if r.level > 0]
+            level = 0.5 * min(levels) if levels else 0.5 * dk.max()
             if dk.max() > 0:
                 artists["desired"].append(
                     ax.contour(
                         X,
                         Y,
                         dk,
-                        levels=[0.5 * dk.max()],
+                        levels=[level],
                         colors=f"C{k}" if multi else "#c0392b",
                         linewidths=1.6 if k == task else 1.1,
                         linestyles="dashed",
@@ -274,9 +277,9 @@ def plot_trajectories(
             handles.append(Line2D([], [], ls="--", color="black", label="target path"))
         for k, name in enumerate(result.task_names):
             if multi and result.final_desired[k].max() > 0:
-                handles.append(Line2D([], [], ls="--", color=f"C{k}", label=f"D* {name} (½ max)"))
+                handles.append(Line2D([], [], ls="--", color=f"C{k}", label=f"D* {name} (outline)"))
         if artists["desired"] and not multi:
-            handles.append(Line2D([], [], ls="--", color="#c0392b", label="D* (½ max)"))
+            handles.append(Line2D([], [], ls="--", color="#c0392b", label="D* (outline)"))
         artists["legend"] = ax.legend(
             handles=handles, loc="upper right", fontsize="small", framealpha=0.85
         )
