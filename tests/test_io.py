@@ -326,3 +326,17 @@ def test_oriented_agent_gets_a_heading_arrow():
     )
     art = plot_trajectories(dfs.simulate(sc), ax=_axes())
     assert len(art["headings"]) == 1
+
+
+@pytest.mark.parametrize("name", dfs.bundled_scenarios())
+def test_every_bundled_scenario_saves_and_reads_back(name, tmp_path):
+    """A few steps of each bundled scenario: the three files, readable, agreeing with the run."""
+    sc = dfs.load_scenario(name)
+    res = dfs.simulate(sc, duration=4 * sc.dt)
+    out = res.save(tmp_path / name, figure=False)
+    ds = dfs.load_trajectory(out)
+    np.testing.assert_allclose(ds["cost"].values, res.cost, rtol=1e-12)
+    assert ds["positions"].shape == res.positions.shape
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 4 and summary["scenario"] == sc.name
+    assert len(summary["targets"]) == res.target_task.size

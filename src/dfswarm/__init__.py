@@ -13,6 +13,7 @@ from __future__ import annotations
 from .engine import Engine, FieldState, Local, Slot
 from .footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint, load_raster
 from .grid import Grid
+from .io import load_trajectory
 from .laws import GradientLaw, Law, LawState, PotentialLaw, SwitchingLaw, make_law
 from .scenario import AgentGroup, Event, RandomLosses, Scenario
 from .schema import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
@@ -61,6 +62,7 @@ __all__ = [
     "bundled_scenarios",
     "load_raster",
     "load_scenario",
+    "load_trajectory",
     "make_law",
     "scenario_from_dict",
     "simulate",

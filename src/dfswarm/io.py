@@ -213,6 +213,10 @@ def to_dataset(result: Result) -> xr.Dataset:
         "x": var(("x",), g.xs, "cell centre x", L),
         "y": var(("y",), g.ys, "cell centre y", L),
     }
+    if result.target_task.size == 0:  # SciPy cannot read back a zero-length dimension
+        for name in ("target_positions", "target_task"):
+            del data[name]
+        del coords["target"]
     (x0, x1), (y0, y1) = g.bounds
     attrs: dict[str, Any] = {
         "title": f"dfswarm run of scenario {sc.name}",
