@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from dfswarm.cli import main
+from dfswarm.apps.cli import main
 
 MISSION = """\
 name = "tiny"
@@ -97,7 +97,7 @@ def test_validate_invalid_toml_and_missing_file(tmp_path):
 
 
 def test_list_shows_bundled_scenarios():
-    from dfswarm.schema import bundled_scenarios, load_scenario
+    from dfswarm.mission.load import bundled_scenarios, load_scenario
 
     res = _invoke("list")
     assert res.exit_code == 0, res.output
@@ -174,7 +174,7 @@ def test_run_interrupted_exits_130_and_writes_nothing(mission, tmp_path, monkeyp
     import importlib
 
     sim = importlib.import_module(
-        "dfswarm.simulate"
+        "dfswarm.sim.simulate"
     )  # the module (dfswarm.simulate is the function)
 
     def interrupted(*args, **kwargs):
@@ -189,7 +189,7 @@ def test_run_interrupted_exits_130_and_writes_nothing(mission, tmp_path, monkeyp
 
 
 def test_run_interrupted_while_saving(mission, tmp_path, monkeypatch):
-    from dfswarm import plot
+    from dfswarm.output import plot
 
     def interrupted(fig, path, dpi=100):
         raise KeyboardInterrupt
@@ -215,7 +215,9 @@ def test_reproduce_is_wired(tmp_path, monkeypatch):
         calls.append((names, Path(out), quiet))
         return Path(out) / "REPRODUCTION.md"
 
-    monkeypatch.setitem(sys.modules, "dfswarm.reproduce", types.SimpleNamespace(reproduce=fake))
+    monkeypatch.setitem(
+        sys.modules, "dfswarm.paper.reproduce", types.SimpleNamespace(reproduce=fake)
+    )
     res = _invoke("reproduce", "all", "--out", tmp_path / "r")
     assert res.exit_code == 0, res.output
     assert "REPRODUCTION.md" in res.stdout
@@ -223,7 +225,7 @@ def test_reproduce_is_wired(tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     assert calls == [(["all"], tmp_path / "r", False), (["fig2a", "fig4b"], tmp_path / "r", True)]
     monkeypatch.undo()
-    from dfswarm.reproduce import FIGURES, figure_names
+    from dfswarm.paper.reproduce import FIGURES, figure_names
 
     assert figure_names(["all"]) == figure_names(None) == list(FIGURES)
 
@@ -232,7 +234,9 @@ def test_reproduce_unknown_name_is_bad_input(tmp_path, monkeypatch):
     def fake(names, out, *, quiet=False):
         raise ValueError(f"unknown figure {names[0]!r}")
 
-    monkeypatch.setitem(sys.modules, "dfswarm.reproduce", types.SimpleNamespace(reproduce=fake))
+    monkeypatch.setitem(
+        sys.modules, "dfswarm.paper.reproduce", types.SimpleNamespace(reproduce=fake)
+    )
     _one_error_line(_invoke("reproduce", "fig99", "--out", tmp_path / "r"), "fig99")
 
 
@@ -243,7 +247,7 @@ def test_bench_is_wired(tmp_path, monkeypatch):
         calls.append((json_out, plot, quick))
         return 0
 
-    monkeypatch.setitem(sys.modules, "dfswarm.bench", types.SimpleNamespace(main=fake))
+    monkeypatch.setitem(sys.modules, "dfswarm.apps.bench", types.SimpleNamespace(main=fake))
     assert _invoke("bench", "--quick").exit_code == 0
     assert _invoke("bench", "--json", "--plot", tmp_path / "b.png").exit_code == 0
     assert calls == [(False, None, True), (True, tmp_path / "b.png", False)]

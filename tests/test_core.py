@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm.laws import GRADIENT, POTENTIAL
+from dfswarm.sim.laws import GRADIENT, POTENTIAL
 
 BOX = ((-5.0, 5.0), (-5.0, 5.0))
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm import kernels
-from dfswarm.engine import Engine, Slot
-from dfswarm.laws import GRADIENT, POTENTIAL
-from dfswarm.potential_fft import PotentialFFT
+from dfswarm.core import kernels
+from dfswarm.core.engine import Engine, Slot
+from dfswarm.core.potential_fft import PotentialFFT
+from dfswarm.sim.laws import GRADIENT, POTENTIAL
 
 BOX = ((-5.0, 5.0), (-4.0, 4.0))
 

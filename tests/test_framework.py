@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm.simulate import ACTIVE, LOST, PENDING
+from dfswarm.sim.simulate import ACTIVE, LOST, PENDING
 
 BOX = ((-10.0, 10.0), (-10.0, 10.0))
 FP = dfs.GaussianFootprint(1.0, 1.0, 2.0)

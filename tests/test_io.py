@@ -10,8 +10,8 @@ import pytest
 import xarray as xr
 
 import dfswarm as dfs
-from dfswarm import io
-from dfswarm.tasks import DiskRegion, Target, Task
+from dfswarm.core.tasks import DiskRegion, Target, Task
+from dfswarm.output import io
 
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
@@ -156,7 +156,7 @@ def test_trajectory_attributes(result, tmp_path):
         assert a["gain_alpha"] == pytest.approx(gains["alpha"])
         assert a["gain_gamma"] == pytest.approx(gains["gamma"])
         assert "1: potential" in a["mode_codes"] and "2: lost" in a["status_codes"]
-        assert ds["mode"].attrs["flag_meanings"] == "inactive gradient potential"
+        assert ds["mode"].attrs["flag_meanings"] == "inactive gradient potential external baseline"
         assert ds.status.attrs["flag_meanings"] == "pending active lost"
 
 
@@ -195,7 +195,7 @@ def test_failure_writing_netcdf_leaves_nothing(result, tmp_path, monkeypatch):
 
 
 def test_interrupt_during_figure_leaves_no_result(result, tmp_path, monkeypatch):
-    from dfswarm import plot
+    from dfswarm.output import plot
 
     def interrupted(fig, path, dpi=100):
         path.write_bytes(b"\x89PNG half")
@@ -242,7 +242,7 @@ def _axes(**kw):
 
 
 def test_plot_trajectories_marks_lost_agent_and_targets(result):
-    from dfswarm.plot import plot_trajectories
+    from dfswarm.output.plot import plot_trajectories
 
     art = plot_trajectories(result, ax=_axes())
     assert len(art["tracks"]) == 4 and len(art["ends"]) == 4
@@ -263,7 +263,7 @@ def test_plot_trajectories_marks_lost_agent_and_targets(result):
 
 
 def test_plot_cost_and_modes(multi_result):
-    from dfswarm.plot import plot_cost, plot_membership, plot_modes
+    from dfswarm.output.plot import plot_cost, plot_membership, plot_modes
 
     ax = _axes()
     lines = plot_cost(multi_result, ax=ax, log=True)
@@ -281,7 +281,7 @@ def test_plot_cost_and_modes(multi_result):
 
 
 def test_plot_error_surface_image_and_3d(result):
-    from dfswarm.plot import plot_error_surface
+    from dfswarm.output.plot import plot_error_surface
 
     im = plot_error_surface(result, ax=_axes())
     np.testing.assert_allclose(np.asarray(im.get_array()).T, result.final_error[0])
@@ -294,7 +294,7 @@ def test_plot_error_surface_image_and_3d(result):
 def test_plot_result_figure_and_save(multi_result, tmp_path):
     import matplotlib.pyplot as plt
 
-    from dfswarm.plot import plot_result, save_figure
+    from dfswarm.output.plot import plot_result, save_figure
 
     fig = plot_result(multi_result)
     try:
@@ -310,7 +310,7 @@ def test_plot_result_figure_and_save(multi_result, tmp_path):
 
 
 def test_oriented_agent_gets_a_heading_arrow():
-    from dfswarm.plot import plot_trajectories
+    from dfswarm.output.plot import plot_trajectories
 
     cam = dfs.RasterFootprint(np.ones((3, 5)), cell=0.25, oriented=True)
     task = Task("t", targets=[Target(dfs.GaussianFootprint(1.0, 0.8), (1.0, 1.0))])

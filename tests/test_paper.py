@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm import reproduce as rp
-from dfswarm.laws import POTENTIAL
+from dfswarm.paper import measures as ms
+from dfswarm.paper import reproduce as rp
+from dfswarm.sim.laws import POTENTIAL
 
 FAR_AGENT = 3  # fig2b/2d: the bottom-left agent at (-8, -8)
 REGION_RADIUS = 4.0
@@ -68,14 +69,14 @@ def test_example_1_starts_at_eq_21(runs):
     eq21 = np.array([[9, 4], [-7.5, 9.5], [-0.5, -4], [7, 0], [-6, 0]], float)
     for name in ("fig4a", "fig4b", "fig4c", "fig5", "fig6"):
         np.testing.assert_allclose(runs[name].positions[0], eq21, atol=1e-12, err_msg=name)
-    assert [len(rp.target_positions(runs[n])) for n in ("fig4a", "fig4b", "fig4c")] == [5, 3, 10]
+    assert [len(ms.target_positions(runs[n])) for n in ("fig4a", "fig4b", "fig4c")] == [5, 3, 10]
 
 
 # ------------------------------------------------------------------ Figure 2 and 3
 def test_fig2b_far_agent_does_not_move(runs, claims):
     res = runs["fig2b"]
     start = res.positions[0, FAR_AGENT]
-    support = rp.agent_footprint(res, FAR_AGENT).support
+    support = ms.agent_footprint(res, FAR_AGENT).support
     # the premise: its DF does not reach the disk
     assert np.linalg.norm(start) - REGION_RADIUS > support
     assert np.abs(res.positions[:, FAR_AGENT] - start).max() < 1e-9
@@ -110,35 +111,35 @@ def test_fig3_switching_reaches_the_optimum(runs, claims):
 def test_fig4ab_cost_vanishes_and_every_target_is_covered(runs, claims, name):
     res = runs[name]
     assert res.cost[-1] <= rp.ZERO_COST * res.cost[0]
-    err = rp.target_errors(res)
-    assert (err <= rp.COVER_TOL).all(), err
+    err = ms.target_errors(res)
+    assert (err <= ms.COVER_TOL).all(), err
     assert _claim(claims, name, "the final cost is").holds
     assert _claim(claims, name, "every target is covered").holds
 
 
 def test_fig4a_plateau_while_one_agent_follows_the_potential_field(runs, claims):
     res = runs["fig4a"]
-    start, end, level, agent = rp._plateau(res)
+    start, end, level, agent = ms.plateau(res)
     one_target = np.pi / 2 * (1 - np.exp(-8.0))  # J of one uncovered Eq. 19 target
     assert end - start >= 10.0
     assert level == pytest.approx(one_target, rel=0.01)
     assert agent == 4  # the agent that ends in the bottom-left corner
-    assert rp.target_positions(res)[rp.nearest_targets(res)[0][agent]][1] < -5
+    assert ms.target_positions(res)[ms.nearest_targets(res)[0][agent]][1] < -5
     assert _claim(claims, "fig4a", "a plateau").holds
     assert _claim(claims, "fig4a", "although initially").holds
 
 
 def test_fig4b_two_targets_get_two_agents_each(runs, claims):
-    assert sorted(rp._per_target(runs["fig4b"], 1.5).tolist()) == [1, 2, 2]
+    assert sorted(ms.per_target(runs["fig4b"], 1.5).tolist()) == [1, 2, 2]
     assert _claim(claims, "fig4b", "two targets").holds
 
 
 def test_fig4c_agents_on_distinct_targets_and_cost_stays_positive(runs, claims):
     res = runs["fig4c"]
-    j, d = rp.nearest_targets(res)
+    j, d = ms.nearest_targets(res)
     assert len(set(j.tolist())) == 5
     assert d.max() <= rp.ON_TARGET
-    assert rp.covered(res).sum() == 5  # one covered target per agent, the other five not
+    assert ms.covered(res).sum() == 5  # one covered target per agent, the other five not
     assert res.cost[-1] > 0.1 * res.cost[0]
     assert _claim(claims, "fig4c", "every agent ends").holds
     assert _claim(claims, "fig4c", "the final cost").holds
@@ -153,8 +154,8 @@ def test_example_2_switching_ends_lower_than_potential_field(runs, claims):
 
 def test_example_2_described_behaviour(runs, claims):
     big = rp._largest_target(runs["fig6"])
-    np.testing.assert_allclose(rp.target_positions(runs["fig6"])[big], [-5.0, -6.0])
-    j, d = rp.nearest_targets(runs["fig6"])
+    np.testing.assert_allclose(ms.target_positions(runs["fig6"])[big], [-5.0, -6.0])
+    j, d = ms.nearest_targets(runs["fig6"])
     assert ((j == big) & (d <= 1.0)).sum() == 2  # two agents on the large target
     assert rp._ordinary_distances(runs["fig5"]).mean() > rp._ordinary_distances(runs["fig6"]).mean()
     assert _claim(claims, "fig6", "two agents").holds

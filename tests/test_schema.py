@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm.footprints import DiskFootprint, GaussianFootprint, RasterFootprint
-from dfswarm.laws import GradientLaw, PotentialLaw, SwitchingLaw
-from dfswarm.schema import (
+from dfswarm.core.footprints import DiskFootprint, GaussianFootprint, RasterFootprint
+from dfswarm.core.tasks import DiskRegion, PolygonRegion, RasterRegion
+from dfswarm.mission.load import (
     ScenarioError,
     bundled_path,
     bundled_scenarios,
@@ -19,7 +19,7 @@ from dfswarm.schema import (
     load_scenario,
     scenario_from_dict,
 )
-from dfswarm.tasks import DiskRegion, PolygonRegion, RasterRegion
+from dfswarm.sim.laws import GradientLaw, PotentialLaw, SwitchingLaw
 
 
 # --------------------------------------------------------------------------- the example

@@ -1,40 +1,84 @@
 """dfswarm: cooperative control of swarms of autonomous vehicles with descriptor functions.
 
-The public API, re-exported explicitly (nothing runs at import)::
+The public API, re-exported explicitly and loaded lazily (PEP 562): ``import dfswarm`` costs
+nothing, and each name imports its module when first used::
 
     import dfswarm as dfs
     sc = dfs.load_scenario("fig4a")      # a bundled name or a path to a TOML file
     res = dfs.simulate(sc)               # Result: .time, .positions, .cost, .mode, ...
     res.save("runs/fig4a"); res.plot()
+
+    sim = dfs.Simulator(sc)              # the same run, one step at a time
+    state = sim.reset()
+    state, info = sim.step(state, command={0: (1.0, 0.0)})
+
+Layers (each imports only those below it): ``core`` (grid, DFs, tasks, kernels, fields) →
+``sim`` (scenario, laws, dynamics, simulator, recorder) → ``mission`` (TOML files) and
+``output`` (files, figures) → ``paper`` (the reproduction) → ``apps`` (command line, bench).
 """
 
 from __future__ import annotations
 
-from .engine import Engine, FieldState, Local, Slot
-from .footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint, load_raster
-from .grid import Grid
-from .io import load_trajectory
-from .laws import GradientLaw, Law, LawState, PotentialLaw, SwitchingLaw, make_law
-from .scenario import AgentGroup, Event, RandomLosses, Scenario
-from .schema import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
-from .simulate import Result, simulate
-from .tasks import (
-    DiskRegion,
-    HingePenalty,
-    PolygonRegion,
-    RasterRegion,
-    Schedule,
-    Target,
-    Task,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
+_EXPORTS = {
+    "Grid": "core.grid",
+    "DiskFootprint": "core.footprints",
+    "Footprint": "core.footprints",
+    "GaussianFootprint": "core.footprints",
+    "RasterFootprint": "core.footprints",
+    "load_raster": "core.footprints",
+    "DiskRegion": "core.tasks",
+    "HingePenalty": "core.tasks",
+    "PolygonRegion": "core.tasks",
+    "RasterRegion": "core.tasks",
+    "Schedule": "core.tasks",
+    "Target": "core.tasks",
+    "Task": "core.tasks",
+    "Slot": "core.binding",
+    "Local": "core.binding",
+    "Engine": "core.engine",
+    "FieldState": "core.engine",
+    "GradientLaw": "sim.laws",
+    "Law": "sim.laws",
+    "LawState": "sim.laws",
+    "PotentialLaw": "sim.laws",
+    "SwitchingLaw": "sim.laws",
+    "make_law": "sim.laws",
+    "AgentGroup": "sim.scenario",
+    "Event": "sim.scenario",
+    "RandomLosses": "sim.scenario",
+    "Scenario": "sim.scenario",
+    "Mode": "sim.state",
+    "SimState": "sim.state",
+    "Status": "sim.state",
+    "SingleIntegrator": "sim.dynamics",
+    "Vehicle": "sim.dynamics",
+    "CommandError": "sim.simulator",
+    "Evaluation": "sim.simulator",
+    "SimulationError": "sim.simulator",
+    "Simulator": "sim.simulator",
+    "StepInfo": "sim.simulator",
+    "Recorder": "sim.recorder",
+    "Result": "sim.result",
+    "simulate": "sim.simulate",
+    "ScenarioError": "mission.load",
+    "bundled_scenarios": "mission.load",
+    "load_scenario": "mission.load",
+    "scenario_from_dict": "mission.load",
+    "load_trajectory": "output.io",
+}
+
 __all__ = [
     "AgentGroup",
+    "CommandError",
     "DiskFootprint",
     "DiskRegion",
     "Engine",
+    "Evaluation",
     "Event",
     "FieldState",
     "Footprint",
@@ -45,19 +89,28 @@ __all__ = [
     "Law",
     "LawState",
     "Local",
+    "Mode",
     "PolygonRegion",
     "PotentialLaw",
     "RandomLosses",
     "RasterFootprint",
     "RasterRegion",
+    "Recorder",
     "Result",
     "Scenario",
     "ScenarioError",
     "Schedule",
+    "SimState",
+    "SimulationError",
+    "Simulator",
+    "SingleIntegrator",
     "Slot",
+    "Status",
+    "StepInfo",
     "SwitchingLaw",
     "Target",
     "Task",
+    "Vehicle",
     "__version__",
     "bundled_scenarios",
     "load_raster",
@@ -67,3 +120,54 @@ __all__ = [
     "scenario_from_dict",
     "simulate",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dfswarm' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__
+
+
+if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported eagerly
+    from .core.binding import Local, Slot
+    from .core.engine import Engine, FieldState
+    from .core.footprints import (
+        DiskFootprint,
+        Footprint,
+        GaussianFootprint,
+        RasterFootprint,
+        load_raster,
+    )
+    from .core.grid import Grid
+    from .core.tasks import (
+        DiskRegion,
+        HingePenalty,
+        PolygonRegion,
+        RasterRegion,
+        Schedule,
+        Target,
+        Task,
+    )
+    from .mission.load import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
+    from .output.io import load_trajectory
+    from .sim.dynamics import SingleIntegrator, Vehicle
+    from .sim.laws import GradientLaw, Law, LawState, PotentialLaw, SwitchingLaw, make_law
+    from .sim.recorder import Recorder
+    from .sim.result import Result
+    from .sim.scenario import AgentGroup, Event, RandomLosses, Scenario
+    from .sim.simulate import simulate
+    from .sim.simulator import (
+        CommandError,
+        Evaluation,
+        SimulationError,
+        Simulator,
+        StepInfo,
+    )
+    from .sim.state import Mode, SimState, Status

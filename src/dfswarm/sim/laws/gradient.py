@@ -10,7 +10,7 @@ import numpy as np
 from .base import GRADIENT, LawState, check_gain
 
 if TYPE_CHECKING:
-    from ..engine import FieldState
+    from ...core.engine import FieldState
 
 
 @dataclass(frozen=True)

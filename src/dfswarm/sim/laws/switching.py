@@ -18,7 +18,7 @@ from .gradient import GradientLaw
 from .potential import PotentialLaw
 
 if TYPE_CHECKING:
-    from ..engine import FieldState
+    from ...core.engine import FieldState
 
 
 @dataclass(frozen=True)

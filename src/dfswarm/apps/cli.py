@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from .laws import LAWS
+from ..sim.laws import LAWS
 
 EXIT_BAD_INPUT = 2
 EXIT_WRITE_FAILED = 1
@@ -51,7 +51,7 @@ def _handled(func: Callable[..., Any]) -> Callable[..., Any]:
 
 def _load(scenario: str):
     """Load and validate a scenario (bundled name or path); any problem is bad input."""
-    from .schema import load_scenario
+    from ..mission.load import load_scenario
 
     try:
         return load_scenario(scenario)
@@ -145,8 +145,8 @@ def run(
     no_figure: bool,
 ) -> None:
     """Simulate SCENARIO (a bundled name or a TOML file) and save the result in --out."""
-    from .io import save_result
-    from .simulate import simulate
+    from ..output.io import save_result
+    from ..sim.simulate import simulate
 
     sc = _load(scenario)
     _check_out_dir(out)
@@ -190,7 +190,7 @@ def validate(scenario: str) -> None:
 @_handled
 def list_() -> None:
     """List the bundled scenarios with their one-line description."""
-    from .schema import bundled_scenarios, load_scenario
+    from ..mission.load import bundled_scenarios, load_scenario
 
     names = list(bundled_scenarios())
     width = max((len(n) for n in names), default=0)
@@ -216,7 +216,7 @@ def list_() -> None:
 @_handled
 def reproduce(names: tuple[str, ...], out: Path, quiet: bool) -> None:
     """Re-run the paper's figures (NAMES, or all of them) and write REPRODUCTION.md."""
-    from .reproduce import reproduce as _reproduce
+    from ..paper.reproduce import reproduce as _reproduce
 
     _check_out_dir(out)
     try:  # no names, or "all": every figure (reproduce.figure_names decides)

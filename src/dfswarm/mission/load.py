@@ -23,8 +23,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from ..sim.scenario import Scenario
 from .build import Builder
-from .scenario import Scenario
 from .spec import Invalid, ScenarioSpec, _problem, key_path
 
 

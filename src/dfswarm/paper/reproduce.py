@@ -27,10 +27,23 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .laws import POTENTIAL
+from .measures import (
+    COVER_TOL,
+    covered,
+    detour,
+    far_agents,
+    inside_need,
+    nearest_targets,
+    per_target,
+    plateau,
+    region_clearance,
+    target_errors,
+    target_positions,
+    task_targets,
+)
 
 if TYPE_CHECKING:
-    from .simulate import Result
+    from ..sim.result import Result
 
 SCENARIOS = ("fig2a", "fig2b", "fig2c", "fig2d", "fig4a", "fig4b", "fig4c", "fig5", "fig6")
 COMPARISONS = {  # figures that compare the cost curves of other figures' runs
@@ -39,7 +52,6 @@ COMPARISONS = {  # figures that compare the cost curves of other figures' runs
 }
 FIGURES = ("fig2a", "fig2b", "fig2c", "fig2d", "fig3", "fig4a", "fig4b", "fig4c", "fig5",
            "fig6", "fig7")  # fmt: skip
-COVER_TOL = 0.05
 ZERO_COST = 1e-3
 ON_TARGET = 0.25
 REPORT = "REPRODUCTION.md"
@@ -85,8 +97,8 @@ def run_scenarios(
     names: Iterable[str], log: Callable[[str], None] | None = None
 ) -> dict[str, Result]:
     """Load and simulate each bundled scenario; ``log`` gets one line per run."""
-    from .schema import load_scenario
-    from .simulate import simulate
+    from ..mission.load import load_scenario
+    from ..sim.simulate import simulate
 
     results = {}
     for name in names:
@@ -98,125 +110,6 @@ def run_scenarios(
                 f"{res.cost[-1]:.4g}, {res.wall_time_s:.2f} s"
             )
     return results
-
-
-# ------------------------------------------------------------------ measurements
-def _task_targets(result: Result):
-    """(task index, Target) of every target, in the order of ``result.target_positions``."""
-    return [(k, tg) for k, task in enumerate(result.scenario.tasks) for tg in task.targets]
-
-
-def target_positions(result: Result) -> np.ndarray:
-    """Every target's position at the end of the run, (W, 2)."""
-    t = float(result.time[-1])
-    return np.array([tg.position_at(t) for _, tg in _task_targets(result)]).reshape(-1, 2)
-
-
-def target_errors(result: Result) -> np.ndarray:
-    """For each target: max of the final E over |q − w| < R, as a fraction of its DF's peak."""
-    g = result.scenario.grid
-    X, Y = g.mesh()
-    out = []
-    for (k, tg), w in zip(_task_targets(result), target_positions(result), strict=True):
-        R = tg.footprint.support
-        near = (X - w[0]) ** 2 + (Y - w[1]) ** 2 < R * R
-        out.append(float(result.final_error[k][near].max()) / tg.footprint.peak)
-    return np.array(out)
-
-
-def covered(result: Result) -> np.ndarray:
-    """Which targets are covered at the end (see the module docstring)."""
-    return target_errors(result) <= COVER_TOL
-
-
-def nearest_targets(result: Result, sample: int = -1) -> tuple[np.ndarray, np.ndarray]:
-    """Each agent's nearest target at a recorded sample: (index, distance)."""
-    d = np.linalg.norm(result.positions[sample][:, None] - target_positions(result)[None], axis=2)
-    j = d.argmin(axis=1)
-    return j, d[np.arange(len(j)), j]
-
-
-def agent_footprint(result: Result, agent: int):
-    sc = result.scenario
-    group = sc.all_groups()[int(sc.group_of()[agent])]
-    return group.task_footprints(sc.tasks[0].name)[sc.tasks[0].name]
-
-
-def _region_clearance(result: Result, agent: int) -> float:
-    """Initial distance from the agent's DF edge to the nearest cell where D* > 0 (< 0: overlap)."""
-    g = result.scenario.grid
-    X, Y = g.mesh()
-    need = result.final_desired[0] > 0
-    p = result.positions[0, agent]
-    d = np.sqrt((X[need] - p[0]) ** 2 + (Y[need] - p[1]) ** 2).min()
-    return float(d - agent_footprint(result, agent).support)
-
-
-def _inside_need(result: Result, point: np.ndarray) -> bool:
-    """Whether D* > 0 at the grid cell containing ``point``."""
-    g = result.scenario.grid
-    i = int(np.clip((point[0] - g.bounds[0][0]) // g.dx, 0, g.nx - 1))
-    j = int(np.clip((point[1] - g.bounds[1][0]) // g.dy, 0, g.ny - 1))
-    return bool(result.final_desired[0][i, j] > 0)
-
-
-def _far_agents(result: Result) -> list[int]:
-    """Agents whose DF does not reach the region at the start."""
-    return [a for a in range(result.positions.shape[1]) if _region_clearance(result, a) > 0]
-
-
-def _plateau(result: Result) -> tuple[float, float, float, int] | None:
-    """The longest stretch with exactly one agent on the potential field and a flat cost
-    (within 3 % of its first value): (start, end, median cost, agent), or None."""
-    one = (result.mode == POTENTIAL).sum(axis=1) == 1
-    best = None
-    i, T = 0, len(one)
-    while i < T:
-        if not one[i]:
-            i += 1
-            continue
-        j = i
-        while (
-            j + 1 < T
-            and one[j + 1]
-            and abs(result.cost[j + 1] - result.cost[i]) <= 0.03 * result.cost[i]
-        ):
-            j += 1
-        if best is None or result.time[j] - result.time[i] > best[1] - best[0]:
-            agent = int(np.flatnonzero(result.mode[i] == POTENTIAL)[0])
-            level = float(np.median(result.cost[i : j + 1]))
-            best = (float(result.time[i]), float(result.time[j]), level, agent)
-        i = j + 1
-    return best
-
-
-def _detour(result: Result, within: float = 10.0) -> tuple[float, int, int, int, float]:
-    """An agent that first heads for a target another agent ends on, then turns away: the
-    largest early approach (d(0) − d_min, d_min reached within ``within`` s while that target
-    is nearer than the agent's own final one, and left by 2 or more afterwards), with
-    (agent, target, final holder, time of the closest approach). Zeros and −1 when none."""
-    W = target_positions(result)
-    d = np.linalg.norm(result.positions[:, :, None] - W[None, None], axis=3)  # (T, N, W)
-    early = np.flatnonzero(result.time <= within)
-    final, _ = nearest_targets(result)
-    best = (0.0, -1, -1, -1, 0.0)
-    for a in range(d.shape[1]):
-        for w in range(d.shape[2]):
-            holders = np.flatnonzero(final == w)
-            if w == final[a] or holders.size == 0:
-                continue
-            k = int(early[np.argmin(d[early, a, w])])
-            heading = d[k, a, w] < d[k, a, final[a]] and d[-1, a, w] - d[k, a, w] >= 2.0
-            gain = float(d[0, a, w] - d[k, a, w])
-            if heading and gain > best[0]:
-                best = (gain, a, w, int(holders[0]), float(result.time[k]))
-    return best
-
-
-def _per_target(result: Result, radius: float) -> np.ndarray:
-    """How many agents end within ``radius`` of each target (counting each at its nearest)."""
-    j, d = nearest_targets(result)
-    return np.bincount(j[d <= radius], minlength=len(target_positions(result)))
 
 
 def _fmt_j(x: float) -> str:
@@ -232,7 +125,7 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
 
     if "fig2a" in r:
         a = r["fig2a"]
-        inside = all(_inside_need(a, p) for p in a.positions[-1])
+        inside = all(inside_need(a, p) for p in a.positions[-1])
         drop = 1 - a.cost[-1] / a.cost[0]
         add(Claim("fig2a", "the gradient law succeeds: every agent ends on the region and the "
                   "cost falls to a minimum", f"all inside: {inside}; J {_fmt_j(a.cost[0])} → "
@@ -240,9 +133,9 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
                   "behaviour"))  # fmt: skip
     if "fig2b" in r:
         b = r["fig2b"]
-        far = _far_agents(b)
+        far = far_agents(b)
         moved = [float(np.abs(b.positions[:, a] - b.positions[0, a]).max()) for a in far]
-        gap = [_region_clearance(b, a) for a in far]
+        gap = [region_clearance(b, a) for a in far]
         add(Claim("fig2b", "the bottom-left agent, whose DF does not intersect the region, "
                   "does not move under the gradient law",
                   f"agent(s) {far}: DF misses the region by {', '.join(f'{x:.2f}' for x in gap)};"
@@ -259,8 +152,8 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
                   spread < 0.1, "behaviour"))  # fmt: skip
     if "fig2d" in r:
         d = r["fig2d"]
-        far = _far_agents(d)
-        reached = bool(far) and all(_inside_need(d, d.positions[-1, a]) for a in far)
+        far = far_agents(d)
+        reached = bool(far) and all(inside_need(d, d.positions[-1, a]) for a in far)
         disk = d.scenario.tasks[0].regions[0]
         dist = [float(np.linalg.norm(d.positions[-1, a] - disk.center)) for a in far]
         add(Claim("fig2d", "under the switching law the far agent reaches the region",
@@ -293,7 +186,7 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
                       bool((err <= COVER_TOL).all())))  # fmt: skip
     if "fig4a" in r:
         res = r["fig4a"]
-        p = _plateau(res)
+        p = plateau(res)
         falls = p is not None and res.cost[-1] <= ZERO_COST * p[2]
         text = "none" if p is None else (f"J ≈ {p[2]:.3g} from {p[0]:.1f} s to {p[1]:.1f} s "
                                          f"while agent {p[3]} alone uses the potential field "
@@ -302,7 +195,7 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
         add(Claim("fig4a", "a plateau in the cost while one agent uses the potential field and "
                   "the others already cover their targets; then the cost falls again", text,
                   bool(p is not None and p[1] - p[0] >= 5.0 and falls), "behaviour"))  # fmt: skip
-        gain, a, w, holder, t = _detour(res)
+        gain, a, w, holder, t = detour(res)
         cov = covered(res)
         add(Claim("fig4a", "although initially more agents go to the same target, full "
                   "assignment is achieved", f"agent {a} first closes {gain:.1f} on target {w} "
@@ -311,7 +204,7 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
                   bool(gain >= 2.0 and cov.all()), "behaviour"))  # fmt: skip
     if "fig4b" in r:
         res = r["fig4b"]
-        n = _per_target(res, 1.5)
+        n = per_target(res, 1.5)
         add(Claim("fig4b", "two targets are covered by two agents each",
                   f"agents within 1.5 of each target: {n.tolist()}",
                   sorted(n.tolist()) == [1, 2, 2], "behaviour"))  # fmt: skip
@@ -356,14 +249,14 @@ def _ordinary_distances(result: Result) -> np.ndarray:
 
 def _largest_target(result: Result) -> int:
     """Index of the target whose DF carries the most (Eq. 22's wider one in Example 2)."""
-    widths = [getattr(tg.footprint, "sigma", 0.0) for _, tg in _task_targets(result)]
+    widths = [getattr(tg.footprint, "sigma", 0.0) for _, tg in task_targets(result)]
     return int(np.argmax(widths))
 
 
 # ------------------------------------------------------------------ report
 def _choices(name: str) -> list[str]:
     """The items of the ``OUR CHOICES`` comment block of a bundled scenario file."""
-    from .schema import bundled_path
+    from ..mission.load import bundled_path
 
     lines, keep = [], False
     for line in bundled_path(name).read_text(encoding="utf-8").splitlines():
@@ -431,7 +324,7 @@ def write_report(
 ) -> Path:
     """REPRODUCTION.md: per figure the scenario, our choices, each claim beside the measured
     value, and the pictures."""
-    from .io import write_atomic
+    from ..output.io import write_atomic
 
     ok = all(c.holds for c in claims if c.kind == "claim")
     lines = [
@@ -497,8 +390,8 @@ def reproduce(names: list[str] | None, out: Path, *, quiet: bool = False) -> Pat
     """Run the figures asked for (None or ["all"]: every one), save each run under
     ``out/<name>/`` with its paper-style picture ``<name>.png``, and write ``out/REPRODUCTION.md``.
     Returns the report's path."""
-    from .paperfigs import comparison_figure, scenario_figure
-    from .plot import save_figure
+    from ..output.plot import save_figure
+    from .figures import comparison_figure, scenario_figure
 
     figures = figure_names(names)
     out = Path(out)

@@ -10,11 +10,26 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from .footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint, load_raster
-from .grid import Grid
-from .laws import Law, make_law
-from .scenario import AgentGroup, Event, RandomLosses, Scenario
-from .simulate import MAX_STEPS
+from ..core.footprints import (
+    DiskFootprint,
+    Footprint,
+    GaussianFootprint,
+    RasterFootprint,
+    load_raster,
+)
+from ..core.grid import Grid
+from ..core.tasks import (
+    DiskRegion,
+    HingePenalty,
+    PolygonRegion,
+    RasterRegion,
+    Schedule,
+    Target,
+    Task,
+)
+from ..sim.laws import Law, make_law
+from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
+from ..sim.simulator import MAX_STEPS
 from .spec import (
     _FOOTPRINT_KEYS,
     _FOOTPRINT_REQUIRED,
@@ -31,15 +46,6 @@ from .spec import (
     TargetSpec,
     TaskSettings,
     _show,
-)
-from .tasks import (
-    DiskRegion,
-    HingePenalty,
-    PolygonRegion,
-    RasterRegion,
-    Schedule,
-    Target,
-    Task,
 )
 
 

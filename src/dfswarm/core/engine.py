@@ -16,12 +16,12 @@ Everything here is pure: arrays in, arrays out.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from . import kernels
+from .binding import Local, Slot
 from .fieldpass import error_fields
 from .footprints import Footprint
 from .grid import Grid
@@ -30,25 +30,6 @@ from .tasks import Task
 
 BACKENDS = ("fast", "reference")
 PF_METHODS = ("auto", "direct", "fft")
-
-
-@dataclass(frozen=True, eq=False)
-class Slot:
-    """Agent ``agent`` serves task ``task`` with DF ``footprint``; its command weight is ω."""
-
-    agent: int
-    task: int
-    footprint: Footprint
-    weight: float = 1.0
-
-
-class Local(NamedTuple):
-    """Per-agent integrals over the agent's own neighbourhood (combined over its tasks)."""
-
-    descent: np.ndarray  # (n, 2): Σ_k ω_ik (−∂J_k/∂p_i)
-    descent_heading: np.ndarray  # (n,): Σ_k ω_ik (−∂J_k/∂θ_i)
-    capacity: np.ndarray  # (n,): Σ_k ω_ik ∫_Q D_i^k dq
-    contribution: np.ndarray  # (n,): Σ_k ω_ik C_i^{R,k}
 
 
 class _Group(NamedTuple):
@@ -81,7 +62,7 @@ class Engine:
         self.backend = backend
         self.pf_method = pf_method
         self.sigma = [task.weighting(grid) for task in self.tasks]
-        self._regions: dict[int, np.ndarray] = {}
+        self._regions: dict[int, tuple[object, np.ndarray]] = {}
         self._static: dict[int, np.ndarray] = {}
         self._need: dict[int, np.ndarray] = {}
         self._fft: dict[tuple[float, float], PotentialFFT] = {}
@@ -93,6 +74,22 @@ class Engine:
         self.reuse_buffers = reuse_buffers
         self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
         self._last_need: dict[int, np.ndarray] = {}
+
+    def set_tasks(self, tasks: Sequence[Task]) -> None:
+        """Replace the tasks (a target moved, a region added, …): every cache that depends on
+        them is dropped; the grid's caches (mesh, FFT plans) are kept."""
+        if len(tasks) != len(self.tasks):
+            raise ValueError("set_tasks keeps the number of tasks")
+        self.tasks = tuple(tasks)
+        self.sigma = [task.weighting(self.grid) for task in self.tasks]
+        live = {id(r) for task in self.tasks for r in task.regions}
+        self._regions = {key: v for key, v in self._regions.items() if key in live}
+        self._static.clear()
+        self._need.clear()
+        self._last_need.clear()
+        for buf in self._buffers.values():  # W and ρ must be zero off the (new) need cells
+            buf[2].fill(0.0)
+            buf[3].fill(0.0)
 
     # ----------------------------------------------------------------- binding
     def bind(self, slots: Sequence[Slot]) -> None:
@@ -157,10 +154,10 @@ class Engine:
         out = np.zeros(self.grid.shape)
         for region in task.regions:
             if region.schedule.active(t):
-                key = id(region)
-                if key not in self._regions:
-                    self._regions[key] = region.values(self.grid)
-                out += self._regions[key]
+                key = id(region)  # the region is kept beside its values: ids may be reused
+                if key not in self._regions or self._regions[key][0] is not region:
+                    self._regions[key] = (region, region.values(self.grid))
+                out += self._regions[key][1]
         for tg in task.targets:
             if tg.schedule.active(t):
                 self.splat(tg.footprint, tg.position_at(t)[None, :], [tg.heading], out=out)

@@ -31,11 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from .engine import Engine, Slot
-from .footprints import GaussianFootprint
-from .grid import Grid
-from .laws import GRADIENT, LAWS, POTENTIAL, PotentialLaw, make_law
-from .tasks import Target, Task
+from ..core.engine import Engine, Slot
+from ..core.footprints import GaussianFootprint
+from ..core.grid import Grid
+from ..core.tasks import Target, Task
+from ..sim.laws import GRADIENT, LAWS, POTENTIAL, PotentialLaw, make_law
 
 LAW_NAMES = LAWS
 DT = 0.05
@@ -352,7 +352,7 @@ def machine_limits(cells: tuple[int, ...]) -> dict[str, dict[str, float]]:
     """Floors measured in this run: one pass over the grid, and the FFTs of the padded size."""
     import scipy.fft as sfft
 
-    from .potential_fft import PotentialFFT, padded_shape
+    from ..core.potential_fft import PotentialFFT, padded_shape
 
     def med(fn):
         fn()
@@ -383,8 +383,8 @@ def machine_limits(cells: tuple[int, ...]) -> dict[str, dict[str, float]]:
 
 def fig4a_wall(quick: bool) -> dict[str, Any]:
     """Wall time of the bundled Figure 4a simulation, JIT warmed up first."""
-    from .schema import load_scenario
-    from .simulate import simulate
+    from ..mission.load import load_scenario
+    from ..sim.simulate import simulate
 
     sc = load_scenario("fig4a")
     source = "bundled fig4a scenario"
@@ -541,7 +541,7 @@ def plot_scaling(res: dict, path: str | Path) -> Path:
     """Step time against N (at 400² cells) and against G (at 128 agents), log-log."""
     from matplotlib.figure import Figure
 
-    from .plot import save_figure
+    from ..output.plot import save_figure
 
     rows = res["cases"] + res.get("scaling", [])
     sw = [r for r in rows if r["law"] == "switching"]

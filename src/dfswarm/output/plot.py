@@ -20,14 +20,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .laws import GRADIENT, POTENTIAL
-from .simulate import LOST
+from ..sim.laws import GRADIENT, POTENTIAL
+from ..sim.state import Status
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .simulate import Result
+    from ..sim.result import Result
 
 # Categories of the mode raster: the control mode of active agents, else the agent's status.
 _MODE_CATS = (
@@ -77,7 +77,7 @@ def _extent(result: Result) -> list[float]:
 
 def _reach(footprint) -> float:
     """Radius drawn around a target: its support (σ for an untruncated Gaussian)."""
-    from .footprints import GaussianFootprint
+    from ..core.footprints import GaussianFootprint
 
     if isinstance(footprint, GaussianFootprint):
         return footprint.radius if footprint.radius is not None else footprint.sigma
@@ -218,7 +218,7 @@ def plot_trajectories(
     # agents
     pos = result.positions
     n = pos.shape[1]
-    lost = result.status[-1] == LOST
+    lost = result.status[-1] == Status.LOST
     oriented = _oriented_agents(result)
     (x0, x1), (y0, y1) = g.bounds
     span = max(x1 - x0, y1 - y0)
@@ -385,7 +385,7 @@ def plot_modes(result: Result, ax: Axes | None = None):
     codes = np.zeros(result.mode.shape, dtype=int)
     codes[result.mode == GRADIENT] = 1
     codes[result.mode == POTENTIAL] = 2
-    codes[result.status == LOST] = 3
+    codes[result.status == Status.LOST] = 3
     colours = [c for _, c in _MODE_CATS]
     im = _raster(ax, result, codes, colours, [n for n, _ in _MODE_CATS])
     ax.set_title("control mode", loc="left")

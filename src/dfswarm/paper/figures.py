@@ -11,14 +11,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .laws import POTENTIAL
-from .reproduce import agent_footprint, target_positions
+from ..sim.laws import POTENTIAL
+from .measures import agent_footprint, target_positions
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .simulate import Result
+    from ..sim.result import Result
 
 _LAW_LABEL = {"gradient": "gradient law", "potential": "potential-field law",
               "switching": "switching law"}  # fmt: skip

@@ -19,13 +19,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .laws import MODE_NAMES
-from .simulate import STATUS_NAMES
+from ..sim.state import MODE_NAMES, STATUS_NAMES
 
 if TYPE_CHECKING:
     import xarray as xr
 
-    from .simulate import Result
+    from ..sim.result import Result
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.nc"
@@ -35,7 +34,7 @@ LENGTH_UNITS = "domain length unit"
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import __version__
 
     return __version__
 

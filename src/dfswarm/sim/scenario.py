@@ -11,14 +11,18 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .engine import Engine, FieldState, Local, Slot
-from .footprints import Footprint
-from .grid import Grid
+from ..core.binding import Local, Slot
+from ..core.footprints import Footprint
+from ..core.grid import Grid
+from ..core.tasks import Task
 from .laws import Law, SwitchingLaw, make_law
-from .tasks import Task
+
+if TYPE_CHECKING:
+    from ..core.engine import Engine, FieldState
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,6 +45,7 @@ class AgentGroup:
     primary: str | None = None
     weights: Mapping[str, float] | None = None
     name: str = ""
+    vehicle: Any = None  # a dfswarm.sim.dynamics vehicle model; None: single integrator
 
     def __post_init__(self) -> None:
         p = np.asarray(self.positions, dtype=float).reshape(-1, 2)
@@ -146,7 +151,7 @@ class Scenario:
         return list(self.agents) + [e.add for e in self.events if e.add is not None]
 
     def target_positions(self, t: float = 0.0) -> np.ndarray:
-        from .tasks import target_positions
+        from ..core.tasks import target_positions
 
         return np.concatenate([target_positions(k, t) for k in self.tasks]).reshape(-1, 2)
 
@@ -160,22 +165,13 @@ class Scenario:
     def slots_for(self, agent: int, group: AgentGroup, taskmap=None, primary=None) -> list[Slot]:
         """The (task, DF, weight) slots of one agent."""
         index = {t.name: k for k, t in enumerate(self.tasks)}
-        taskmap = group.task_footprints(self.tasks[0].name) if taskmap is None else taskmap
-        primary = group.primary if primary is None else primary
-        slots = []
-        for name, fp in taskmap.items():
-            k = index[name]
-            w = self.tasks[k].weight
-            if group.weights is not None:
-                w = float(group.weights.get(name, 0.0))
-            elif primary is not None:
-                w = self.tasks[k].weight if name == primary else 0.0
-            slots.append(Slot(agent, k, fp, w))
-        return slots
+        return make_slots(self.tasks, index, agent, group, taskmap, primary)
 
     # ------------------------------------------------------------ evaluation without a run
     @cached_property
     def engine(self) -> Engine:
+        from ..core.engine import Engine
+
         return Engine(self.grid, self.tasks)
 
     def _field(self, positions, headings=None, t: float = 0.0) -> FieldState:
@@ -206,23 +202,39 @@ class Scenario:
         self, positions, law: str | Law | None = None, headings=None, t: float = 0.0
     ) -> np.ndarray:
         """Velocity command u (N, 2) of one law at one configuration, without simulating."""
+        from .control import run_laws
+
         fs = self._field(positions, headings, t)
         n = len(fs.positions)
-        u = np.zeros((n, 2))
-        laws = self.laws()
         group = self.group_of()[:n]
-        for gi in np.unique(group):
-            ag = np.flatnonzero(group == gi)
-            lw = _resolve_law(law, laws[gi])
-            u[ag] = lw.step(lw.init(len(ag)), fs, ag)[0]
-        return u
+        laws = [resolve_law(law, lw) for lw in self.laws()]
+        members = [np.flatnonzero(group == gi) for gi in range(len(laws))]
+        states = [lw.init(len(m)) for lw, m in zip(laws, members, strict=True)]
+        return run_laws(laws, states, fs, members)[0]
 
     def local(self, positions, radius: float = 0.0, headings=None) -> Local:
         fs = self._field(positions, headings)
         return fs.local(np.arange(len(fs.positions)), radius)
 
 
-def _resolve_law(law: str | Law | None, group_law: Law) -> Law:
+def make_slots(tasks, index, agent: int, group: AgentGroup, taskmap, primary) -> list[Slot]:
+    """The (task, DF, command weight ω) slots of one agent: by default ω_k = w_k; ``primary``
+    keeps only that task's weight; the group's ``weights`` set ω explicitly."""
+    taskmap = group.task_footprints(tasks[0].name) if taskmap is None else taskmap
+    primary = group.primary if primary is None else primary
+    slots = []
+    for name, fp in taskmap.items():
+        k = index[name]
+        w = tasks[k].weight
+        if group.weights is not None:
+            w = float(group.weights.get(name, 0.0))
+        elif primary is not None:
+            w = tasks[k].weight if name == primary else 0.0
+        slots.append(Slot(agent, k, fp, w))
+    return slots
+
+
+def resolve_law(law: str | Law | None, group_law: Law) -> Law:
     """The law to use for a group: its own, another object, or a named law with its gains."""
     if law is None:
         return group_law

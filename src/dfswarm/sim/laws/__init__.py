@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .base import GRADIENT, INACTIVE, MODE_NAMES, POTENTIAL, Law, LawState
+from ..state import MODE_NAMES
+from .base import GRADIENT, INACTIVE, POTENTIAL, Law, LawState
 from .gradient import GradientLaw
 from .potential import DEFAULT_BETA, PotentialLaw
 from .switching import SwitchingLaw

@@ -1,9 +1,12 @@
 """The control-law protocol: a strategy object with an explicit state.
 
-``law.init(n)`` gives the law's state for ``n`` agents; ``law.step(state, field, agents)``
-returns ``(u, heading_rate, state)`` for the agents with the given indices, reading what it
-needs from ``field`` (a :class:`dfswarm.engine.FieldState`: −∂J/∂p, C_i^R, the
-potential-field integral, …). Laws are pure: no I/O, no hidden state.
+``law.init(n)`` gives the law's state for a group of ``n`` agents; ``law.step(state, field,
+agents)`` returns ``(u, heading_rate, state)`` for the group's active agents (global agent
+indices ``agents``), reading what it needs from ``field`` (a
+:class:`dfswarm.core.engine.FieldState`: −∂J/∂p, C_i^R, the potential-field integral, …).
+The simulator carries the returned state into the group's next step; a law that keeps
+per-agent memory keys it by global agent index (the active set may shrink or grow). Laws are
+pure: no I/O, no hidden state.
 """
 
 from __future__ import annotations
@@ -13,12 +16,12 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from ..engine import FieldState
+from ..state import Mode
 
-GRADIENT, POTENTIAL = 0, 1
-INACTIVE = -1
-MODE_NAMES = {GRADIENT: "gradient", POTENTIAL: "potential", INACTIVE: "inactive"}
+if TYPE_CHECKING:
+    from ...core.engine import FieldState
+
+GRADIENT, POTENTIAL, INACTIVE = int(Mode.GRADIENT), int(Mode.POTENTIAL), int(Mode.INACTIVE)
 
 
 @dataclass(frozen=True)

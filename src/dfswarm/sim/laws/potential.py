@@ -21,7 +21,7 @@ import numpy as np
 from .base import POTENTIAL, LawState, check_gain
 
 if TYPE_CHECKING:
-    from ..engine import FieldState
+    from ...core.engine import FieldState
 
 DEFAULT_BETA = 10.0
 

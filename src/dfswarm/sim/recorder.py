@@ -1,0 +1,110 @@
+"""What a run keeps: :class:`Recorder` samples states and their evaluations every
+``every`` steps (and the last one) and turns them into a :class:`Result`.
+
+Agents and targets may be added while running: each sample holds what existed then, and the
+result pads what did not exist yet (NaN positions, pending status, inactive mode).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .result import Result
+from .state import Mode, SimState, Status
+
+if TYPE_CHECKING:
+    from .simulator import Evaluation, Simulator
+
+
+class Recorder:
+    """Samples of a run. ``record(sim, state, ev)`` keeps one sample when ``state.step`` is a
+    multiple of ``every`` or ``force`` is set."""
+
+    def __init__(self, every: int = 1) -> None:
+        if int(every) < 1:
+            raise ValueError("record_every must be >= 1")
+        self.every = int(every)
+        self.samples: list[dict[str, Any]] = []
+        self.started = _time.perf_counter()
+        self.last: Evaluation | None = None
+
+    def due(self, state: SimState) -> bool:
+        return state.step % self.every == 0
+
+    def record(self, sim: Simulator, state: SimState, ev: Evaluation, force: bool = False) -> None:
+        if not (force or self.due(state)):
+            return
+        t = state.time
+        targets = {}
+        for i, k, tg in sim.targets():
+            if tg.schedule.active(t):
+                targets[i] = (k, tg.position_at(t))
+        self.samples.append(
+            {
+                "time": t,
+                "positions": np.where(
+                    state.status[:, None] == Status.PENDING, np.nan, state.positions
+                ),
+                "headings": np.array(state.headings),
+                "cost": ev.cost,
+                "task_cost": np.array(ev.task_cost),
+                "mode": np.array(ev.mode),
+                "status": np.array(state.status),
+                "membership": np.array(ev.membership),
+                "targets": targets,
+            }
+        )
+        self.last = ev
+
+    def result(self, sim: Simulator, *, stopped_early: bool = False) -> Result:
+        """The samples as a :class:`Result` (padded to the largest swarm and target set)."""
+        if not self.samples or self.last is None:
+            raise ValueError("nothing was recorded")
+        S = self.samples
+        n = max(len(s["status"]) for s in S)
+        M = len(sim.tasks)
+        all_targets = sim.targets()
+        ids = sorted({i for s in S for i in s["targets"]} | {i for i, _, _ in all_targets})
+        col = {i: c for c, i in enumerate(ids)}
+        task_of = {i: k for i, k, _ in all_targets}
+        task_of.update({i: k for s in S for i, (k, _) in s["targets"].items()})
+        T = len(S)
+        pos = np.full((T, n, 2), np.nan)
+        head = np.zeros((T, n))
+        mode = np.full((T, n), Mode.INACTIVE, dtype=np.int8)
+        status = np.full((T, n), Status.PENDING, dtype=np.int8)
+        member = np.zeros((T, n, M), dtype=bool)
+        tpos = np.full((T, len(ids), 2), np.nan)
+        for r, s in enumerate(S):
+            m = len(s["status"])
+            pos[r, :m], head[r, :m], mode[r, :m] = s["positions"], s["headings"], s["mode"]
+            status[r, :m], member[r, :m] = s["status"], s["membership"]
+            for i, (_, p) in s["targets"].items():
+                tpos[r, col[i]] = p
+        fs = self.last.fields
+        return Result(
+            scenario=sim.scenario,
+            law="+".join(sorted({lw.name for lw in sim.laws})),
+            time=np.array([s["time"] for s in S]),
+            positions=pos,
+            headings=head,
+            cost=np.array([s["cost"] for s in S]),
+            task_cost=np.array([s["task_cost"] for s in S]).reshape(T, M),
+            mode=mode,
+            status=status,
+            membership=member,
+            target_positions=tpos,
+            target_task=np.array([task_of.get(i, 0) for i in ids], dtype=np.int64),
+            final_desired=[d.copy() for d in fs.desired],
+            final_error=[e.copy() for e in fs.error],
+            wall_time_s=_time.perf_counter() - self.started,
+            stopped_early=stopped_early,
+            laws=list(sim.laws),
+            dt=sim.dt,
+            duration=sim.duration,
+            record_every=self.every,
+            pf_methods=dict(sim.pf_counts),
+        )

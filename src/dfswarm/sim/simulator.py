@@ -1,0 +1,376 @@
+"""The one time loop: :class:`Simulator`, stepped by ``simulate()``, the live server, the
+learning environments and any outside loop (a robot, a ROS node).
+
+One step, in one place, in this order::
+
+    bind (who serves which task) → fields (D*, D, E, J) → what each agent knows → laws
+    → outside commands → safety filter → vehicle dynamics → time advances → events due
+
+``reset()`` gives the state at t = 0 (events due at 0 applied); ``step(state, command)`` gives
+the next state and an :class:`Evaluation` of the instant it started from (cost, modes and
+commands at that time). ``evaluate(state)`` gives that evaluation without stepping; it is
+cached, so evaluating and then stepping the same state computes the fields once. Mission edits
+(:mod:`dfswarm.sim.edits`) take effect at the next evaluation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .control import run_laws
+from .dynamics import SingleIntegrator, Vehicle
+from .edits import MissionEdits
+from .state import Mode, SimState, Status
+
+if TYPE_CHECKING:
+    from ..core.engine import FieldState
+    from .laws import Law
+    from .scenario import AgentGroup, Scenario
+
+MAX_STEPS = 10_000_000  # past this the record alone would not fit in memory
+
+
+class CommandError(ValueError):
+    """An outside command that cannot be applied (wrong shape, not finite, inactive agent)."""
+
+
+class SimulationError(RuntimeError):
+    """A run that went wrong: a non-finite cost, command or position."""
+
+    def __init__(self, step: int, time: float, quantity: str, detail: str = "") -> None:
+        self.step, self.time, self.quantity = step, time, quantity
+        hint = "gains or DF amplitudes are probably too large for this time step"
+        msg = f"step {step} (t = {time:.6g} s): {quantity} is not finite"
+        super().__init__(f"{msg}{' ' + detail if detail else ''} ({hint})")
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """The fields of one state and what every law asks of its agents at that instant.
+
+    ``fields`` is overwritten by the simulator's next evaluation (its arrays are reused).
+    """
+
+    time: float
+    fields: FieldState
+    cost: float
+    task_cost: np.ndarray  # (M,)
+    command: np.ndarray  # (n, 2) the laws' velocity commands
+    turn: np.ndarray  # (n,) heading rates
+    mode: np.ndarray  # (n,) int8 Mode
+    membership: np.ndarray  # (n, M) bool: active agent serves task
+    law_states: tuple[Any, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class StepInfo:
+    """What one :meth:`Simulator.step` did: the evaluation it started from and the velocity
+    commands it applied (after outside commands and the safety filter)."""
+
+    evaluation: Evaluation
+    command: np.ndarray  # (n, 2) applied
+    mode: np.ndarray  # (n,) int8: EXTERNAL where an outside command replaced the law's
+    extra: Mapping[str, Any]
+
+    @property
+    def cost(self) -> float:
+        return self.evaluation.cost
+
+
+# Plug-in hooks: each gets the simulator, the state and the evaluation and returns new values.
+SafetyFilter = Callable[["Simulator", SimState, np.ndarray], np.ndarray]
+
+
+class Simulator(MissionEdits):
+    """A mission, stepped one instant at a time.
+
+    ``law`` overrides every group's law (a name keeps the group's gains); ``backend`` and
+    ``pf_method`` choose the numerical path (see :class:`dfswarm.core.engine.Engine`);
+    ``dt`` and ``duration`` override the scenario's.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        law: str | Law | None = None,
+        *,
+        backend: str = "fast",
+        pf_method: str = "auto",
+        dt: float | None = None,
+        duration: float | None = None,
+        safety: SafetyFilter | None = None,
+    ) -> None:
+        from ..core.engine import Engine
+        from .scenario import resolve_law
+
+        sc = scenario
+        self.scenario = sc
+        self.dt = sc.dt if dt is None else float(dt)
+        self.duration = sc.duration if duration is None else float(duration)
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise ValueError(f"dt must be > 0 (got {self.dt})")
+        if not (self.duration >= 0 and math.isfinite(self.duration)):
+            raise ValueError(f"duration must be finite and >= 0 (got {self.duration})")
+        if self.duration / self.dt > MAX_STEPS:
+            raise ValueError(
+                f"the run would take {self.duration / self.dt:.3g} steps (at most {MAX_STEPS:,})"
+            )
+        self.steps = int(round(self.duration / self.dt))
+        self.grid = sc.grid
+        self.tasks = list(sc.tasks)
+        self.groups: list[AgentGroup] = sc.all_groups()
+        self.laws: list[Law] = [resolve_law(law, lw) for lw in sc.laws()]
+        self.vehicles: list[Vehicle] = [_vehicle(g) for g in self.groups]
+        self.events = list(sc.events)
+        self.safety = safety
+        self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
+                             reuse_buffers=True)  # fmt: skip
+        self.pf_counts: dict[str, int] = {}
+        self.version = 0  # bumped by every mission edit
+        self._bound: tuple | None = None
+        self._serving = np.zeros((0, len(self.tasks)), dtype=bool)
+        self._cache: tuple[SimState, int, Evaluation] | None = None
+        self._init_target_ids()
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None) -> SimState:
+        """The state at t = 0: the initial agents active, event-added ones pending, the
+        events due at t = 0 applied. ``seed`` overrides the random losses' seed."""
+        sc = self.scenario
+        group = np.concatenate([np.full(len(g), i) for i, g in enumerate(self.groups)])
+        n, n0 = len(group), sc.n_agents
+        pos = np.full((n, 2), np.nan)
+        th = np.zeros(n)
+        status = np.full(n, Status.PENDING, dtype=np.int8)
+        pos[:n0], th[:n0], status[:n0] = sc.initial_positions, sc.initial_headings, Status.ACTIVE
+        task0 = self.tasks[0].name
+        rng_state = None
+        if sc.random_losses is not None:
+            s = sc.random_losses.seed if seed is None else seed
+            rng_state = np.random.default_rng(s).bit_generator.state
+        state = SimState(
+            step=0,
+            time=0.0,
+            positions=pos,
+            headings=th,
+            velocities=np.zeros((n, 2)),
+            status=status,
+            group=group,
+            taskmaps=tuple(self.groups[g].task_footprints(task0) for g in group),
+            primary=tuple(self.groups[g].primary for g in group),
+            law_states=tuple(lw.init(len(g)) for lw, g in zip(self.laws, self.groups, strict=True)),
+            rng_state=rng_state,
+        )
+        return self._apply_due(state, random=False)
+
+    # ------------------------------------------------------------------ evaluate
+    def evaluate(self, state: SimState) -> Evaluation:
+        """Fields, costs and the laws' commands at ``state`` (cached for the last state)."""
+        c = self._cache
+        if c is not None and c[0] is state and c[1] == self.version:
+            return c[2]
+        self._bind(state)
+        pos = np.where(np.isnan(state.positions), 0.0, state.positions)
+        fs = self.engine.evaluate(pos, state.headings, state.time)
+        members = self.members(state)
+        u, turn, mode, law_states, methods = run_laws(
+            self.laws, self.law_states_for(state), fs, members
+        )
+        for m in methods:
+            self.pf_counts[m] = self.pf_counts.get(m, 0) + 1
+        ev = Evaluation(
+            time=state.time,
+            fields=fs,
+            cost=fs.cost,
+            task_cost=fs.task_cost,
+            command=u,
+            turn=turn,
+            mode=mode,
+            membership=self._serving & state.active[:, None],
+            law_states=law_states,
+        )
+        if not math.isfinite(fs.cost):
+            raise SimulationError(state.step, state.time, "the cost J")
+        self._cache = (state, self.version, ev)
+        return ev
+
+    def members(self, state: SimState) -> list[np.ndarray]:
+        """Per group: its active agents (global indices, ascending)."""
+        act = np.flatnonzero(state.active)
+        g = state.group[act]
+        return [act[g == gi] for gi in range(len(self.groups))]
+
+    def _bind(self, state: SimState) -> None:
+        """Tell the engine who serves which task with which DF (only when that changed)."""
+        key = (state.status.tobytes(), id(state.taskmaps), id(state.primary), self.version)
+        if self._bound is not None and self._bound[0] == key and self._bound[1] is state.taskmaps:
+            return
+        sc = self.scenario
+        scn = _ScenarioView(sc, self.tasks)
+        slots = []
+        for a in np.flatnonzero(state.active):
+            grp = self.groups[state.group[a]]
+            slots += scn.slots_for(int(a), grp, state.taskmaps[a], state.primary[a])
+        self.engine.bind(slots)
+        serving = np.zeros((state.n_agents, len(self.tasks)), dtype=bool)
+        for s in slots:
+            serving[s.agent, s.task] = True
+        self._serving = serving
+        self._bound = (key, state.taskmaps)
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, state: SimState, command: Mapping[int, Any] | np.ndarray | None = None
+    ) -> tuple[SimState, StepInfo]:
+        """Advance one step of ``dt``. ``command`` replaces the laws' velocity command for the
+        agents it names: a mapping {agent: (vx, vy)}, or an (n, 2) array whose NaN rows
+        leave those agents to their law."""
+        ev = self.evaluate(state)
+        u = ev.command.copy()
+        mode = ev.mode.copy()
+        if command is not None:
+            idx, cmd = self._parse_command(state, command)
+            u[idx] = cmd
+            mode[idx] = Mode.EXTERNAL
+        if self.safety is not None:
+            u = self.safety(self, state, u)
+        act = state.active
+        if not np.isfinite(u[act]).all():
+            bad = int(np.flatnonzero(act & ~np.isfinite(u).all(axis=1))[0])
+            raise SimulationError(state.step, state.time, "the velocity command", f"(agent {bad})")
+        pos = np.array(state.positions)
+        th = np.array(state.headings)
+        vel = np.array(state.velocities)
+        vel[~act] = 0.0
+        for gi, ag in enumerate(self.members(state)):
+            if ag.size:
+                pos[ag], th[ag], vel[ag] = self.vehicles[gi].move(
+                    self.grid, pos[ag], th[ag], vel[ag], u[ag], ev.turn[ag], self.dt
+                )
+        if not np.isfinite(pos[act]).all():
+            raise SimulationError(state.step, state.time, "a position")
+        k = state.step + 1
+        nxt = state.replace(
+            step=k,
+            time=k * self.dt,
+            positions=pos,
+            headings=th,
+            velocities=vel,
+            law_states=ev.law_states,
+        )
+        return self._apply_due(nxt), StepInfo(ev, u, mode, {})
+
+    def finished(self, state: SimState) -> bool:
+        """True once the run's duration is reached."""
+        return state.step >= self.steps
+
+    def converged(self, state: SimState) -> bool:
+        """True when the scenario's stop tolerance is met at ``state``."""
+        tol = self.scenario.stop_tolerance
+        return tol is not None and self.evaluate(state).cost <= tol
+
+    def _parse_command(self, state: SimState, command) -> tuple[np.ndarray, np.ndarray]:
+        n = state.n_agents
+        if isinstance(command, Mapping):
+            idx = np.array([int(a) for a in command], dtype=np.int64)
+            try:
+                cmd = np.array([np.asarray(v, dtype=float) for v in command.values()],
+                               dtype=float).reshape(len(idx), -1)  # fmt: skip
+            except (TypeError, ValueError) as exc:
+                raise CommandError(f"command: values must be (vx, vy) pairs ({exc})") from None
+            if cmd.size and cmd.shape[1] != 2:
+                raise CommandError(f"command: each value must be (vx, vy) (got {cmd.shape[1]})")
+            cmd = cmd.reshape(-1, 2)
+            out = idx[(idx < 0) | (idx >= n)]
+            if out.size:
+                raise CommandError(f"command: agent {int(out[0])} does not exist ({n} agents)")
+        else:
+            arr = np.asarray(command, dtype=float)
+            if arr.shape != (n, 2):
+                raise CommandError(f"command: expected shape ({n}, 2), got {arr.shape}")
+            idx = np.flatnonzero(~np.isnan(arr).any(axis=1))
+            cmd = arr[idx]
+        if not np.isfinite(cmd).all():
+            bad = int(idx[~np.isfinite(cmd).all(axis=1)][0])
+            raise CommandError(f"command: agent {bad}: velocity is not finite")
+        inactive = idx[state.status[idx] != Status.ACTIVE]
+        if inactive.size:
+            a = int(inactive[0])
+            raise CommandError(f"command: agent {a} is {Status(state.status[a]).name.lower()}")
+        return idx, cmd
+
+    # ------------------------------------------------------------------ events
+    def _apply_due(self, state: SimState, random: bool = True) -> SimState:
+        """Apply the scheduled events due at ``state.time`` (an event at τ acts on the first
+        step at or after τ), then the random losses of this step."""
+        t, k = state.time, state.next_event
+        status, pos, th = state.status, state.positions, state.headings
+        taskmaps, primary = state.taskmaps, state.primary
+        changed = False
+        while k < len(self.events) and self.events[k].time <= t + 1e-9 * self.dt:
+            ev = self.events[k]
+            k += 1
+            if not changed:
+                status, pos, th = status.copy(), pos.copy(), th.copy()
+                changed = True
+            for a in ev.lose:
+                if status[a] == Status.ACTIVE:
+                    status[a] = Status.LOST
+            if ev.add is not None:
+                a0 = self._added_start(ev.add)
+                sl = slice(a0, a0 + len(ev.add))
+                pos[sl], th[sl], status[sl] = ev.add.positions, ev.add.headings, Status.ACTIVE
+            if ev.reassign:
+                tm, pr = list(taskmaps), list(primary)
+                for a in ev.reassign:
+                    tm[a], pr[a] = dict(ev.tasks or {}), ev.primary
+                taskmaps, primary = tuple(tm), tuple(pr)
+        rng_state = state.rng_state
+        losses = self.scenario.random_losses
+        if random and losses is not None and rng_state is not None and t >= losses.start:
+            rng = np.random.Generator(np.random.PCG64())
+            rng.bit_generator.state = rng_state
+            p_loss = -math.expm1(-losses.rate * self.dt)
+            hit = (status == Status.ACTIVE) & (rng.random(len(status)) < p_loss)
+            rng_state = rng.bit_generator.state
+            if hit.any():
+                if not changed:
+                    status = status.copy()
+                status[hit] = Status.LOST
+        if k == state.next_event and rng_state is state.rng_state:
+            return state
+        return state.replace(status=status, positions=pos, headings=th, taskmaps=taskmaps,
+                             primary=primary, next_event=k, rng_state=rng_state)  # fmt: skip
+
+    def _added_start(self, group: AgentGroup) -> int:
+        """Index of the first agent of an event-added group."""
+        a = 0
+        for g in self.groups:
+            if g is group:
+                return a
+            a += len(g)
+        raise KeyError("group not in this simulator")
+
+
+def _vehicle(group: AgentGroup) -> Vehicle:
+    v = getattr(group, "vehicle", None)
+    return v if v is not None else SingleIntegrator(group.max_speed)
+
+
+class _ScenarioView:
+    """The scenario's slot rule (task weights, primary, per-group weights) over the
+    simulator's current tasks (which edits may have replaced)."""
+
+    def __init__(self, scenario: Scenario, tasks) -> None:
+        self._index = {t.name: k for k, t in enumerate(tasks)}
+        self._tasks = tasks
+
+    def slots_for(self, agent, group, taskmap, primary):
+        from .scenario import make_slots
+
+        return make_slots(self._tasks, self._index, agent, group, taskmap, primary)

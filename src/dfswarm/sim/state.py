@@ -1,0 +1,80 @@
+"""The simulator's immutable snapshot of one instant, and the status and mode codes.
+
+A :class:`SimState` is what :meth:`dfswarm.Simulator.step` takes and returns: poses,
+velocities, status and task membership of every agent, each group's law state and the random
+generator's state. Its arrays are read-only, so a state can be kept, compared or stepped again
+(the same state stepped twice gives the same next state).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+
+class Status(IntEnum):
+    """An agent's status (recorded as int8)."""
+
+    PENDING = 0  # will join later (an event adds it)
+    ACTIVE = 1
+    LOST = 2
+
+
+class Mode(IntEnum):
+    """Which law drove an agent at a step (recorded as int8)."""
+
+    INACTIVE = -1  # not active (pending or lost)
+    GRADIENT = 0
+    POTENTIAL = 1
+    EXTERNAL = 2  # driven by an outside command (a person, a policy)
+    BASELINE = 3  # a classical baseline law (Lloyd, assignment, ergodic)
+
+
+STATUS_NAMES = {int(s): s.name.lower() for s in Status}
+MODE_NAMES = {int(m): m.name.lower() for m in Mode}
+
+
+def frozen(a: np.ndarray) -> np.ndarray:
+    """A read-only copy-free view (the caller must not keep a writable alias)."""
+    a = np.asarray(a)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class SimState:
+    """One instant of a run. Agents are numbered as in :meth:`Scenario.all_groups` order,
+    then agents added while running."""
+
+    step: int  # integration steps taken since reset
+    time: float  # s
+    positions: np.ndarray  # (n, 2); NaN while pending, frozen once lost
+    headings: np.ndarray  # (n,) rad
+    velocities: np.ndarray  # (n, 2) the velocity each agent moved with in the last step
+    status: np.ndarray  # (n,) int8 Status
+    group: np.ndarray  # (n,) index into Simulator.groups
+    taskmaps: tuple[Mapping[str, Any], ...]  # per agent: task name -> footprint
+    primary: tuple[str | None, ...]  # per agent: the task it moves for (None: all)
+    law_states: tuple[Any, ...]  # per group: the law's carried state (None before its 1st step)
+    rng_state: Mapping[str, Any] | None = None  # random losses' generator (PCG64 state)
+    next_event: int = 0  # index of the first scheduled event not yet applied
+    extra: Mapping[str, Any] = field(default_factory=dict)  # plug-ins' carried state
+
+    def __post_init__(self) -> None:
+        for name in ("positions", "headings", "velocities", "status", "group"):
+            frozen(getattr(self, name))
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.status)
+
+    @property
+    def active(self) -> np.ndarray:
+        return self.status == Status.ACTIVE
+
+    def replace(self, **changes: Any) -> SimState:
+        return replace(self, **changes)
