@@ -55,6 +55,7 @@ class Recorder:
                 "status": np.array(state.status),
                 "membership": np.array(ev.membership),
                 "targets": targets,
+                "extra": {name: f(sim, state, ev) for name, f in sim.probes.items()},
             }
         )
         self.last = ev
@@ -84,6 +85,16 @@ class Recorder:
             status[r, :m], member[r, :m] = s["status"], s["membership"]
             for i, (_, p) in s["targets"].items():
                 tpos[r, col[i]] = p
+        extra = {}
+        for name in sim.probes:
+            rows = [np.asarray(s["extra"][name], dtype=float) for s in S]
+            if rows[0].ndim == 0:
+                extra[name] = np.array(rows)
+            else:  # per agent: pad agents that did not exist yet with NaN
+                out = np.full((T, n, *rows[0].shape[1:]), np.nan)
+                for r, v in enumerate(rows):
+                    out[r, : len(v)] = v
+                extra[name] = out
         fs = self.last.fields
         return Result(
             scenario=sim.scenario,
@@ -107,4 +118,5 @@ class Recorder:
             duration=sim.duration,
             record_every=self.every,
             pf_methods=dict(sim.pf_counts),
+            extra=extra,
         )

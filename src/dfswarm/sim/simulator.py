@@ -128,6 +128,9 @@ class Simulator(MissionEdits):
         self.vehicles: list[Vehicle] = [_vehicle(g) for g in self.groups]
         self.events = list(sc.events)
         self.safety = safety
+        # plug-ins: per-sample quantities the Recorder keeps (name -> f(sim, state, ev) -> array
+        # with one row per agent, or a number); they land in Result.extra[name]
+        self.probes: dict[str, Callable[[Simulator, SimState, Evaluation], Any]] = {}
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
                              reuse_buffers=True)  # fmt: skip
         self.pf_counts: dict[str, int] = {}
