@@ -201,13 +201,16 @@ def test_interrupt_during_figure_leaves_no_result(result, tmp_path, monkeypatch)
         path.write_bytes(b"\x89PNG half")
         raise KeyboardInterrupt
 
-    # an existing complete result is there; the failed overwrite must not leave it looking
-    # complete next to new data
+    # an existing complete result is there; the failed overwrite leaves it as it was
     io.save_result(result, tmp_path, figure=False)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     monkeypatch.setattr(plot, "render_png", interrupted)
     with pytest.raises(KeyboardInterrupt):
         io.save_result(result, tmp_path)
-    assert _leftovers(tmp_path) == []
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    assert sorted(before) == ["summary.json", "trajectory.nc"]
+    mine = f".{tmp_path.name}."
+    assert [p.name for p in tmp_path.parent.iterdir() if p.name.startswith(mine)] == []
 
 
 def test_failure_in_summary_leaves_no_summary(result, tmp_path, monkeypatch):

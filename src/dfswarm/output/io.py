@@ -1,9 +1,9 @@
 """Saving and loading results: a JSON summary, a NetCDF trajectory and a figure.
 
 A run directory holds ``summary.json`` (small, human-readable), ``trajectory.nc`` (every
-recorded array, NetCDF3 via SciPy so no extra dependency) and ``figure.png``. Each file is
-written to a temporary file in the same directory and moved into place with ``os.replace``;
-``summary.json`` goes last, so a directory that has one is complete.
+recorded array, NetCDF3 via SciPy so no extra dependency) and ``figure.png``. A run directory
+is complete or untouched: :func:`run_directory` writes into a staging directory beside it and
+moves that into place with one rename, under a lock that keeps a second writer out.
 """
 
 from __future__ import annotations
@@ -293,41 +293,215 @@ def _make_dirs(directory: Path) -> list[Path]:
     return created[::-1]
 
 
-def save_result(result: Result, directory: str | Path, figure: bool = True) -> Path:
-    """Write summary.json, trajectory.nc and (if ``figure``) figure.png into ``directory``.
+# ------------------------------------------------------------------ run directories
+# A run directory is complete or untouched: everything is written into a hidden staging
+# directory beside the target and moved into place with one rename; an old run is renamed
+# aside first and deleted only once the new one is in place. A lock file beside the target
+# (flock, released by the kernel even on SIGKILL) keeps two writers apart.
+RUN_MARKERS = (SUMMARY, TRAJECTORY, FIGURE, "REPRODUCTION.md")  # files of a dfswarm output
 
-    Each file appears only once complete; summary.json comes last, so a directory with one is
-    a complete result. An existing summary.json (and, without ``figure``, figure.png) is
-    removed first; if anything fails (or is interrupted) the files this call wrote and the
-    directories it created are removed again. Returns the directory.
+
+class OutputError(ValueError):
+    """An output path that cannot be used (one line naming the path and the problem)."""
+
+
+class OutputBusy(OutputError):
+    """Another process is writing the same run directory (``pid`` names it, if known)."""
+
+    def __init__(self, path: Path, pid: int | None) -> None:
+        self.pid = pid
+        who = f"pid {pid}" if pid is not None else "another process"
+        super().__init__(f"{path}: another dfswarm run ({who}) is writing this directory")
+
+
+def _is_run_dir(path: Path) -> bool:
+    return any((path / m).is_file() for m in RUN_MARKERS)
+
+
+def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """Refuse, before any work, an output directory that cannot be used; returns the path to
+    write (a symbolic link to a directory is followed).
+
+    Refused: an empty name, a dangling link, an existing file, an existing run without
+    ``overwrite``, a non-empty directory that is not a dfswarm output (never replaced), and a
+    place whose nearest existing parent is not a writable directory.
     """
-    directory = Path(directory)
-    created = _make_dirs(directory)
-    written: list[Path] = []
+    if not str(path).strip():
+        raise OutputError("the output directory name is empty")
+    p = Path(path)
+    if p.is_symlink():
+        if not p.exists():
+            raise OutputError(f"{p}: is a dangling symbolic link")
+        p = Path(os.path.realpath(p))
+    if p.exists():
+        if not p.is_dir():
+            raise OutputError(f"{p}: exists and is not a directory")
+        if any(p.iterdir()):
+            if not _is_run_dir(p):
+                raise OutputError(
+                    f"{p}: exists and is not a dfswarm run directory; not replacing it"
+                )
+            if not overwrite:
+                raise OutputError(
+                    f"{p}: already holds a run; pass --overwrite to replace it "
+                    "(the old run stays until the new one is complete)"
+                )
+    parent = p.parent
+    while not parent.exists():
+        if parent.is_symlink():
+            raise OutputError(f"{p}: {parent} is a dangling symbolic link")
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{p}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{p}: {parent} is not writable")
+    return p
 
-    def put(name: str, write: Callable[[Path], None]) -> None:
-        written.append(write_atomic(directory / name, write))
 
+def _lock(path: Path) -> int:
+    """Take the lock file of run directory ``path``; returns its descriptor."""
+    import fcntl
+
+    lock = path.parent / f".{path.name}.lock"
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            text = os.read(fd, 32).decode(errors="replace").strip()
+            os.close(fd)
+            raise OutputBusy(path, int(text) if text.isdigit() else None) from None
+        try:  # the file may have been removed by the holder just before we locked it
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.write(fd, str(os.getpid()).encode())
+            return fd
+        os.close(fd)
+
+
+def _unlock(path: Path, fd: int) -> None:
+    (path.parent / f".{path.name}.lock").unlink(missing_ok=True)
+    os.close(fd)
+
+
+def _clean_stale(path: Path) -> None:
+    """Under the lock: remove what a killed writer left (staging dirs); put back an old run
+    renamed aside whose replacement never arrived."""
+    import re
+    import shutil
+
+    mine = re.compile(rf"\.{re.escape(path.name)}\.[^.]+\.(staging|old)")
+    leftovers = [p for p in path.parent.iterdir() if mine.fullmatch(p.name)]
+    for stage in (p for p in leftovers if p.name.endswith(".staging")):
+        shutil.rmtree(stage, ignore_errors=True)
+    for old in sorted(p for p in leftovers if p.name.endswith(".old")):
+        if not path.exists():
+            os.rename(old, path)
+        else:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM for a few renames, so that a run is never half moved."""
+    import signal
+    import threading
+
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     try:
-        (directory / SUMMARY).unlink(missing_ok=True)
-        if not figure:  # a figure of an earlier run would not match the new data
-            (directory / FIGURE).unlink(missing_ok=True)
-        text = json.dumps(summary(result), indent=2, allow_nan=False) + "\n"
-        ds = to_dataset(result)
-        put(TRAJECTORY, lambda p: ds.to_netcdf(p, engine="scipy"))
-        if figure:
-            put(FIGURE, lambda p: _write_figure(result, p))
-        put(SUMMARY, lambda p: p.write_text(text, encoding="utf-8"))
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextmanager
+def run_directory(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+    """Write a run directory completely or not at all.
+
+    Checks ``path`` (:func:`check_output_dir`), takes its lock (:class:`OutputBusy` if another
+    process holds it) and yields an empty staging directory beside it. When the block ends
+    normally the staging directory becomes ``path`` in one rename (an old run, allowed by
+    ``overwrite``, is renamed aside first and deleted after); if the block raises, or is
+    interrupted, the staging directory is deleted and ``path`` is as it was.
+    """
+    import shutil
+
+    target = check_output_dir(path, overwrite)
+    created = _make_dirs(target.parent)
+    try:
+        fd = _lock(target)
     except BaseException:
-        for p in written:
-            p.unlink(missing_ok=True)
-        for d in reversed(created):
-            try:
-                d.rmdir()  # only succeeds when empty
-            except OSError:
-                break
+        _remove_empty(created)
         raise
+    stage: Path | None = None
+    try:
+        _clean_stale(target)
+        stage = Path(
+            tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.", suffix=".staging")
+        )
+        os.chmod(stage, 0o777 & ~_umask())
+        yield stage
+        check_output_dir(target, overwrite)  # again, under the lock: it may have changed
+        old = None
+        with _signals_held():
+            if target.exists() and any(target.iterdir()):
+                old = target.parent / f".{target.name}.{os.getpid()}.old"
+                os.rename(target, old)
+            os.rename(stage, target)  # also replaces an empty directory
+            stage = None
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        _unlock(target, fd)
+        fd = -1
+        _remove_empty(created)
+        raise
+    finally:
+        if fd >= 0:
+            _unlock(target, fd)
+
+
+def _remove_empty(created: list[Path]) -> None:
+    for d in reversed(created):
+        try:
+            d.rmdir()  # only succeeds when empty
+        except OSError:
+            break
+
+
+def write_result_files(result: Result, directory: str | Path, figure: bool = True) -> Path:
+    """Write summary.json, trajectory.nc and (if ``figure``) figure.png into ``directory``
+    (an existing directory, usually the staging directory of :func:`run_directory`)."""
+    directory = Path(directory)
+    text = json.dumps(summary(result), indent=2, allow_nan=False) + "\n"
+    ds = to_dataset(result)
+    write_atomic(directory / TRAJECTORY, lambda p: ds.to_netcdf(p, engine="scipy"))
+    if figure:
+        write_atomic(directory / FIGURE, lambda p: _write_figure(result, p))
+    write_atomic(directory / SUMMARY, lambda p: p.write_text(text, encoding="utf-8"))
     return directory
+
+
+def save_result(
+    result: Result, directory: str | Path, figure: bool = True, overwrite: bool = True
+) -> Path:
+    """Write summary.json, trajectory.nc and (if ``figure``) figure.png as the run directory
+    ``directory``: complete or not at all (see :func:`run_directory`). An earlier run there is
+    replaced (``overwrite``, the default here) only once the new one is complete; a directory
+    holding anything else is refused. Returns the directory.
+    """
+    with run_directory(directory, overwrite=overwrite) as stage:
+        write_result_files(result, stage, figure)
+    return Path(directory)
 
 
 def _write_figure(result: Result, path: Path) -> None:
