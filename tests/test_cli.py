@@ -213,17 +213,28 @@ def test_reproduce_is_wired(tmp_path, monkeypatch):
 
     def fake(names, out, *, quiet=False):
         calls.append((names, Path(out), quiet))
+        (Path(out) / "REPRODUCTION.md").write_text(f"{names}")
         return Path(out) / "REPRODUCTION.md"
 
     monkeypatch.setitem(
         sys.modules, "dfswarm.paper.reproduce", types.SimpleNamespace(reproduce=fake)
     )
-    res = _invoke("reproduce", "all", "--out", tmp_path / "r")
+    out = tmp_path / "r"
+    res = _invoke("reproduce", "all", "--out", out)
     assert res.exit_code == 0, res.output
-    assert "REPRODUCTION.md" in res.stdout
-    res = _invoke("reproduce", "fig2a", "fig4b", "--out", tmp_path / "r", "--quiet")
+    assert str(out / "REPRODUCTION.md") in res.stdout
+    # a second reproduction into the same directory needs --overwrite
+    _one_error_line(_invoke("reproduce", "fig2a", "--out", out), "--overwrite")
+    assert (out / "REPRODUCTION.md").read_text() == "['all']"
+    res = _invoke("reproduce", "fig2a", "fig4b", "--out", out, "--quiet", "--overwrite")
     assert res.exit_code == 0, res.output
-    assert calls == [(["all"], tmp_path / "r", False), (["fig2a", "fig4b"], tmp_path / "r", True)]
+    assert (out / "REPRODUCTION.md").read_text() == "['fig2a', 'fig4b']"
+    # written into a staging directory beside the target, moved into place when complete
+    assert [(c[0], c[1].parent, c[1].name.startswith(".r."), c[2]) for c in calls] == [
+        (["all"], tmp_path, True, False),
+        (["fig2a", "fig4b"], tmp_path, True, True),
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
     monkeypatch.undo()
     from dfswarm.paper.reproduce import FIGURES, figure_names
 

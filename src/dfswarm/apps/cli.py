@@ -1,8 +1,10 @@
 """The ``dfswarm`` command: parse arguments, call the public API, report in one line.
 
-Bad input (a scenario that does not load, an output path that cannot be used) is one line on
-stderr, ``error: <message>``, exit status 2, and nothing is written. Ctrl-C exits with 130;
-results are written atomically, so an interrupted run leaves nothing that looks complete.
+Exit status: 0 ok; 2 bad input (a scenario that does not load, an output path that cannot be
+used, a run that would not fit in memory), one line on stderr ``error: <message>``, nothing
+written; 3 a run that went wrong (a non-finite cost, command or position), nothing kept;
+1 an output that could not be written (a full disk); 130 interrupted (Ctrl-C). A run
+directory is complete or untouched (see :func:`dfswarm.output.io.run_directory`).
 """
 
 from __future__ import annotations
@@ -20,11 +22,16 @@ from ..sim.laws import LAWS
 
 EXIT_BAD_INPUT = 2
 EXIT_WRITE_FAILED = 1
+EXIT_RUN_FAILED = 3
 EXIT_INTERRUPTED = 130
 
 
 class _BadInput(Exception):
     """Raised inside a command for a one-line ``error:`` and exit status 2."""
+
+
+class _RunFailed(Exception):
+    """Raised inside a command for a one-line ``error:`` and exit status 3."""
 
 
 def _one_line(exc: BaseException) -> str:
@@ -33,18 +40,39 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _handled(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn bad input into ``error: ...`` (exit 2) and Ctrl-C into exit 130, no traceback."""
+    """Bad input → ``error: ...`` (exit 2), a failed run → exit 3, an unwritable output →
+    exit 1, Ctrl-C → exit 130; never a traceback (``DFSWARM_DEBUG=1`` shows one)."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
+        from ..output.io import OutputError
+
         try:
             return func(*args, **kwargs)
-        except _BadInput as exc:
+        except (_BadInput, OutputError) as exc:
             click.echo(f"error: {_one_line(exc)}", err=True)
             sys.exit(EXIT_BAD_INPUT)
+        except _RunFailed as exc:
+            click.echo(f"error: the run failed: {_one_line(exc)}", err=True)
+            sys.exit(EXIT_RUN_FAILED)
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(EXIT_INTERRUPTED)
+        except OSError as exc:
+            where = f" {exc.filename}" if exc.filename else ""
+            click.echo(f"error: cannot write{where}: {exc.strerror or _one_line(exc)}", err=True)
+            sys.exit(EXIT_WRITE_FAILED)
+        except (click.exceptions.Exit, click.ClickException, SystemExit):
+            raise
+        except Exception as exc:  # a bug: still one line, unless asked for the traceback
+            if os.environ.get("DFSWARM_DEBUG"):
+                raise
+            click.echo(
+                f"error: internal error ({type(exc).__name__}: {_one_line(exc)}); "
+                "DFSWARM_DEBUG=1 shows the traceback",
+                err=True,
+            )
+            sys.exit(EXIT_WRITE_FAILED)
 
     return wrapper
 
@@ -59,17 +87,24 @@ def _load(scenario: str):
         raise _BadInput(exc) from None
 
 
-def _check_out_dir(out: Path) -> None:
-    """Refuse, before running, an output path that cannot become a directory."""
-    if out.exists() and not out.is_dir():
-        raise _BadInput(f"{out}: exists and is not a directory")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise _BadInput(f"{out}: {parent} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise _BadInput(f"{out}: {parent} is not writable")
+def _out_path(ctx, param, value):
+    """``--out``: the raw string must name something (``--out ""`` is not the current dir)."""
+    if value is None:
+        return None
+    if not str(value).strip():
+        raise click.BadParameter("must not be empty", ctx=ctx, param=param)
+    return Path(value)
+
+
+def _kernels_compiled() -> bool:
+    """Whether Numba's cache already holds dfswarm's compiled kernels."""
+    from importlib.util import find_spec
+
+    spec = find_spec("dfswarm.core.kernels")
+    where = [Path(spec.origin).parent / "__pycache__"] if spec and spec.origin else []
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        where.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return any(any(d.rglob("kernels.*.nbi")) for d in where if d.is_dir())
 
 
 class _Progress:
@@ -110,7 +145,7 @@ def main() -> None:
     "--out",
     "out",
     required=True,
-    type=click.Path(path_type=Path),
+    callback=_out_path,
     help="Output directory (summary.json, trajectory.nc, figure.png).",
 )
 @click.option(
@@ -134,6 +169,14 @@ def main() -> None:
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.option("--no-figure", is_flag=True, help="Do not draw figure.png.")
+@click.option("--overwrite", is_flag=True, help="Replace the run already in --out (once done).")
+@click.option("--force", is_flag=True, help="Run even past the machine's available memory.")
+@click.option(
+    "--animate",
+    type=click.Choice(["gif", "mp4"]),
+    default=None,
+    help="Also write animation.gif (or .mp4, needs ffmpeg) of the run.",
+)
 @_handled
 def run(
     scenario: str,
@@ -143,30 +186,47 @@ def run(
     backend: str,
     quiet: bool,
     no_figure: bool,
+    overwrite: bool,
+    force: bool,
+    animate: str | None,
 ) -> None:
     """Simulate SCENARIO (a bundled name or a TOML file) and save the result in --out."""
-    from ..output.io import save_result
+    from ..output.budget import check_budget
+    from ..output.io import check_output_dir, run_directory, write_result_files
     from ..sim.simulate import simulate
+    from ..sim.simulator import SimulationError
 
     sc = _load(scenario)
-    _check_out_dir(out)
-    progress = None
-    if not quiet and sys.stderr.isatty():
-        progress = _Progress(sc.name)
+    check_output_dir(out, overwrite)
     try:
-        result = simulate(sc, law=law, backend=backend, duration=duration, progress=progress)
-    except ValueError as exc:  # the file was validated: only --duration can be refused here
-        if duration is None:
-            raise
-        raise _BadInput(f"--duration: {exc}") from None
-    finally:
-        if progress is not None:
-            progress.close()
-    try:
-        save_result(result, out, figure=not no_figure)
-    except OSError as exc:
-        click.echo(f"error: cannot write {out}: {_one_line(exc)}", err=True)
-        sys.exit(EXIT_WRITE_FAILED)
+        note = check_budget(sc, duration=duration, force=force)
+    except ValueError as exc:
+        raise _BadInput(exc) from None
+    talk = not quiet
+    if talk and note:
+        click.echo(note, err=True)
+    if talk and backend == "fast" and not _kernels_compiled():
+        click.echo("compiling the numerical kernels (first run only, cached afterwards)", err=True)
+    with run_directory(out, overwrite=overwrite) as stage:
+        progress = _Progress(sc.name) if talk and sys.stderr.isatty() else None
+        try:
+            result = simulate(sc, law=law, backend=backend, duration=duration, progress=progress)
+        except SimulationError as exc:
+            raise _RunFailed(exc) from None
+        except ValueError as exc:  # the file was validated: only --duration can be refused here
+            if duration is None:
+                raise
+            raise _BadInput(f"--duration: {exc}") from None
+        finally:
+            if progress is not None:
+                progress.close()
+        if talk and not no_figure and result.positions.shape[1] > 2000:
+            click.echo(f"drawing the figure of {result.positions.shape[1]:,} agents", err=True)
+        write_result_files(result, stage, figure=not no_figure)
+        if animate:
+            from ..output.animate import animate as _animate
+
+            _animate(result, stage / f"animation.{animate}", progress=talk)
     click.echo(
         f"{sc.name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "
@@ -209,41 +269,58 @@ def list_() -> None:
     "--out",
     "out",
     required=True,
-    type=click.Path(path_type=Path),
+    callback=_out_path,
     help="Output directory (one folder per figure + REPRODUCTION.md).",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
+@click.option("--overwrite", is_flag=True, help="Replace the reproduction already in --out.")
 @_handled
-def reproduce(names: tuple[str, ...], out: Path, quiet: bool) -> None:
+def reproduce(names: tuple[str, ...], out: Path, quiet: bool, overwrite: bool) -> None:
     """Re-run the paper's figures (NAMES, or all of them) and write REPRODUCTION.md."""
+    from ..output.io import run_directory
     from ..paper.reproduce import reproduce as _reproduce
 
-    _check_out_dir(out)
-    try:  # no names, or "all": every figure (reproduce.figure_names decides)
-        report = _reproduce(list(names) or None, out, quiet=quiet)
-    except (ValueError, LookupError) as exc:  # an unknown name, a scenario that fails to load
-        raise _BadInput(exc) from None
-    except OSError as exc:
-        click.echo(f"error: cannot write {out}: {_one_line(exc)}", err=True)
-        sys.exit(EXIT_WRITE_FAILED)
-    click.echo(f"reproduction report: {report}")
+    with run_directory(out, overwrite=overwrite) as stage:
+        try:  # no names, or "all": every figure (reproduce.figure_names decides)
+            report = _reproduce(list(names) or None, stage, quiet=quiet)
+        except (ValueError, LookupError) as exc:  # an unknown name, a scenario that fails
+            raise _BadInput(exc) from None
+    click.echo(f"reproduction report: {out / Path(report).name}")
 
 
 @main.command()
 @click.option("--json", "json_out", is_flag=True, help="Print the results as JSON.")
 @click.option(
     "--plot",
-    type=click.Path(path_type=Path),
+    callback=_out_path,
     default=None,
-    help="Write a scaling plot to this file.",
+    help="Write a scaling plot to this file (PNG).",
 )
 @click.option("--quick", is_flag=True, help="A reduced set of cases (about 25 s).")
 @_handled
 def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
     """Time dfswarm's control step against a dense NumPy step (every agent over every cell)."""
+    from ..output.io import check_output_file
     from .bench import main as _bench
 
+    if plot is not None:
+        check_output_file(plot)  # before the bench, not after it
+
     _bench(json_out=json_out, plot=plot, quick=quick)
+
+
+@main.command()
+@click.argument("name")
+@_handled
+def show(name: str) -> None:
+    """Print the bundled scenario NAME's TOML (a file to start from: dfswarm show example)."""
+    from ..mission.load import bundled_path
+
+    try:
+        path = bundled_path(name)
+    except ValueError as exc:
+        raise _BadInput(exc) from None
+    click.echo(path.read_text(encoding="utf-8"), nl=False)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -358,6 +358,27 @@ def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> Path:
     return p
 
 
+def check_output_file(path: str | os.PathLike) -> Path:
+    """Refuse, before any work, a file name that cannot be written (a directory, a dangling
+    link, an empty name, a parent that is not a writable directory). Files are written with
+    :func:`write_atomic`, so an interrupted write leaves the old file."""
+    if not str(path).strip():
+        raise OutputError("the output file name is empty")
+    p = Path(path)
+    if p.is_dir():
+        raise OutputError(f"{p}: is a directory (give a file name, e.g. {p / 'plot.png'})")
+    if p.is_symlink() and not p.exists():
+        raise OutputError(f"{p}: is a dangling symbolic link")
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{p}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{p}: {parent} is not writable")
+    return p
+
+
 def _lock(path: Path) -> int:
     """Take the lock file of run directory ``path``; returns its descriptor."""
     import fcntl

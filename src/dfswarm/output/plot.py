@@ -38,6 +38,8 @@ _MODE_CATS = (
 )
 _TRACK_CMAP = "tab10"
 _DPI = 130
+MAX_TRACKS = 500  # a huge swarm: this many tracks drawn (evenly chosen), every agent's end
+MAX_TRACK_POINTS = 400  # samples per drawn track
 
 
 def _pyplot():
@@ -68,6 +70,22 @@ def _colour(i: int, n: int):
 
     cmap = mpl.colormaps[_TRACK_CMAP if n <= 10 else "tab20"]
     return cmap(i % cmap.N)
+
+
+def _thin_agents(n: int, limit: int = MAX_TRACKS) -> np.ndarray:
+    """Indices of the agents whose tracks are drawn: all of them, or ``limit`` evenly spread."""
+    if n <= limit:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, limit).round().astype(int))
+
+
+def _circle_visible(centre, radius: float, bounds) -> bool:
+    """Whether a circle's outline crosses the box (one that holds the whole box is not)."""
+    (x0, x1), (y0, y1) = bounds
+    cx, cy = float(centre[0]), float(centre[1])
+    far = max(np.hypot(x - cx, y - cy) for x in (x0, x1) for y in (y0, y1))
+    near = np.hypot(cx - min(max(cx, x0), x1), cy - min(max(cy, y0), y1))
+    return bool(np.isfinite(radius) and near <= radius <= far)
 
 
 def _extent(result: Result) -> list[float]:
@@ -209,11 +227,14 @@ def plot_trajectories(
             artists["target_paths"].append(ln)
         last = track[np.flatnonzero(seen)[-1]]
         artists["targets"].append(
-            ax.plot(*last, marker="x", ms=9, mew=2.2, color=colour, ls="none", zorder=6)[0]
+            # above every agent marker: a target must never be hidden by an agent that reached it
+            ax.plot(*last, marker="x", ms=9, mew=2.2, color=colour, ls="none", zorder=8)[0]
         )
-        circ = Circle(last, _reach(tg.footprint), fill=False, ec=colour, lw=1.0, ls=":", zorder=3)
-        ax.add_patch(circ)
-        artists["reach"].append(circ)
+        reach = _reach(tg.footprint)
+        if _circle_visible(last, reach, g.bounds):  # a circle round the whole box draws nothing
+            circ = Circle(last, reach, fill=False, ec=colour, lw=1.0, ls=":", zorder=3)
+            ax.add_patch(circ)
+            artists["reach"].append(circ)
 
     # agents
     pos = result.positions
@@ -222,14 +243,25 @@ def plot_trajectories(
     oriented = _oriented_agents(result)
     (x0, x1), (y0, y1) = g.bounds
     span = max(x1 - x0, y1 - y0)
-    for a in range(n):
+    drawn = _thin_agents(n)
+    few = len(drawn) == n
+    if not few:  # a huge swarm: every agent's end in one artist, a sample of the tracks
+        _swarm_ends(ax, pos, lost, artists)
+    step = max(1, len(pos) // MAX_TRACK_POINTS)
+    for a in drawn:
         xy = pos[:, a]
         ok = ~np.isnan(xy[:, 0])
         if not ok.any():
             continue
         c = _colour(a, n)
-        (ln,) = ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.4, alpha=0.9, zorder=4)
         first, last = xy[np.flatnonzero(ok)[0]], xy[np.flatnonzero(ok)[-1]]
+        track = np.vstack([xy[::step], xy[-1:]])
+        (ln,) = ax.plot(
+            track[:, 0], track[:, 1], color=c, lw=1.4 if few else 0.5, alpha=0.9, zorder=4
+        )
+        artists["tracks"].append(ln)
+        if not few:
+            continue
         (s,) = ax.plot(*first, marker="o", ms=6, mfc="white", mec=c, mew=1.6, zorder=5)
         # a lost agent's cross stays on top: it is the one thing not to miss
         end = (
@@ -238,7 +270,6 @@ def plot_trajectories(
             else {"marker": "s", "ms": 6, "mfc": c, "mec": "black", "mew": 0.6, "zorder": 6}
         )
         (e,) = ax.plot(*last, ls="none", **end)
-        artists["tracks"].append(ln)
         artists["starts"].append(s)
         artists["ends"].append(e)
         th = result.headings[ok, a]
@@ -275,15 +306,42 @@ def plot_trajectories(
             )
         if artists["target_paths"]:
             handles.append(Line2D([], [], ls="--", color="black", label="target path"))
+        if artists["reach"]:
+            handles.append(
+                Line2D(
+                    [], [], ls=":", color="black", marker="o", ms=11, mfc="none", mew=0,
+                    label="target DF reach (σ or support)",
+                )
+            )  # fmt: skip
         for k, name in enumerate(result.task_names):
             if multi and result.final_desired[k].max() > 0:
                 handles.append(Line2D([], [], ls="--", color=f"C{k}", label=f"D* {name} (outline)"))
         if artists["desired"] and not multi:
             handles.append(Line2D([], [], ls="--", color="#c0392b", label="D* (outline)"))
+        # below the axes: the legend never hides a target or a track
         artists["legend"] = ax.legend(
-            handles=handles, loc="upper right", fontsize="small", framealpha=0.85
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.09),
+            ncol=min(4, len(handles)),
+            fontsize="small",
+            frameon=False,
         )
     return artists
+
+
+def _swarm_ends(ax: Axes, pos: np.ndarray, lost: np.ndarray, artists: dict) -> None:
+    """Every agent's final position as one scatter (lost agents as crosses on top)."""
+    seen = ~np.isnan(pos[:, :, 0])
+    idx = np.where(seen.any(axis=0), len(pos) - 1 - np.argmax(seen[::-1], axis=0), 0)
+    last = pos[idx, np.arange(pos.shape[1])]
+    ok = seen.any(axis=0)
+    for mask, style in (
+        (ok & ~lost, {"marker": "s", "ms": 2.5, "mfc": "0.25", "mec": "none", "zorder": 6}),
+        (ok & lost, {"marker": "X", "ms": 5, "mfc": "black", "mec": "none", "zorder": 7}),
+    ):
+        if mask.any():
+            artists["ends"].append(ax.plot(last[mask, 0], last[mask, 1], ls="none", **style)[0])
 
 
 # ------------------------------------------------------------------ cost
@@ -464,20 +522,29 @@ def plot_error_surface(result: Result, ax: Axes | None = None, task: int = 0):
 
 
 # ------------------------------------------------------------------ composite
-def _compose(fig: Figure, result: Result, task: int = 0, **kw) -> Figure:
-    """Trajectories (left) beside cost, mode raster and (M > 1) task membership (right)."""
-    multi = result.task_cost.shape[1] > 1
+def _compose(fig: Figure, result: Result, task: int | None = None, **kw) -> Figure:
+    """Trajectories (left: one panel per task, or only ``task``) beside cost, mode raster and
+    (M > 1) task membership (right)."""
+    M = result.task_cost.shape[1]
+    multi = M > 1
+    panels = list(range(M)) if task is None else [_check_task(result, task)]
     rows = [2.2, 1.0, 1.0] if multi else [2.0, 1.0]
-    n = result.positions.shape[1]
-    height = max(6.0, 4.2 + 0.1 * n * (len(rows) - 1))
-    fig.set_size_inches(14.0, min(height, 11.0))
+    n = min(result.positions.shape[1], 60)
+    height = max(6.0, 4.2 + 0.1 * n * (len(rows) - 1), 5.0 * len(panels))
+    fig.set_size_inches(14.0 if len(panels) == 1 else 15.0, min(height, 16.0))
     gs = fig.add_gridspec(len(rows), 2, width_ratios=[1.0, 1.05], height_ratios=rows)
-    ax_tr = fig.add_subplot(gs[:, 0])
-    art = plot_trajectories(result, ax_tr, task=task, **kw)
-    if art["background"] is not None:
-        fig.colorbar(
-            art["background"], ax=ax_tr, shrink=0.75, pad=0.02, label=art["background"].get_label()
-        )
+    left = gs[:, 0].subgridspec(len(panels), 1)
+    for row, k in enumerate(panels):
+        ax_tr = fig.add_subplot(left[row, 0])
+        art = plot_trajectories(result, ax_tr, task=k, **kw)
+        if art["background"] is not None:
+            fig.colorbar(
+                art["background"],
+                ax=ax_tr,
+                shrink=0.75,
+                pad=0.02,
+                label=art["background"].get_label(),
+            )
     ax_cost = fig.add_subplot(gs[0, 1])
     plot_cost(result, ax_cost, log="auto")
     right = [ax_cost, fig.add_subplot(gs[1, 1], sharex=ax_cost)]

@@ -1,0 +1,103 @@
+"""What a run will take, said before it starts: memory and output size, against the machine.
+
+The estimate is coarse on purpose (within a factor of about two): a step keeps about ten
+float64 grids per task (D*, D, E, the gradient's two components, the potential field and the
+FFT's scratch), the record keeps every agent's position, heading, mode, status and task
+membership at every recorded sample, and trajectory.nc adds two grids per task (the final D*
+and E).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..sim.scenario import Scenario
+
+GRID_BYTES_PER_CELL = 80  # ten float64 grids per task while stepping
+SAMPLE_BYTES_PER_AGENT = 8 * 3 + 1 + 1  # position (2) + heading as float64, mode, status
+ANNOUNCE_BYTES = 1 << 30  # say what a run takes once it passes 1 GiB (memory or output)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Estimated peak memory and output size of one run, in bytes."""
+
+    memory: int
+    output: int
+    samples: int
+
+    def describe(self) -> str:
+        return (
+            f"about {_size(self.memory)} of memory and {_size(self.output)} of output "
+            f"({self.samples:,} recorded samples)"
+        )
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} TB"  # pragma: no cover
+
+
+def estimate(scenario: Scenario, duration: float | None = None) -> Budget:
+    """The memory and output a run of ``scenario`` (for ``duration``) will take."""
+    cells = scenario.grid.size
+    tasks = max(1, len(scenario.tasks))
+    n = scenario.n_agents + sum(len(e.add) for e in scenario.events if e.add is not None)
+    dur = scenario.duration if duration is None else duration
+    steps = math.ceil(dur / scenario.dt - 1e-9) if dur > 0 else 0
+    samples = steps // max(1, scenario.record_every) + 2
+    per_sample = n * (SAMPLE_BYTES_PER_AGENT + tasks) + 8 * (1 + tasks)
+    record = samples * per_sample
+    final = 2 * tasks * cells * 8
+    memory = tasks * cells * GRID_BYTES_PER_CELL + 2 * record + final
+    return Budget(memory=int(memory), output=int(record + final), samples=samples)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new process (MemAvailable), None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_budget(
+    scenario: Scenario,
+    duration: float | None = None,
+    force: bool = False,
+    available: int | None = None,
+) -> str:
+    """Refuse (ValueError, one line) a run that would not fit in ``available`` memory (default:
+    the machine's) unless ``force``; return a line announcing a large run ("" for a small one).
+    """
+    b = estimate(scenario, duration)
+    avail = available_memory() if available is None else available
+    if avail is not None and b.memory > avail and not force:
+        g = scenario.grid
+        area = (g.bounds[0][1] - g.bounds[0][0]) * (g.bounds[1][1] - g.bounds[1][0])
+        tasks = max(1, len(scenario.tasks))
+        fit_cells = max(1.0, (0.8 * avail - (b.memory - tasks * g.size * GRID_BYTES_PER_CELL)))
+        fit_cells /= tasks * GRID_BYTES_PER_CELL + 16 * tasks
+        spacing = math.sqrt(area / fit_cells)
+        raise ValueError(
+            f"{scenario.name}: the run needs {b.describe()}, but only {_size(avail)} of memory "
+            f"is available; a domain.spacing of {spacing:.3g} or more would fit "
+            "(or a larger simulation.record_every; --force runs it anyway)"
+        )
+    if b.memory >= ANNOUNCE_BYTES or b.output >= ANNOUNCE_BYTES:
+        return f"{scenario.name}: this run takes {b.describe()}"
+    return ""
