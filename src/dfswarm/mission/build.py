@@ -48,6 +48,10 @@ from .spec import (
     _show,
 )
 
+MAX_EXTENT = 1e12  # |coordinate| limit: keeps widths, cell areas and costs finite
+MIN_RASTER_LIMIT = 4096 * 4096  # pixels always allowed in a raster image
+RASTER_CELLS_FACTOR = 16  # else at most this many pixels per grid cell
+
 
 def _given(model: BaseModel) -> list[str]:
     """Keys the file set on ``model``, in schema order."""
@@ -65,6 +69,12 @@ class Builder:
         s = self.spec
         self.grid = self._grid()
         sim = s.simulation
+        if sim.dt > sim.duration > 0:
+            raise Invalid(
+                ("simulation", "dt"),
+                f"must not exceed the duration {sim.duration!r} (got {sim.dt!r}): "
+                "the run would take no step",
+            )
         if sim.duration / sim.dt > MAX_STEPS:
             raise Invalid(
                 ("simulation", "dt"),
@@ -73,6 +83,7 @@ class Builder:
         self.footprints = {n: self._footprint(n, f) for n, f in s.footprints.items()}
         self.tasks = self._tasks()
         self.task_names = [t.name for t in self.tasks]
+        self._finite_cost()
         self.served: set[str] = set()
         law = self._law(s.controller, None, ("controller",))
         groups = [self._group(g, ("agents", i)) for i, g in enumerate(s.agents)]
@@ -109,6 +120,11 @@ class Builder:
     def _grid(self) -> Grid:
         d = self.spec.domain
         for axis, (lo, hi) in zip("xy", d.bounds, strict=True):
+            if max(abs(lo), abs(hi)) > MAX_EXTENT:  # before any arithmetic: hi - lo may overflow
+                raise Invalid(
+                    ("domain", "bounds"),
+                    f"{axis} bounds must lie within ±{MAX_EXTENT:g} (got {_show(d.bounds)})",
+                )
             if not lo < hi:
                 raise Invalid(
                     ("domain", "bounds"),
@@ -145,11 +161,53 @@ class Builder:
             raise Invalid(loc, f"file not found: {p}")
         return p
 
+    def _raster(self, path: Path, loc: Loc) -> np.ndarray:
+        """Read a raster after checking, from its header, its size and type."""
+        limit = max(MIN_RASTER_LIMIT, RASTER_CELLS_FACTOR * self.grid.size)
+        if path.suffix.lower() == ".npy":
+            try:
+                arr = np.load(path, mmap_mode="r", allow_pickle=False)
+                shape, kind = arr.shape, arr.dtype.kind
+            except (OSError, ValueError) as exc:
+                raise Invalid(loc, f"cannot read raster {path}: {exc}") from None
+            if kind not in "biuf":
+                raise Invalid(
+                    loc, f"raster {path} must hold real numbers (its dtype is {arr.dtype})"
+                )
+        else:
+            import warnings
+
+            from PIL import Image, UnidentifiedImageError
+
+            try:
+                with warnings.catch_warnings():  # the size is checked just below
+                    warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                    with Image.open(path) as img:  # reads the header only
+                        shape = img.size
+            except Image.DecompressionBombError:
+                raise Invalid(
+                    loc,
+                    f"raster {path} is too large: over {2 * Image.MAX_IMAGE_PIXELS:,} pixels "
+                    f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
+                ) from None
+            except (OSError, UnidentifiedImageError) as exc:
+                raise Invalid(loc, f"cannot read raster {path}: {exc}") from None
+        if math.prod(shape) > limit:
+            raise Invalid(
+                loc,
+                f"raster {path} is too large: {' x '.join(map(str, shape))} pixels "
+                f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
+            )
+        try:
+            return load_raster(path)
+        except Exception as exc:  # PIL's DecompressionBombError and friends: still one line
+            raise Invalid(loc, str(exc) or type(exc).__name__) from None
+
     def _image(self, name: str, loc: Loc) -> np.ndarray:
         """A raster for a region or σ: 2-D, finite, >= 0."""
         path = self._path(name, loc)
         try:
-            img = load_raster(path)
+            img = self._raster(path, loc)
         except ValueError as exc:
             raise Invalid(loc, str(exc)) from None
         if img.size == 0 or not np.isfinite(img).all() or (img < 0).any():
@@ -177,11 +235,28 @@ class Builder:
         except ValueError as exc:
             raise Invalid(loc, str(exc)) from None
         path = self._path(f.file, (*loc, "file"))
+        values = self._raster(path, (*loc, "file"))
         try:
-            values = load_raster(path)
             return RasterFootprint(values * f.scale, f.cell, f.oriented, source=str(path))
         except ValueError as exc:
             raise Invalid((*loc, "file"), str(exc)) from None
+
+    def _finite_cost(self) -> None:
+        """Refuse a task whose cost is infinite from the start: D* peaks at about the largest
+        target amplitude (or region level) and one cell alone then costs peak^p · cell area."""
+        top = math.log(np.finfo(float).max)
+        for k, task in enumerate(self.tasks):
+            peaks = [tg.footprint.peak for tg in task.targets]
+            peaks += [r.level for r in task.regions]
+            peak = max([float(x) for x in peaks if x > 0], default=0.0)
+            p = task.penalty.power
+            if peak > 0 and p * math.log(peak) + math.log(self.grid.cell_area) > top:
+                loc: Loc = ("tasks", k) if self.spec.tasks is not None else ("task",)
+                raise Invalid(
+                    (*loc, "penalty_power"),
+                    f"the cost is infinite at t = 0: D* reaches {peak:.3g} and "
+                    f"{peak:.3g}^{p:g} overflows (lower the target amplitudes or penalty_power)",
+                )
 
     def _named_footprint(self, name: str, loc: Loc) -> Footprint:
         if name not in self.footprints:

@@ -86,6 +86,8 @@ def load_scenario(source: str | os.PathLike) -> Scenario:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise _toml_error(label, exc) from None
+    except RecursionError:  # tomllib recurses once per nesting level
+        raise ScenarioError(label, "", f"nested more than {MAX_DEPTH} levels deep") from None
     except UnicodeDecodeError:
         raise ScenarioError(label, "", "not a UTF-8 text file") from None
     except OSError as exc:
@@ -116,11 +118,17 @@ def scenario_from_dict(
     ``source`` names the file in error messages and becomes ``Scenario.source``; relative file
     names are resolved against ``base_dir`` (default: the current directory).
     """
+    where = _too_deep(data)
+    if where is not None:
+        raise ScenarioError(source, key_path(where), f"nested more than {MAX_DEPTH} levels deep")
     try:
         spec = ScenarioSpec.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors(include_url=False)[0]
-        raise ScenarioError(source, key_path(tuple(err["loc"])), _problem(err)) from None
+        err = _first_error(exc.errors(include_url=False))
+        problem = _problem(err)
+        if err["type"] == "extra_forbidden":
+            problem += _did_you_mean(err["loc"][-1])
+        raise ScenarioError(source, key_path(tuple(err["loc"])), problem) from None
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     try:
         return Builder(spec, source, base).build()
@@ -128,6 +136,49 @@ def scenario_from_dict(
         raise ScenarioError(source, key_path(exc.loc), exc.problem) from None
     except ValueError as exc:  # a constructor's own check that the schema did not foresee
         raise ScenarioError(source, "", str(exc)) from None
+
+
+MAX_DEPTH = 32  # tables and lists inside each other: a scenario needs about 6
+
+
+def _too_deep(data: Any) -> tuple | None:
+    """The key path of the first value nested deeper than MAX_DEPTH, else None (iterative:
+    a deep file must not exhaust the stack here either)."""
+    stack: list[tuple[Any, tuple]] = [(data, ())]
+    while stack:
+        value, loc = stack.pop()
+        if len(loc) > MAX_DEPTH:
+            return loc[:MAX_DEPTH]
+        if isinstance(value, Mapping):
+            stack.extend((v, (*loc, str(k))) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, (*loc, i)) for i, v in enumerate(value))
+    return None
+
+
+def _first_error(errors: list[dict]) -> dict:
+    """The error to report: a misspelt key first (it often explains a "missing" one)."""
+    for err in errors:
+        if err["type"] == "extra_forbidden":
+            return err
+    return errors[0]
+
+
+def _known_keys() -> set[str]:
+    from . import spec as _spec
+
+    keys: set[str] = set()
+    for obj in vars(_spec).values():
+        if isinstance(obj, type) and issubclass(obj, _spec._Table):
+            keys.update(obj.model_fields)
+    return keys
+
+
+def _did_you_mean(key: Any) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(str(key), sorted(_known_keys()), n=1, cutoff=0.75)
+    return f" {key!r} (did you mean {close[0]!r}?)" if close else f" {key!r}"
 
 
 __all__ = [
