@@ -9,16 +9,29 @@ directory is complete or untouched (see :func:`dfswarm.output.io.run_directory`)
 
 from __future__ import annotations
 
-import functools
-import os
+import signal
 import sys
-from collections.abc import Callable
-from pathlib import Path
-from typing import Any
 
-import click
 
-from ..sim.laws import LAWS
+def _interrupted_while_starting(signum, frame):  # Ctrl-C during the imports: no traceback
+    sys.stderr.write("interrupted\n")
+    raise SystemExit(130)
+
+
+try:  # restored at the end of this module
+    _SIGINT = signal.signal(signal.SIGINT, _interrupted_while_starting)
+except ValueError:  # imported outside the main thread
+    _SIGINT = None
+
+import functools  # noqa: E402
+import os  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import click  # noqa: E402
+
+from ..sim.laws import LAWS  # noqa: E402
 
 EXIT_BAD_INPUT = 2
 EXIT_WRITE_FAILED = 1
@@ -322,6 +335,9 @@ def show(name: str) -> None:
         raise _BadInput(exc) from None
     click.echo(path.read_text(encoding="utf-8"), nl=False)
 
+
+if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual
+    signal.signal(signal.SIGINT, _SIGINT)
 
 if __name__ == "__main__":  # pragma: no cover
     main()
