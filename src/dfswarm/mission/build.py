@@ -227,6 +227,7 @@ class Builder:
         for key in _FOOTPRINT_REQUIRED[f.shape]:
             if getattr(f, key) is None:
                 raise Invalid((*loc, key), f"missing required key (for a {f.shape!r} footprint)")
+        self._within_domain(f.radius, (*loc, "radius"))
         try:
             if f.shape == "gaussian":
                 return GaussianFootprint(f.amplitude, f.sigma, f.radius)
@@ -378,7 +379,20 @@ class Builder:
         return RasterRegion(img, r.level, bounds, sched)
 
     # ---------------------------------------------------------------- agents and laws
+    def _within_domain(self, value: float | None, loc: Loc) -> None:
+        """Refuse a radius larger than the domain's diagonal: it reaches no further than the
+        diagonal would, and only costs time and memory."""
+        (x0, x1), (y0, y1) = self.grid.bounds
+        diagonal = math.hypot(x1 - x0, y1 - y0)
+        if value is not None and value > diagonal:
+            raise Invalid(
+                loc,
+                f"larger than the domain (got {value:g}): at most its diagonal {diagonal:.4g}, "
+                "which already reaches every cell",
+            )
+
     def _law(self, c: ControllerSpec, top: ControllerSpec | None, loc: Loc) -> Law:
+        self._within_domain(c.neighborhood, (*loc, "neighborhood"))
         gains = {k: getattr(c, k) for k in type(c).model_fields if k != "law"}
         name = c.law
         if top is not None:  # a group's own gains, falling back to the mission's

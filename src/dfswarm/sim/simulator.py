@@ -39,13 +39,17 @@ class CommandError(ValueError):
     """An outside command that cannot be applied (wrong shape, not finite, inactive agent)."""
 
 
+MAX_STEP_IN_DIAGONALS = 1000.0  # a commanded step longer than this many diagonals: an error
+
+
 class SimulationError(RuntimeError):
     """A run that went wrong: a non-finite cost, command or position."""
 
     def __init__(self, step: int, time: float, quantity: str, detail: str = "") -> None:
         self.step, self.time, self.quantity = step, time, quantity
         hint = "gains or DF amplitudes are probably too large for this time step"
-        msg = f"step {step} (t = {time:.6g} s): {quantity} is not finite"
+        what = "is too large" if quantity == "a step length" else "is not finite"
+        msg = f"step {step} (t = {time:.6g} s): {quantity} {what}"
         super().__init__(f"{msg}{' ' + detail if detail else ''} ({hint})")
 
 
@@ -227,6 +231,26 @@ class Simulator(MissionEdits):
         self._bound = (key, state.taskmaps)
 
     # ------------------------------------------------------------------ step
+    def _check_step_length(self, state: SimState, agents, u: np.ndarray, vehicle) -> None:
+        """A step far longer than the whole domain (MAX_STEP_IN_DIAGONALS times its diagonal)
+        means gains far too large for ``dt``: the agent would only be thrown against the
+        border, and the run would look fine. Stop instead."""
+        speed = np.hypot(u[:, 0], u[:, 1])
+        cap = getattr(vehicle, "max_speed", None)
+        if cap is not None:
+            speed = np.minimum(speed, cap)
+        (x0, x1), (y0, y1) = self.grid.bounds
+        diagonal = math.hypot(x1 - x0, y1 - y0)
+        k = int(np.argmax(speed))
+        if speed[k] * self.dt > MAX_STEP_IN_DIAGONALS * diagonal:
+            raise SimulationError(
+                state.step,
+                state.time,
+                "a step length",
+                f"(agent {int(agents[k])} would move {speed[k] * self.dt:.3g} in one step, over "
+                f"{MAX_STEP_IN_DIAGONALS:g} times the domain's diagonal {diagonal:.3g})",
+            )
+
     def step(
         self, state: SimState, command: Mapping[int, Any] | np.ndarray | None = None
     ) -> tuple[SimState, StepInfo]:
@@ -252,6 +276,7 @@ class Simulator(MissionEdits):
         vel[~act] = 0.0
         for gi, ag in enumerate(self.members(state)):
             if ag.size:
+                self._check_step_length(state, ag, u[ag], self.vehicles[gi])
                 pos[ag], th[ag], vel[ag] = self.vehicles[gi].move(
                     self.grid, pos[ag], th[ag], vel[ag], u[ag], ev.turn[ag], self.dt
                 )
