@@ -470,3 +470,109 @@ def test_animate_writes_a_gif(tmp_path):
 
     with Image.open(out / "animation.gif") as im:
         assert im.format == "GIF" and im.n_frames == 11  # one frame per recorded sample
+
+
+# ------------------------------------------------------------------ the listed runtime cases
+def test_example_with_amplitude_10_and_power_400_is_refused(tmp_path):
+    from dfswarm.mission.load import bundled_path
+
+    text = bundled_path("example").read_text().replace("amplitude = 1.0", "amplitude = 10.0")
+    path = tmp_path / "ex.toml"
+    path.write_text(text + "\n[task]\npenalty_power = 400.0\n")
+    _one_error_line(_invoke("validate", path), 2, "infinite at t = 0", "10^400")
+
+
+@pytest.mark.parametrize("alpha", [1e300, 1e308])
+def test_huge_gain_stops_the_run_with_exit_3(tmp_path, alpha):
+    """Once these threw the agents to the border (1e300) or left them still (1e308)."""
+    out = tmp_path / "o"
+    path = _mission(tmp_path, alpha=alpha)
+    line = _one_error_line(_invoke("run", path, "--out", out, "--law", "gradient"), 3)
+    assert "step 0" in line and "step length is too large" in line and "gains" in line
+    assert not out.exists()
+
+
+def test_radius_and_neighbourhood_beyond_the_domain_refused(tmp_path):
+    path = _mission(tmp_path)
+    path.write_text(path.read_text().replace("sigma = 0.8", "sigma = 0.8\nradius = 1e9"))
+    _one_error_line(_invoke("validate", path), 2, "footprints.sensor.radius", "diagonal 8.485")
+    path = _mission(tmp_path)
+    path.write_text(path.read_text().replace("alpha = 1.0", "alpha = 1.0\nneighborhood = 2e6"))
+    _one_error_line(_invoke("validate", path), 2, "controller.neighborhood", "larger than")
+
+
+# ------------------------------------------------------------------ figures
+@pytest.fixture(scope="module")
+def tiny_result(tmp_path_factory):
+    from dfswarm.mission.load import load_scenario
+    from dfswarm.sim.simulate import simulate
+
+    return simulate(load_scenario(_mission(tmp_path_factory.mktemp("m"))))
+
+
+def test_huge_swarm_with_huge_reach_draws_few_artists(tiny_result):
+    """100,000 agents and a target reach of 1e9: tracks thinned, ends in one artist, the
+    reach circle (round the whole box) not drawn — so the figure draws in seconds."""
+    import dataclasses
+
+    from matplotlib.figure import Figure
+
+    import dfswarm as dfs
+    from dfswarm.output import plot
+
+    r = tiny_result
+    n = 100_000
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(-3, 3, (len(r.time), n, 2))
+    big = dfs.GaussianFootprint(2.0, 1.0, 1e9)
+    task = dataclasses.replace(
+        r.scenario.tasks[0], targets=[dataclasses.replace(r.scenario.tasks[0].targets[0],
+                                                          footprint=big)])  # fmt: skip
+    sc = dataclasses.replace(r.scenario, tasks=[task])
+    huge = dataclasses.replace(
+        r,
+        scenario=sc,
+        positions=pos,
+        headings=np.zeros((len(r.time), n)),
+        mode=np.ones((len(r.time), n), np.int8),
+        status=np.ones((len(r.time), n), np.int8),
+        membership=np.ones((len(r.time), n, 1), bool),
+    )
+    ax = Figure().add_subplot()
+    art = plot.plot_trajectories(huge, ax)
+    assert len(art["tracks"]) == plot.MAX_TRACKS
+    assert art["reach"] == []  # a circle holding the whole box has no visible outline
+    ends = sum(len(e.get_xdata()) for e in art["ends"])
+    assert ends == n  # every agent's end is still drawn
+    assert len(ax.lines) < plot.MAX_TRACKS + 10
+    assert all(len(t.get_xdata()) <= plot.MAX_TRACK_POINTS + 2 for t in art["tracks"])
+
+
+def test_legend_explains_circles_and_hides_no_target(tiny_result):
+    from matplotlib.figure import Figure
+
+    from dfswarm.output import plot
+
+    fig = Figure(layout="constrained")
+    ax = fig.add_subplot()
+    art = plot.plot_trajectories(tiny_result, ax)
+    labels = [t.get_text() for t in art["legend"].get_texts()]
+    assert any("reach" in s for s in labels) and art["reach"]
+    fig.canvas.draw()
+    box = art["legend"].get_window_extent()
+    for tg in art["targets"]:
+        x, y = ax.transData.transform(np.column_stack(tg.get_data())[0])
+        assert not box.contains(x, y)
+    assert min(t.get_zorder() for t in art["targets"]) > max(e.get_zorder() for e in art["ends"])
+
+
+def test_multi_task_figure_has_one_panel_per_task(tmp_path):
+    from dfswarm.mission.load import load_scenario
+    from dfswarm.output import plot
+    from dfswarm.sim.simulate import simulate
+
+    res = simulate(load_scenario("teams"), duration=0.2)
+    fig = plot.figure_for(res)
+    titles = [a.get_title() for a in fig.axes]
+    for name in res.task_names:
+        assert sum(f"task {name}" in t for t in titles) == 1, titles
