@@ -576,3 +576,28 @@ def test_multi_task_figure_has_one_panel_per_task(tmp_path):
     titles = [a.get_title() for a in fig.axes]
     for name in res.task_names:
         assert sum(f"task {name}" in t for t in titles) == 1, titles
+
+
+def test_interrupted_reproduce_leaves_nothing(tmp_path, monkeypatch):
+    import types
+
+    def fake(names, out, *, quiet=False):
+        (Path(out) / "fig2a").mkdir()
+        (Path(out) / "fig2a" / "summary.json").write_text("{}")
+        raise KeyboardInterrupt  # before REPRODUCTION.md
+
+    monkeypatch.setitem(
+        sys.modules, "dfswarm.paper.reproduce", types.SimpleNamespace(reproduce=fake)
+    )
+    res = _invoke("reproduce", "fig2a", "--out", tmp_path / "r")
+    assert res.exit_code == 130
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_bench_report_speaks_to_users():
+    import inspect
+
+    import dfswarm.apps.bench as bench
+
+    text = inspect.getsource(bench.format_report)
+    assert "issue" not in text.lower() and "MISSED" not in text

@@ -527,11 +527,11 @@ def format_report(res: dict) -> str:
     lines += ["", "Machine floors measured in this run (median s):"]
     for size, d in res["limits"].items():
         lines.append(f"  {size}: " + "; ".join(f"{k} {_fmt_s(v)}" for k, v in d.items()))
-    lines += ["", "Targets of issue 3 (this machine, this run):"]
+    lines += ["", "Speed goals of dfswarm (measured on this machine, in this run):"]
     for t in res["targets"]:
         v = t["value"]
         val = f"{v:.3g} {t['unit']}"
-        lines.append(f"  [{'ok' if t['holds'] else 'MISSED'}] {t['target']}: {val}")
+        lines.append(f"  [{'met' if t['holds'] else 'not met'}] {t['target']}: {val}")
     lines.append(f"\ntotal bench time {res['total_s']:.0f} s")
     return "\n".join(lines)
 

@@ -411,6 +411,12 @@ def reproduce(names: list[str] | None, out: Path, *, quiet: bool = False) -> Pat
         if f in COMPARISONS:
             (out / f).mkdir(exist_ok=True)
             save_figure(comparison_figure(f, results), out / f / f"{f}.png")
+            runs = ", ".join(f"../{r}/" for r in COMPARISONS[f])
+            (out / f / "README.md").write_text(
+                f"{f}.png compares the cost curves of the runs in {runs}; "
+                "this figure has no run of its own.\n",
+                encoding="utf-8",
+            )
     claims = check_claims(results)
     wanted = set(figures)
     claims = [c for c in claims if c.figure in wanted]
