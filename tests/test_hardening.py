@@ -379,20 +379,21 @@ def test_two_runs_racing_leave_one_consistent_run(tmp_path):
     assert _consistent_run(out) == ("alpha", "beta")[codes.index(0)]
 
 
-def test_sigint_at_many_points_leaves_old_or_new_run(tmp_path):
+def test_sigint_sigterm_at_many_points_leave_old_or_new_run(tmp_path):
     out = tmp_path / "run"
     assert _invoke("run", _mission(tmp_path, name="old"), "--out", out).exit_code == 0
     new = _mission(tmp_path, "n.toml", name="new", duration=10.0, spacing=0.1)
     seen = set()
-    for delay in (0.5, 2.0, 3.5, 5.0):  # Python starting, simulating, saving
+    delays = (0.5, 2.0, 3.5, 5.0)  # Python starting, simulating, saving
+    for delay, sig in zip(delays, [signal.SIGINT, signal.SIGTERM] * 2, strict=True):
         p = subprocess.Popen(_dfswarm("run", new, "--out", out, "--overwrite", "-q"),
                              stderr=subprocess.PIPE, text=True)  # fmt: skip
         time.sleep(delay)
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         code = p.wait(120)
         err = p.stderr.read()
-        # -SIGINT: interrupted while Python itself was starting, before dfswarm was imported
-        assert code in (0, 130, -signal.SIGINT) and "Traceback" not in err, err
+        # -sig: while Python itself was starting (or exiting), outside dfswarm's handlers
+        assert code in (0, 130, -sig) and "Traceback" not in err, err
         name = _consistent_run(out)
         # interrupted: the old run, or the new one if Ctrl-C came during the final renames
         # (held until the new run is in place) or while Python was exiting
@@ -601,3 +602,9 @@ def test_bench_report_speaks_to_users():
 
     text = inspect.getsource(bench.format_report)
     assert "issue" not in text.lower() and "MISSED" not in text
+
+
+def test_duration_shorter_than_dt_refused(tmp_path):
+    res = _invoke("run", _mission(tmp_path), "--out", tmp_path / "o", "--duration", "0.01")
+    _one_error_line(res, 2, "--duration", "dt = 0.1")
+    assert not (tmp_path / "o").exists()

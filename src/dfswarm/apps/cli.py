@@ -60,6 +60,7 @@ def _handled(func: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args, **kwargs):
         from ..output.io import OutputError
 
+        old_term = _terminate_like_ctrl_c()
         try:
             return func(*args, **kwargs)
         except (_BadInput, OutputError) as exc:
@@ -86,8 +87,23 @@ def _handled(func: Callable[..., Any]) -> Callable[..., Any]:
                 err=True,
             )
             sys.exit(EXIT_WRITE_FAILED)
+        finally:
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
 
     return wrapper
+
+
+def _terminate_like_ctrl_c():
+    """SIGTERM (kill, a batch system) cleans up like Ctrl-C; returns the previous handler."""
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, stop)
+    except ValueError:  # not the main thread
+        return None
 
 
 def _load(scenario: str):
@@ -210,6 +226,8 @@ def run(
     from ..sim.simulator import SimulationError
 
     sc = _load(scenario)
+    if duration is not None and 0 < duration < sc.dt:
+        raise _BadInput(f"--duration: {duration:g} is shorter than the time step dt = {sc.dt:g}")
     check_output_dir(out, overwrite)
     try:
         note = check_budget(sc, duration=duration, force=force)

@@ -333,6 +333,7 @@ def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> Path:
         if not p.exists():
             raise OutputError(f"{p}: is a dangling symbolic link")
         p = Path(os.path.realpath(p))
+    p = Path(os.path.abspath(p))  # "." and "runs/.." name their directory too
     if p.exists():
         if not p.is_dir():
             raise OutputError(f"{p}: exists and is not a directory")

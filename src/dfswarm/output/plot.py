@@ -40,6 +40,7 @@ _TRACK_CMAP = "tab10"
 _DPI = 130
 MAX_TRACKS = 500  # a huge swarm: this many tracks drawn (evenly chosen), every agent's end
 MAX_TRACK_POINTS = 400  # samples per drawn track
+MAX_CONTOUR_CELLS = 1000  # per axis, for the D* outline
 
 
 def _pyplot():
@@ -192,9 +193,11 @@ def plot_trajectories(
     # half the faintest region's level so that a broad low region shows beside strong spots
     multi = len(result.task_names) > 1
     if min(g.shape) > 1:
-        X, Y = g.mesh()
+        # a huge grid: outline from every s-th cell (a contour over 10^8 cells takes minutes)
+        s = max(1, -(-max(g.shape) // MAX_CONTOUR_CELLS))
+        X, Y = (m[::s, ::s] for m in g.mesh())
         for k, dk in enumerate(result.final_desired):
-            dk = np.asarray(dk)
+            dk = np.asarray(dk)[::s, ::s]
             levels = [r.level for r in sc.tasks[k].regions if r.level > 0]
             level = 0.5 * min(levels) if levels else 0.5 * dk.max()
             if dk.max() > 0:
