@@ -423,17 +423,21 @@ def test_budget_refuses_past_available_memory(tmp_path, monkeypatch):
     from dfswarm.mission.load import load_scenario
     from dfswarm.output import budget
 
-    path = _mission(tmp_path, spacing=0.01)  # 600 x 600 cells
+    path = _mission(tmp_path, spacing=0.002)  # 3000 x 3000 cells
     b = budget.estimate(load_scenario(path))
-    assert b.memory >= 600 * 600 * budget.GRID_BYTES_PER_CELL
-    assert b.output >= 2 * 600 * 600 * 8  # the final D* and E
-    monkeypatch.setattr(budget, "available_memory", lambda: b.memory // 4)
+    assert b.memory >= 3000**2 * budget.GRID_BYTES_PER_CELL
+    assert b.output >= 2 * 3000**2 * 8  # the final D* and E
+    monkeypatch.setattr(budget, "available_memory", lambda: b.memory // 2)
     line = _one_error_line(_invoke("run", path, "--out", tmp_path / "o"), 2, "--force")
     spacing = float(line.split("domain.spacing of ")[1].split()[0])
-    assert spacing > 0.01
+    assert spacing > 0.002
     fits = load_scenario(_mission(tmp_path, "f.toml", spacing=spacing))
-    assert budget.estimate(fits).memory <= b.memory // 4
+    assert budget.estimate(fits).memory <= b.memory // 2
     assert not (tmp_path / "o").exists()
+    sc = load_scenario(path)
+    assert budget.check_budget(sc, force=True, available=1) == ""  # --force: runs, under 1 GiB
+    huge = load_scenario(_mission(tmp_path, "h.toml", spacing=0.0006))  # 10^8 cells
+    assert "this run takes about 8." in budget.check_budget(huge, available=10**15)
 
 
 def test_first_run_says_it_compiles(tmp_path, monkeypatch):

@@ -1,6 +1,7 @@
 """What a run will take, said before it starts: memory and output size, against the machine.
 
-The estimate is coarse on purpose (within a factor of about two): a step keeps about ten
+The estimate is coarse on purpose (within a factor of about two; on a 2000 x 2000 grid it
+said 584 MB where the peak resident memory was 472 MB): a step keeps about ten
 float64 grids per task (D*, D, E, the gradient's two components, the potential field and the
 FFT's scratch), the record keeps every agent's position, heading, mode, status and task
 membership at every recorded sample, and trajectory.nc adds two grids per task (the final D*
@@ -17,7 +18,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from ..sim.scenario import Scenario
 
-GRID_BYTES_PER_CELL = 80  # ten float64 grids per task while stepping
+GRID_BYTES_PER_CELL = 80  # ten float64 grids per task while stepping (measured: ~73)
+BASE_BYTES = 200_000_000  # the process itself: Python, NumPy, SciPy, Numba and its kernels
 SAMPLE_BYTES_PER_AGENT = 8 * 3 + 1 + 1  # position (2) + heading as float64, mode, status
 ANNOUNCE_BYTES = 1 << 30  # say what a run takes once it passes 1 GiB (memory or output)
 
@@ -56,7 +58,7 @@ def estimate(scenario: Scenario, duration: float | None = None) -> Budget:
     per_sample = n * (SAMPLE_BYTES_PER_AGENT + tasks) + 8 * (1 + tasks)
     record = samples * per_sample
     final = 2 * tasks * cells * 8
-    memory = tasks * cells * GRID_BYTES_PER_CELL + 2 * record + final
+    memory = BASE_BYTES + tasks * cells * GRID_BYTES_PER_CELL + 2 * record + final
     return Budget(memory=int(memory), output=int(record + final), samples=samples)
 
 
@@ -90,13 +92,16 @@ def check_budget(
         g = scenario.grid
         area = (g.bounds[0][1] - g.bounds[0][0]) * (g.bounds[1][1] - g.bounds[1][0])
         tasks = max(1, len(scenario.tasks))
-        fit_cells = max(1.0, (0.8 * avail - (b.memory - tasks * g.size * GRID_BYTES_PER_CELL)))
-        fit_cells /= tasks * GRID_BYTES_PER_CELL + 16 * tasks
-        spacing = math.sqrt(area / fit_cells)
+        grid_bytes = tasks * (GRID_BYTES_PER_CELL + 16)
+        fit_cells = (0.8 * avail - (b.memory - tasks * g.size * GRID_BYTES_PER_CELL)) / grid_bytes
+        if fit_cells >= 1:
+            hint = f"a domain.spacing of {math.sqrt(area / fit_cells):.3g} or more would fit"
+        else:
+            hint = "even the coarsest grid would not fit: record fewer samples or agents"
         raise ValueError(
             f"{scenario.name}: the run needs {b.describe()}, but only {_size(avail)} of memory "
-            f"is available; a domain.spacing of {spacing:.3g} or more would fit "
-            "(or a larger simulation.record_every; --force runs it anyway)"
+            f"is available; {hint} (a larger simulation.record_every also helps; "
+            "--force runs it anyway)"
         )
     if b.memory >= ANNOUNCE_BYTES or b.output >= ANNOUNCE_BYTES:
         return f"{scenario.name}: this run takes {b.describe()}"
