@@ -437,7 +437,8 @@ def test_budget_refuses_past_available_memory(tmp_path, monkeypatch):
     sc = load_scenario(path)
     assert budget.check_budget(sc, force=True, available=1) == ""  # --force: runs, under 1 GiB
     huge = load_scenario(_mission(tmp_path, "h.toml", spacing=0.0006))  # 10^8 cells
-    assert "this run takes about 8." in budget.check_budget(huge, available=10**15)
+    # the issue measured 6.8 GB in one step and a 1.6 GB trajectory for such a grid
+    assert "9.8 GB of memory and 1.6 GB of output" in budget.check_budget(huge, available=10**15)
 
 
 def test_first_run_says_it_compiles(tmp_path, monkeypatch):
