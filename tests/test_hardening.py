@@ -613,3 +613,14 @@ def test_duration_shorter_than_dt_refused(tmp_path):
     res = _invoke("run", _mission(tmp_path), "--out", tmp_path / "o", "--duration", "0.01")
     _one_error_line(res, 2, "--duration", "dt = 0.1")
     assert not (tmp_path / "o").exists()
+
+
+def test_mp4_without_ffmpeg_refused_before_the_run(tmp_path, monkeypatch):
+    from matplotlib import animation
+
+    from dfswarm.sim import simulate as sim
+
+    monkeypatch.setattr(animation.FFMpegWriter, "isAvailable", classmethod(lambda cls: False))
+    monkeypatch.setattr(sim, "simulate", lambda *a, **k: pytest.fail("simulated"))
+    res = _invoke("run", _mission(tmp_path), "--out", tmp_path / "o", "--animate", "mp4")
+    _one_error_line(res, 2, "ffmpeg")

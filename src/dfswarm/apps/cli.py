@@ -229,6 +229,11 @@ def run(
     if duration is not None and 0 < duration < sc.dt:
         raise _BadInput(f"--duration: {duration:g} is shorter than the time step dt = {sc.dt:g}")
     check_output_dir(out, overwrite)
+    if animate == "mp4":
+        from matplotlib.animation import FFMpegWriter
+
+        if not FFMpegWriter.isAvailable():
+            raise _BadInput("--animate mp4 needs the ffmpeg program on the PATH (or --animate gif)")
     try:
         note = check_budget(sc, duration=duration, force=force)
     except ValueError as exc:
@@ -251,8 +256,9 @@ def run(
         finally:
             if progress is not None:
                 progress.close()
-        if talk and not no_figure and result.positions.shape[1] > 2000:
-            click.echo(f"drawing the figure of {result.positions.shape[1]:,} agents", err=True)
+        if talk and not no_figure and (result.positions.shape[1] > 2000 or sc.grid.size > 4e6):
+            n, (nx, ny) = result.positions.shape[1], sc.grid.shape
+            click.echo(f"drawing the figure ({n:,} agents, {nx} x {ny} cells)", err=True)
         write_result_files(result, stage, figure=not no_figure)
         if animate:
             from ..output.animate import animate as _animate
