@@ -326,6 +326,14 @@ def test_out_checked_before_the_run(tmp_path, monkeypatch, out):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "file", "m.toml", "ro"]
 
 
+def test_current_directory_is_never_replaced(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    assert _invoke("run", _mission(tmp_path), "--out", out).exit_code == 0
+    monkeypatch.chdir(out)
+    _one_error_line(_invoke("run", tmp_path / "m.toml", "--out", ".", "--overwrite"), 2, "current")
+    assert _consistent_run(out) == "tiny"
+
+
 def test_stale_leftovers_of_a_killed_writer_are_cleaned(tmp_path):
     """SIGKILL between the two renames of an overwrite: the old run is put back."""
     old = tmp_path / ".run.12345.old"

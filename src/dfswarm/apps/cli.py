@@ -133,6 +133,7 @@ def _kernels_compiled() -> bool:
     where = [Path(spec.origin).parent / "__pycache__"] if spec and spec.origin else []
     if os.environ.get("NUMBA_CACHE_DIR"):
         where.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    where.append(Path.home() / ".cache" / "numba")  # used when the package is read-only
     return any(any(d.rglob("kernels.*.nbi")) for d in where if d.is_dir())
 
 

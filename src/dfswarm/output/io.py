@@ -334,6 +334,9 @@ def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> Path:
             raise OutputError(f"{p}: is a dangling symbolic link")
         p = Path(os.path.realpath(p))
     p = Path(os.path.abspath(p))  # "." and "runs/.." name their directory too
+    cwd = Path.cwd()
+    if p.exists() and (cwd == p or p in cwd.parents):  # it would be renamed under our feet
+        raise OutputError(f"{p}: is the current directory or contains it; give another one")
     if p.exists():
         if not p.is_dir():
             raise OutputError(f"{p}: exists and is not a directory")
