@@ -228,7 +228,9 @@ def test_fuzzed_bundled_files_accept_or_one_line():
                 yield (*loc, i)
                 yield from paths(v, (*loc, i))
 
-    @settings(max_examples=120, deadline=None, suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=120, deadline=None, database=None, suppress_health_check=list(HealthCheck)
+    )
     @given(st.sampled_from(names), st.data())
     def check(name, data):
         doc = json.loads(json.dumps(docs[name]))
