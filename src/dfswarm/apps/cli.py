@@ -246,5 +246,9 @@ def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
     _bench(json_out=json_out, plot=plot, quick=quick)
 
 
+from .live.command import serve  # noqa: E402  (its own module: the live interface)
+
+main.add_command(serve)
+
 if __name__ == "__main__":  # pragma: no cover
     main()
