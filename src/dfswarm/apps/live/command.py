@@ -52,6 +52,5 @@ def serve(scenario: str, port: int, host: str, no_browser: bool, save_dir: Path)
     except (ValueError, OSError, LiveUnavailable) as exc:  # ScenarioError, LiveError: ValueError
         click.echo(f"error: {' '.join(str(exc).split())}", err=True)
         sys.exit(2)
-    except KeyboardInterrupt:  # uvicorn handles Ctrl-C itself; this is a second one
-        click.echo("interrupted", err=True)
-        sys.exit(130)
+    except KeyboardInterrupt:  # Ctrl-C is how a live session ends: uvicorn has shut down
+        click.echo("dfswarm live: stopped")

@@ -431,6 +431,16 @@ class LiveServer:
         self.stop()
 
 
+def host_warning(host: str) -> str | None:
+    """The warning printed when the server listens beyond this machine."""
+    if host in LOOPBACK:
+        return None
+    return (
+        f"warning: listening on {host}: anyone who can reach this machine and has the URL "
+        "(with its token) can drive the mission"
+    )
+
+
 def serve(
     scenario,
     *,
@@ -444,11 +454,9 @@ def serve(
     require()
     import uvicorn
 
-    if host not in LOOPBACK:
-        echo(
-            f"warning: listening on {host}: anyone who can reach this machine and has the "
-            "URL (with its token) can drive the mission"
-        )
+    warning = host_warning(host)
+    if warning:
+        echo(warning)
     mission = LiveMission(scenario)
     token = secrets.token_urlsafe(24)
     sock = bind(host, port)
