@@ -118,17 +118,19 @@ function scale() {
 function draw() {
   if (!frame || !state) return;
   const f = frame;
-  // heat map: D* in blue, max(0, E) in orange, on one colour scale
+  // heat map: D* as blue over white, max(0, E) as orange over that, on one colour scale
   heat.width = f.mw; heat.height = f.mh;
   const hctx = heat.getContext("2d");
   const img = hctx.createImageData(f.mw, f.mh);
   const top = Math.max(f.dmax, f.emax, 1e-12);
   const ds = f.dmax / top, es = f.emax / top;
   for (let p = 0; p < f.mw * f.mh; p++) {
-    const d = (f.dstar[p] / 255) * ds, e = (f.error[p] / 255) * es;
-    img.data[4 * p] = 255 - 200 * d + 0 * e;
-    img.data[4 * p + 1] = 255 - 120 * d - 110 * e;
-    img.data[4 * p + 2] = 255 - 40 * d - 230 * e;
+    const a = 0.75 * Math.min(1, (f.dstar[p] / 255) * ds);
+    const b = 0.85 * Math.min(1, (f.error[p] / 255) * es);
+    const blue = [255 - a * 195, 255 - a * 135, 255 - a * 35];
+    img.data[4 * p] = blue[0] * (1 - b) + 235 * b;
+    img.data[4 * p + 1] = blue[1] * (1 - b) + 110 * b;
+    img.data[4 * p + 2] = blue[2] * (1 - b) + 20 * b;
     img.data[4 * p + 3] = 255;
   }
   hctx.putImageData(img, 0, 0);

@@ -1,0 +1,134 @@
+"""The live page in a real browser (Debian's chromium driven by Playwright): it loads without
+console errors, the canvas moves while running and stands still while paused, a click adds
+an agent, a brush stroke raises D* where it was drawn, and the downloaded TOML validates.
+
+Skipped when chromium or Playwright is missing (``.ci/run`` installs both). Set
+``DFSWARM_LIVE_SCREENSHOT=docs/live.png`` to keep a screenshot of the run.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+
+import pytest
+
+pytest.importorskip("starlette", reason="needs the live extra: pip install 'dfswarm[live]'")
+httpx = pytest.importorskip("httpx")
+sync_api = pytest.importorskip("playwright.sync_api")
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+if not os.path.exists(CHROMIUM):
+    pytest.skip("chromium is not installed (apt-get install chromium)", allow_module_level=True)
+
+from dfswarm.apps.live.server import LiveServer  # noqa: E402
+from dfswarm.apps.live.session import LiveMission  # noqa: E402
+from dfswarm.mission.load import load_scenario  # noqa: E402
+
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    mission = LiveMission(load_scenario("example"))
+    with LiveServer(mission, save_dir=tmp_path_factory.mktemp("saved")) as srv:
+        yield srv
+
+
+@pytest.fixture(scope="module")
+def page(live):
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        pg = browser.new_page(viewport={"width": 1000, "height": 860}, accept_downloads=True)
+        pg.errors = []
+        pg.on("console", lambda m: m.type == "error" and pg.errors.append(m.text))
+        pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+        pg.goto(live.url("/"))
+        pg.wait_for_function("document.getElementById('status').textContent.includes('step')")
+        yield pg
+        browser.close()
+
+
+def _api(live, path, body=None):
+    if body is None:
+        return httpx.get(live.url(path), timeout=10).json()
+    return httpx.post(live.url(path), json=body, timeout=10).json()
+
+
+def _until(predicate, limit: float = 10.0):
+    end = time.monotonic() + limit
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError("condition not met in time")
+
+
+def _to_px(page, x, y):
+    """Page coordinates of domain point (x, y) on the field canvas (domain [-10, 10]^2)."""
+    box = page.locator("#field").bounding_box()
+    return box["x"] + (x + 10) / 20 * box["width"], box["y"] + (10 - y) / 20 * box["height"]
+
+
+def test_page_loads_without_console_errors(page):
+    page.wait_for_timeout(300)
+    assert page.errors == []
+    assert "dfswarm live: example" in page.text_content("#title")
+
+
+def test_canvas_moves_while_running_and_not_while_paused(page, live):
+    _api(live, "/api/run", {"action": "resume"})
+    canvas = page.locator("#field")
+    a = canvas.screenshot()
+    page.wait_for_timeout(400)
+    assert canvas.screenshot() != a
+    _api(live, "/api/run", {"action": "pause"})
+    page.wait_for_function("document.getElementById('status').textContent.includes('paused')")
+    page.wait_for_timeout(200)
+    b = canvas.screenshot()
+    page.wait_for_timeout(400)
+    assert canvas.screenshot() == b
+
+
+def test_click_adds_an_agent(page, live):
+    n = _api(live, "/api/state")["agents"]["count"]
+    page.check("input[name=tool][value=add]")
+    page.mouse.click(*_to_px(page, 2.0, -6.0))
+    state = _until(lambda: (s := _api(live, "/api/state"))["agents"]["count"] == n + 1 and s)
+    x, y = state["agents"]["positions"][n]
+    assert abs(x - 2.0) < 0.1 and abs(y + 6.0) < 0.1  # where it was clicked (1 px = 0.03)
+
+
+def test_brush_stroke_raises_dstar_where_drawn(page, live):
+    before = _api(live, "/api/probe?x=-7&y=-8")["dstar"][0]
+    away = _api(live, "/api/probe?x=7&y=8")["dstar"][0]
+    page.check("input[name=tool][value=paint]")
+    page.mouse.move(*_to_px(page, -8.0, -8.0))
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(*_to_px(page, -8.0 + 0.2 * k, -8.0))
+    page.mouse.up()
+    _until(lambda: _api(live, "/api/probe?x=-7&y=-8")["dstar"][0] > before + 0.1)
+    assert _api(live, "/api/probe?x=7&y=8")["dstar"][0] == away
+    page.check("input[name=tool][value=select]")
+    assert page.errors == []
+
+
+def test_saved_toml_validates(page, live, tmp_path):
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+
+    with page.expect_download() as dl:
+        page.click("#save")
+    path = tmp_path / "mission.toml"
+    dl.value.save_as(path)
+    res = CliRunner().invoke(main, ["validate", str(path)])
+    assert res.exit_code == 0, res.output
+    assert "6 agents" in res.output  # the agent the click added is in it
+    shot = os.environ.get("DFSWARM_LIVE_SCREENSHOT")
+    if shot:
+        _api(live, "/api/run", {"action": "resume"})
+        page.wait_for_timeout(1500)
+        page.screenshot(path=shot)
+    assert page.errors == []
