@@ -100,7 +100,7 @@ class Hub:
             if m.running and now >= next_step:
                 period = 1.0 / m.speed
                 late = now - next_step
-                k = 1 if late < period else min(20, int(late / period) + 1)  # catch up a little
+                k = 1 if late < period else min(5, int(late / period) + 1)  # catch up a little
                 await asyncio.to_thread(m.advance, k)
                 next_step = max(next_step + k * period, time.perf_counter() - period)
             now = time.perf_counter()

@@ -230,6 +230,10 @@ function showState() {
   $("radius").max = state.limits.max_brush;
   const g = state.groups[0];
   if (document.activeElement !== $("law")) $("law").value = g.law;
+  if (document.activeElement !== $("speed")) {
+    $("speed").value = state.speed;
+    $("speed-out").textContent = state.speed;
+  }
   const box = $("gains");
   const keys = Object.keys(g.gains).filter((k) => g.gains[k] !== null);
   if (box.dataset.keys !== keys.join(",") + g.law) {
