@@ -131,6 +131,30 @@ def test_bad_payloads_are_one_line(mission, call, payload, message):
     assert str(err.value).startswith(message) and "\n" not in str(err.value)
 
 
+def test_a_failing_step_pauses_the_run_instead_of_ending_it(mission, monkeypatch):
+    from dfswarm.sim.simulator import SimulationError
+
+    def blow_up(state, command=None):
+        raise SimulationError(state.step, state.time, "the cost J")
+
+    monkeypatch.setattr(mission.sim, "step", blow_up)
+    v = mission.version
+    mission.advance(3)
+    assert not mission.running and mission.version == v + 1
+    assert "the cost J is not finite" in mission.describe()["error"]
+    monkeypatch.undo()
+    mission.run_control({"action": "resume"})
+    mission.advance(2)
+    assert mission.running and mission.state.step == 2 and mission.error == ""
+
+
+def test_saving_with_no_active_agent_is_refused_in_one_line(mission):
+    mission.edit_agents({"op": "lose", "agents": list(range(5))})
+    mission.advance(2)  # the swarm is empty but the mission still steps
+    with pytest.raises(LiveError, match=r"^save: no active agent left"):
+        mission_files(mission)
+
+
 # --------------------------------------------------------------------------- saving
 def test_saved_toml_validates_and_replays_the_live_state(mission, tmp_path):
     mission.advance(10)

@@ -26,7 +26,6 @@ from dfswarm.apps.live.session import LiveMission  # noqa: E402
 from dfswarm.mission.load import load_scenario  # noqa: E402
 
 
-
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     mission = LiveMission(load_scenario("example"))

@@ -176,6 +176,8 @@ def create_app(
                 return error(str(exc))
             except (ValueError, KeyError, IndexError, TypeError) as exc:  # an edit's own check
                 return error(f"{request.url.path.removeprefix('/api/')}: {exc}")
+            except OSError as exc:  # the save directory cannot be written
+                return error(f"{request.url.path.removeprefix('/api/')}: cannot write: {exc}", 500)
             hub.poke()
             return out if isinstance(out, Response) else JSONResponse(out)
 

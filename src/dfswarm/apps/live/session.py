@@ -127,8 +127,10 @@ class LiveMission:
                 try:
                     self.state, _ = self.sim.step(self.state)
                     self.evaluation = self.sim.evaluate(self.state)
-                except SimulationError as exc:
-                    self.running, self.error = False, str(exc)
+                except (SimulationError, ValueError, ArithmeticError) as exc:
+                    # a run gone wrong (gains too large, say) pauses; undo or resume from here
+                    self.running, self.error = False, " ".join(str(exc).split())
+                    self.version += 1  # the next frame shows the pause
                     return
                 self._record()
 
