@@ -1,6 +1,7 @@
 """The live page in a real browser (Debian's chromium driven by Playwright): it loads without
 console errors, the canvas moves while running and stands still while paused, a click adds
-an agent, a brush stroke raises D* where it was drawn, and the downloaded TOML validates.
+an agent, a clicked agent can be lost and the loss undone, a target can be dragged, a brush
+stroke raises D* where it was drawn, and the downloaded TOML validates.
 
 Skipped when chromium or Playwright is missing (``.ci/run`` installs both). Set
 ``DFSWARM_LIVE_SCREENSHOT=docs/live.png`` to keep a screenshot of the run.
@@ -96,6 +97,28 @@ def test_click_adds_an_agent(page, live):
     state = _until(lambda: (s := _api(live, "/api/state"))["agents"]["count"] == n + 1 and s)
     x, y = state["agents"]["positions"][n]
     assert abs(x - 2.0) < 0.1 and abs(y + 6.0) < 0.1  # where it was clicked (1 px = 0.03)
+
+
+def test_select_and_lose_an_agent_then_undo(page, live):
+    x, y = _api(live, "/api/state")["agents"]["positions"][0]  # paused: it stays there
+    page.check("input[name=tool][value=select]")
+    page.mouse.click(*_to_px(page, x, y))
+    page.click("#lose")
+    _until(lambda: _api(live, "/api/state")["agents"]["status"][0] == "lost")
+    page.click("#undo")
+    _until(lambda: _api(live, "/api/state")["agents"]["status"][0] == "active")
+
+
+def test_drag_a_target(page, live):
+    tx, ty = _api(live, "/api/state")["tasks"][0]["targets"][2]["position"]
+    page.check("input[name=tool][value=select]")
+    page.mouse.move(*_to_px(page, tx, ty))
+    page.mouse.down()
+    page.mouse.move(*_to_px(page, tx + 1.0, ty - 1.0), steps=5)
+    page.mouse.up()
+    moved = _until(lambda: (p := _api(live, "/api/state")["tasks"][0]["targets"][2]["position"])
+                   != [tx, ty] and p)  # fmt: skip
+    assert abs(moved[0] - (tx + 1.0)) < 0.1 and abs(moved[1] - (ty - 1.0)) < 0.1
 
 
 def test_brush_stroke_raises_dstar_where_drawn(page, live):

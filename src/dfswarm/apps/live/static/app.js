@@ -331,10 +331,10 @@ window.addEventListener("mouseup", (ev) => {
   } else if (d.tool === "paint" || d.tool === "erase") {
     if (strokeTimer) { clearTimeout(strokeTimer); }
     flushStroke();
-  } else if (d.tool === "select" && d.target && inside) {
+  } else if (d.tool === "select" && d.target && inside && Math.hypot(px - d.start[0], py - d.start[1]) > 4) {
     api("/api/targets", { op: "move", task: d.target[0], index: d.target[1], position: toWorld(px, py) });
-  } else if (d.tool === "select") {
-    const moved = Math.hypot(px - d.start[0], py - d.start[1]) > 4;
+  } else if (d.tool === "select") {  // a click selects an agent (even one over a target)
+    const moved = !d.target && Math.hypot(px - d.start[0], py - d.start[1]) > 4;
     if (!ev.shiftKey) selected.clear();
     if (moved) {
       const [ax, bx] = [Math.min(d.start[0], px), Math.max(d.start[0], px)];
