@@ -11,89 +11,33 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import Annotated, Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ...core.tasks import DiskRegion, PolygonRegion, Target
-from ...mission.spec import AgentSpec, ControllerSpec, Name, Point, _problem, key_path
+from ...mission.spec import ControllerSpec
 from ...sim.recorder import Recorder
 from ...sim.simulator import SimulationError, Simulator
 from ...sim.state import MODE_NAMES, STATUS_NAMES, Status
+from .payloads import (
+    MAX_AGENTS,
+    MAX_LEVEL,
+    MAX_POINTS,
+    MAX_SPEED,
+    AddAgents,
+    LawEdit,
+    LiveError,
+    LoseAgents,
+    RegionEdit,
+    RunControl,
+    TargetEdit,
+    parse,
+)
 
-MAX_AGENTS = 1000  # the whole swarm, added agents included
-MAX_POINTS = 200  # points of one brush stroke or one add-agents call
 MAX_REGIONS = 2000  # region terms per task (every brush dab is one)
-MAX_LEVEL = 100.0  # brush level
 MAX_UNDO = 200
 MAX_SAMPLES = 4000  # recorded samples; past this the recording keeps every other one
-MAX_SPEED = 1000.0  # steps per second
-
-
-class LiveError(ValueError):
-    """A refused API payload or edit: one line, ``field: problem``."""
-
-
-# --------------------------------------------------------------------------- payloads
-class _Payload(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
-
-
-TaskRef = str | Annotated[int, Field(ge=0)]
-Index = Annotated[int, Field(ge=0)]
-
-
-class TargetEdit(_Payload):
-    op: Literal["move", "add", "remove"]
-    task: TaskRef = 0
-    index: Index | None = None
-    position: Point | None = None
-    footprint: Name | None = None
-
-
-class RegionEdit(_Payload):
-    op: Literal["paint", "erase", "add", "remove"]
-    task: TaskRef = 0
-    points: Annotated[list[Point], Field(min_length=1, max_length=MAX_POINTS)] | None = None
-    radius: Annotated[float, Field(gt=0)] | None = None
-    level: Annotated[float, Field(gt=0, le=MAX_LEVEL)] = 0.5
-    shape: Literal["disk", "polygon"] = "disk"
-    center: Point | None = None
-    vertices: Annotated[list[Point], Field(min_length=3, max_length=MAX_POINTS)] | None = None
-    index: Index | None = None
-
-
-class AddAgents(AgentSpec):
-    op: Literal["add"]
-    positions: Annotated[list[Point], Field(min_length=1, max_length=MAX_POINTS)]
-
-
-class LoseAgents(_Payload):
-    op: Literal["lose"]
-    agents: Annotated[list[Index], Field(min_length=1, max_length=MAX_AGENTS)]
-
-
-class LawEdit(ControllerSpec):
-    group: Index | None = None
-
-
-class RunControl(_Payload):
-    action: Literal["pause", "resume", "step", "speed"]
-    steps: Annotated[int, Field(ge=1, le=1000)] = 1
-    speed: Annotated[float, Field(gt=0, le=MAX_SPEED)] | None = None
-
-
-def parse(model: type[BaseModel], data: Any, where: str) -> Any:
-    """Validate ``data`` against ``model``; LiveError ``where: key: problem`` on failure."""
-    if not isinstance(data, dict):
-        raise LiveError(f"{where}: expected a JSON object")
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors(include_url=False)[0]
-        key = key_path(tuple(err["loc"]))
-        raise LiveError(": ".join(p for p in (where, key, _problem(err)) if p)) from None
 
 
 # --------------------------------------------------------------------------- the mission
