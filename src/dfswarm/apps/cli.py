@@ -361,6 +361,10 @@ def show(name: str) -> None:
     click.echo(path.read_text(encoding="utf-8"), nl=False)
 
 
+from .live.command import serve  # noqa: E402  (its own module: the live interface)
+
+main.add_command(serve)
+
 if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual
     signal.signal(signal.SIGINT, _SIGINT)
 
