@@ -13,7 +13,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "src" / "dfswarm"
 # lower layers first; a module may import from its own layer or any layer left of it
 LAYERS = ["core", "sim", "mission", "output", "paper", "apps"]
-RANK = {"core": 0, "sim": 1, "mission": 2, "output": 2, "paper": 3, "apps": 4}
+RANK = {"core": 0, "sim": 1, "mission": 2, "output": 2, "paper": 3, "apps": 4, "envs": 4}
 # the one declared upward reach: Result's convenience methods call the output layer
 ALLOWED = {("sim/result.py", "output")}
 
@@ -66,7 +66,8 @@ def test_every_module_is_in_a_layer():
 def test_import_loads_no_heavy_dependency():
     code = (
         "import sys, dfswarm\n"
-        "heavy = ['numba', 'scipy', 'pydantic', 'matplotlib', 'xarray', 'click', 'PIL']\n"
+        "heavy = ['numba', 'scipy', 'pydantic', 'matplotlib', 'xarray', 'click', 'PIL',\n"
+        "         'gymnasium', 'pettingzoo']\n"
         "print(','.join(m for m in heavy if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

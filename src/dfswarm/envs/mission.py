@@ -1,0 +1,186 @@
+"""The part both learning environments share: a mission driven through
+:class:`dfswarm.Simulator` from outside — actions become velocity commands, each step's
+evaluation becomes observations and rewards. It never steps time itself: every step is one
+``Simulator.step`` (outside commands, then the safety filter, then the vehicles)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import numpy as np
+
+from ..sim.simulator import CommandError, Simulator
+from ..sim.state import Status
+from .observe import ObservationConfig, Observer
+
+# A vehicle with no speed limit is given this one for the action space (length units/s):
+# the laws of the bundled missions stay below 12 (measured), so it clips none of them.
+DEFAULT_SPEED = 20.0
+ACTION_KINDS = ("continuous", "discrete")
+REWARDS = ("team", "share")
+# the discrete moves: stay, then eight headings 45° apart at full speed
+MOVES = np.vstack([[0.0, 0.0], [[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4]])
+
+
+class ActionError(ValueError):
+    """An action that cannot be applied (wrong shape, not finite, unknown agent)."""
+
+
+def require_rl() -> None:
+    """Fail with a message that names the extra when Gymnasium or PettingZoo are missing."""
+    import importlib.util
+
+    missing = [m for m in ("gymnasium", "pettingzoo") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ImportError(f"dfswarm.envs needs {' and '.join(missing)}: pip install 'dfswarm[rl]'")
+
+
+def resolve_scenario(scenario, spacing: float | None = None):
+    """A Scenario from a bundled name, a path or a Scenario; ``spacing`` re-grids it."""
+    from ..sim.scenario import Scenario
+
+    if isinstance(scenario, str | os.PathLike):
+        from ..mission.load import load_scenario
+
+        scenario = load_scenario(scenario)
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario: expected a name, a path or a Scenario (got {scenario!r})")
+    if spacing is not None:
+        from ..core.grid import Grid
+
+        scenario = dataclasses.replace(scenario, grid=Grid(scenario.grid.bounds, float(spacing)))
+    return scenario
+
+
+class Mission:
+    """A scenario, its simulator and observer, and the current state of one episode."""
+
+    def __init__(
+        self,
+        scenario,
+        *,
+        actions: str = "continuous",
+        reward: str = "team",
+        tolerance: float | None = None,
+        observation: ObservationConfig | None = None,
+        spacing: float | None = None,
+        dt: float | None = None,
+        duration: float | None = None,
+        safety=None,
+        speed_limit: float | None = None,
+    ) -> None:
+        if actions not in ACTION_KINDS:
+            raise ValueError(f"actions must be one of {ACTION_KINDS} (got {actions!r})")
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS} (got {reward!r})")
+        self.scenario = resolve_scenario(scenario, spacing)
+        self.sim = Simulator(self.scenario, dt=dt, duration=duration, safety=safety)
+        self.observer = Observer(self.sim, observation or ObservationConfig())
+        self.actions = actions
+        self.reward = reward
+        tol = self.scenario.stop_tolerance if tolerance is None else float(tolerance)
+        self.tolerance = tol
+        groups = self.sim.groups
+        self.group = np.concatenate([np.full(len(g), i) for i, g in enumerate(groups)])
+        self.n = len(self.group)
+        fallback = DEFAULT_SPEED if speed_limit is None else float(speed_limit)
+        per_group = [v.max_speed or fallback for v in self.sim.vehicles]
+        self.speed = np.array([per_group[g] for g in self.group], dtype=float)
+        self.names = [f"agent_{i}" for i in range(self.n)]
+        self.state = None
+        self.evaluation = None
+        self.obs: dict[str, np.ndarray] | None = None
+        self._cost_map: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed: int | None = None):
+        """Start an episode; ``seed`` seeds the random losses (None: the scenario's seed)."""
+        self.state = self.sim.reset(seed=seed)
+        self._observe()
+        return self.obs
+
+    def _observe(self) -> None:
+        self.evaluation = ev = self.sim.evaluate(self.state)
+        self.obs = self.observer.observe(self.state, ev)
+        self._cost_map = self.cost_map(ev) if self.reward == "share" else None
+
+    def step(self, command: np.ndarray) -> np.ndarray:
+        """One simulator step under ``command`` ((n, 2), NaN rows: the law's); returns the
+        per-agent reward (−ΔJ, or each agent's share of it)."""
+        before, map_before = self.evaluation.cost, self._cost_map
+        pos_before = np.array(self.state.positions)
+        try:
+            self.state, _ = self.sim.step(self.state, command=command)
+        except CommandError as exc:  # checked before, so this is a simulator-side refusal
+            raise ActionError(str(exc).replace("command:", "action:", 1)) from None
+        self._observe()
+        if self.reward == "team":
+            return np.full(self.n, before - self.evaluation.cost)
+        return self._shares(map_before - self._cost_map, pos_before, self.state.positions)
+
+    @property
+    def active(self) -> np.ndarray:
+        return self.state.status == Status.ACTIVE
+
+    def done(self) -> tuple[bool, bool]:
+        """(terminated: J ≤ tolerance, truncated: the mission's duration reached)."""
+        term = self.tolerance is not None and self.evaluation.cost <= self.tolerance
+        return bool(term), bool(self.sim.finished(self.state))
+
+    # ------------------------------------------------------------------ actions
+    def command(self, actions: dict[int, Any]) -> np.ndarray:
+        """(n, 2) velocity commands from {agent index: action}; the others' rows NaN."""
+        u = np.full((self.n, 2), np.nan)
+        for i, a in actions.items():
+            u[i] = self._one(i, a)
+        return u
+
+    def _one(self, i: int, action) -> np.ndarray:
+        name, s = self.names[i], self.speed[i]
+        if self.actions == "discrete":
+            a = np.asarray(action)
+            if a.shape != () or not np.issubdtype(a.dtype, np.integer) or not 0 <= a < len(MOVES):
+                raise ActionError(f"action of {name}: expected a move 0..{len(MOVES) - 1} "
+                                  f"(got {action!r})")  # fmt: skip
+            return s * MOVES[int(a)]
+        try:
+            a = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ActionError(f"action of {name}: expected (vx, vy) (got {action!r})") from None
+        if a.shape != (2,):
+            raise ActionError(f"action of {name}: expected shape (2,), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ActionError(f"action of {name}: velocity is not finite ({a.tolist()})")
+        norm = float(np.hypot(a[0], a[1]))
+        return a * (s / norm) if norm > s else a  # clipped to the vehicle's speed
+
+    # ------------------------------------------------------------------ rewards
+    def cost_map(self, ev) -> np.ndarray:
+        """Per cell: Σ_k w_k f_k(E_k) σ_k ΔA, so that its sum is J."""
+        fs, eng = ev.fields, self.sim.engine
+        out = np.zeros(self.sim.grid.shape)
+        for k, task in enumerate(eng.tasks):
+            c = task.penalty.value(fs.error[k])
+            if eng.sigma[k] is not None:
+                c = c * eng.sigma[k]
+            out += task.weight * c
+        return out * self.sim.grid.cell_area
+
+    def _shares(self, fall: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """Each agent's share: the fall of J over the cells its footprints reached during the
+        step (a disk around where it started, of its support radius plus the distance it
+        moved). Where footprints overlap, the cells count for each agent."""
+        grid = self.sim.grid
+        X, Y = self.sim.engine.mesh()
+        out = np.zeros(self.n)
+        h = min(grid.dx, grid.dy)
+        for i in np.flatnonzero(~np.isnan(before[:, 0])):
+            fps = self.sim.groups[self.group[i]].task_footprints("").values()
+            p = before[i]
+            r = max(fp.resolve(h).support for fp in fps) + float(np.hypot(*(after[i] - p)))
+            wi, wj = grid.window(tuple(p), r)
+            disk = (X[wi, wj] - p[0]) ** 2 + (Y[wi, wj] - p[1]) ** 2 <= r * r
+            out[i] = float(np.sum(fall[wi, wj][disk]))
+        return out
