@@ -81,8 +81,12 @@ class ParallelSwarmEnv(ParallelEnv):
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``seed`` seeds the mission's random losses (None: the
-        scenario's own seed); the starting poses are the scenario's."""
+        scenario's own seed) and every agent's action space (agents that join later too);
+        the starting poses are the scenario's."""
         self.mission.reset(seed)
+        if seed is not None:
+            for i, space in enumerate(self._act_spaces.values()):
+                space.seed(seed + i)
         self.agents = [self.possible_agents[i] for i in np.flatnonzero(self.mission.active)]
         return self._observations(self.agents), {a: {} for a in self.agents}
 

@@ -18,20 +18,42 @@ def _shapes(mission: Mission) -> dict[str, tuple[int, ...]]:
     return shapes
 
 
-def _low(key: str) -> float:
-    return 0.0 if key in ("error", "desired", "neighbour_mask") else -np.inf
+# the field integrals have no useful bound; Gymnasium's checker asks for finite ones
+UNBOUNDED = 1e9
 
 
-def _high(key: str) -> float:
-    return 1.0 if key == "neighbour_mask" else np.inf
+def _bounds(mission: Mission) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """(low, high) of every observation of one agent."""
+    (x0, x1), (y0, y1) = mission.sim.grid.bounds
+    v, big = float(mission.speed.max()), UNBOUNDED
+    out = {key: (-big, big) for key in ("descent", "pull")}
+    out.update(
+        position=(np.array([x0, y0]), np.array([x1, y1])),
+        velocity=(-v, v),
+        heading=(-1.0, 1.0),
+        coverage=(-big, big),  # C_i^R can be < 0 where others over-cover
+        error=(0.0, big),
+        desired=(0.0, big),
+        neighbours=(np.array([x0 - x1, y0 - y1]), np.array([x1 - x0, y1 - y0])),
+        neighbour_mask=(0.0, 1.0),
+    )
+    return out
+
+
+def _box(low, high, shape):
+    from gymnasium import spaces
+
+    low = np.broadcast_to(np.asarray(low, dtype=DTYPE), shape)
+    high = np.broadcast_to(np.asarray(high, dtype=DTYPE), shape)
+    return spaces.Box(low.copy(), high.copy(), dtype=DTYPE)
 
 
 def agent_observation_space(mission: Mission):
     """One agent's observation: a Dict of float32 Boxes (see :mod:`dfswarm.envs.observe`)."""
     from gymnasium import spaces
 
-    return spaces.Dict({key: spaces.Box(_low(key), _high(key), shape, DTYPE)
-                        for key, shape in _shapes(mission).items()})  # fmt: skip
+    bounds = _bounds(mission)
+    return spaces.Dict({key: _box(*bounds[key], shape) for key, shape in _shapes(mission).items()})
 
 
 def agent_action_space(mission: Mission, i: int):
@@ -50,8 +72,8 @@ def team_observation_space(mission: Mission):
     from gymnasium import spaces
 
     n = mission.n
-    parts = {key: spaces.Box(_low(key), _high(key), (n, *shape), DTYPE)
-             for key, shape in _shapes(mission).items()}  # fmt: skip
+    bounds = _bounds(mission)
+    parts = {key: _box(*bounds[key], (n, *shape)) for key, shape in _shapes(mission).items()}
     parts["active"] = spaces.Box(0.0, 1.0, (n,), DTYPE)
     return spaces.Dict(parts)
 
