@@ -133,8 +133,26 @@ class Mission:
     def command(self, actions: dict[int, Any]) -> np.ndarray:
         """(n, 2) velocity commands from {agent index: action}; the others' rows NaN."""
         u = np.full((self.n, 2), np.nan)
-        for i, a in actions.items():
-            u[i] = self._one(i, a)
+        idx = np.fromiter(actions.keys(), dtype=np.int64, count=len(actions))
+        try:  # all at once; a bad action falls back to one at a time, which names it
+            a = np.array(list(actions.values()))
+        except ValueError:
+            a = None
+        if a is not None and self.actions == "discrete":
+            ok = a.shape == (len(idx),) and np.issubdtype(a.dtype, np.integer)
+            if ok and ((a >= 0) & (a < len(MOVES))).all():
+                u[idx] = self.speed[idx, None] * MOVES[a]
+                return u
+        elif a is not None and a.shape == (len(idx), 2) and np.issubdtype(a.dtype, np.number):
+            a = a.astype(float)
+            if np.isfinite(a).all():
+                norm = np.hypot(a[:, 0], a[:, 1])
+                s = self.speed[idx]
+                scale = np.where(norm > s, s / np.where(norm > 0, norm, 1.0), 1.0)
+                u[idx] = a * scale[:, None]  # clipped to the vehicle's speed
+                return u
+        for i, v in actions.items():
+            u[i] = self._one(i, v)
         return u
 
     def _one(self, i: int, action) -> np.ndarray:

@@ -24,6 +24,7 @@ rebuild the switching law exactly (:func:`dfswarm.envs.expert_policy`).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +82,7 @@ class Observer:
         self.coarse_shape = (-(-g.nx // c), -(-g.ny // c))
         self.block = (c * g.dx, c * g.dy)  # size of one coarse block
         self.gains = [sensing_gains(lw) for lw in sim.laws]
+        self.timings: dict[str, float] | None = None  # a dict: seconds per part, summed
         for lw in sim.laws:
             if not isinstance(lw, SwitchingLaw | GradientLaw | PotentialLaw):
                 raise ValueError(f"observations: law {lw.name!r} has no sensing model")
@@ -119,6 +121,7 @@ class Observer:
         obs["position"][act] = pos[act]
         obs["velocity"][act] = state.velocities[act]
         obs["heading"][act] = np.stack([np.cos(state.headings), np.sin(state.headings)], 1)[act]
+        clock = self._clock()
         # patches
         g = sim.grid
         cx, cy = self.coarse_shape
@@ -128,7 +131,9 @@ class Observer:
         errs = [self._coarse(np.maximum(e, 0.0)) for e in fs.error]
         obs["error"] = self._patches(errs, serve, (ix, iy))
         obs["desired"] = self._patches([self._coarse(d) for d in fs.desired], serve, (ix, iy))
+        clock("patches")
         obs["neighbours"], obs["neighbour_mask"] = self._neighbours(pos, act)
+        clock("neighbours")
         # what the agent computes over its footprint, and the far-field pull
         for gi, members in enumerate(sim.members(state)):
             if members.size == 0:
@@ -137,8 +142,23 @@ class Observer:
             loc = fs.local(members, radius)
             obs["descent"][members] = loc.descent
             obs["coverage"][members] = np.stack([loc.contribution, loc.capacity], 1)
+            clock("descent, C_i^R")
             obs["pull"][members] = fs.potential(members, gpf, gd)
+            clock("pull (Eq. 15)")
         return obs
+
+    def _clock(self):
+        """A function that adds the time since its last call to ``timings[part]``."""
+        if self.timings is None:
+            return lambda part: None
+        last = [time.perf_counter()]
+
+        def lap(part: str) -> None:
+            now = time.perf_counter()
+            self.timings[part] = self.timings.get(part, 0.0) + now - last[0]
+            last[0] = now
+
+        return lap
 
     def _neighbours(self, pos: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m, n = self.config.neighbours, len(pos)

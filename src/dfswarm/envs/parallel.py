@@ -127,8 +127,8 @@ class ParallelSwarmEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ helpers
     def _observations(self, agents) -> dict[str, dict[str, np.ndarray]]:
-        obs = self.mission.obs
-        return {a: {k: v[self._index[a]].astype(DTYPE) for k, v in obs.items()} for a in agents}
+        obs = {k: v.astype(DTYPE) for k, v in self.mission.obs.items()}  # fresh every step
+        return {a: {k: v[self._index[a]] for k, v in obs.items()} for a in agents}
 
     @property
     def cost(self) -> float:
