@@ -8,10 +8,10 @@ seeded random mission), measured in one run on the same states:
 * ``simulator``: ``Simulator.step`` + ``evaluate`` alone, under the same velocity commands —
   what any driver pays;
 * ``parallel env`` / ``team env``: a whole ``ParallelSwarmEnv.step`` / ``SwarmEnv.step``;
-* ``observation``: the time ``Observer.observe`` takes inside the parallel env's steps, and
-  its parts (patches of E and D*, neighbours, the sensed integrals — the descent and C_i^R
-  pass, and the potential-field pull, which the switching law also computes for the agents
-  in potential-field mode).
+* ``observation``: the time ``Observer.observe`` takes inside the parallel env's steps
+  (medians over a second run of them), and its parts: patches of E and D*, neighbours, the
+  sensed integrals (the descent and C_i^R pass, and the potential-field pull, which the
+  switching law also computes for the agents in potential-field mode).
 
 Then several missions stepped together: a plain loop over 4 ``SwarmEnv`` against Gymnasium's
 ``AsyncVectorEnv`` (one process per mission). The Simulator itself is not batched, so a
@@ -104,17 +104,13 @@ def bench_case(sc: dfs.Scenario, steps: int, spacing: float | None) -> dict[str,
     ob = m.observer
     ob.timings = {}
     it = iter(acts)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        par_step()
-    wall = time.perf_counter() - t0
-    parts = dict(ob.timings)
+    wall = _median(par_step, steps)[0]
+    parts = {k: np.array(v) for k, v in ob.timings.items()}
     ob.timings = None
-    obs_total = sum(parts.values())
-    out["observation"] = obs_total / steps
+    out["observation"] = float(np.median(sum(parts.values())))
     for k, v in parts.items():
-        out["  " + k] = v / steps
-    out["observation share of env step"] = obs_total / wall
+        out["  " + k] = float(np.median(v))
+    out["observation share of env step"] = out["observation"] / wall
     return out
 
 

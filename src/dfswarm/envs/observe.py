@@ -82,7 +82,7 @@ class Observer:
         self.coarse_shape = (-(-g.nx // c), -(-g.ny // c))
         self.block = (c * g.dx, c * g.dy)  # size of one coarse block
         self.gains = [sensing_gains(lw) for lw in sim.laws]
-        self.timings: dict[str, float] | None = None  # a dict: seconds per part, summed
+        self.timings: dict[str, list] | None = None  # a dict: seconds per part, per call
         for lw in sim.laws:
             if not isinstance(lw, SwitchingLaw | GradientLaw | PotentialLaw):
                 raise ValueError(f"observations: law {lw.name!r} has no sensing model")
@@ -148,14 +148,14 @@ class Observer:
         return obs
 
     def _clock(self):
-        """A function that adds the time since its last call to ``timings[part]``."""
+        """A function that appends the time since its last call to ``timings[part]``."""
         if self.timings is None:
             return lambda part: None
         last = [time.perf_counter()]
 
         def lap(part: str) -> None:
             now = time.perf_counter()
-            self.timings[part] = self.timings.get(part, 0.0) + now - last[0]
+            self.timings.setdefault(part, []).append(now - last[0])
             last[0] = now
 
         return lap
