@@ -117,6 +117,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     torch.manual_seed(args.seed)
+    torch.set_num_threads(1)  # small networks: threads cost more than they give
     env = make_env()
     env.reset(seed=args.seed)
     j0 = env.cost
@@ -126,7 +127,7 @@ def main() -> None:
 
     dim = flat(env.reset()[0]["agent_0"]).size
     policy = Policy(dim, speed=3.0)
-    opt = torch.optim.Adam(policy.parameters(), lr=3e-4)
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
     curve, steps, t0 = [], 0, time.perf_counter()
     while time.perf_counter() - t0 < 60 * args.minutes:
         obs_l, act_l, logp_l, rew_l, val_l, done_l, finals = rollout(env, policy, j0, 4)
