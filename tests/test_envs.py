@@ -198,6 +198,22 @@ def test_continuous_action_is_clipped_to_the_speed_limit():
     np.testing.assert_allclose(env.mission.state.positions[2] - p0[2], [0.15, 0.2], atol=1e-12)
 
 
+def test_safety_filter_acts_after_the_actions():
+    seen = []
+
+    def halve(sim, state, u):  # a mission's safety hook: sees the commanded velocities
+        seen.append(u.copy())
+        return 0.5 * u
+
+    env = ParallelSwarmEnv("fig4a", safety=halve, **FAST)
+    env.reset()
+    p0 = env.mission.state.positions.copy()
+    env.step({a: np.array([1.0, 2.0]) for a in env.agents})
+    np.testing.assert_allclose(seen[0], np.tile([1.0, 2.0], (5, 1)))
+    moved = env.mission.state.positions - p0
+    np.testing.assert_allclose(moved, np.tile([0.125, 0.25], (5, 1)), atol=1e-12)  # dt·u/2
+
+
 def test_team_reward_is_the_fall_of_the_cost():
     env = make(ParallelSwarmEnv, "teams")
     env.reset()
