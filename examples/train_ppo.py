@@ -6,8 +6,9 @@ learning curve against the paper's switching law run as an expert.
 
 Not run in CI (it needs PyTorch). Every agent runs the same policy on its own observation
 (decentralised execution, parameter sharing); the reward is the team's −ΔJ, divided by J(0) so
-that an episode's return is the fraction of the initial cost removed. The curve is each
-update's mean final cost J(T) / J(0); the expert's and a random policy's are drawn beside it.
+that an episode's return is the fraction of the initial cost removed. The curves are each
+update's final cost J(T) / J(0), with sampled actions (the training episodes' mean) and with
+the policy's mean action; the expert's and a random policy's are drawn beside them.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class Policy(nn.Module):
         self.pi = nn.Sequential(nn.Linear(dim, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(),
                                 nn.Linear(64, 2))  # fmt: skip
         self.v = nn.Sequential(nn.Linear(dim, 64), nn.Tanh(), nn.Linear(64, 1))
-        self.log_std = nn.Parameter(torch.full((2,), -0.5))
+        self.log_std = nn.Parameter(torch.full((2,), -1.0))
 
     def dist(self, x):
         x = self.norm(x)
@@ -100,6 +101,19 @@ def advantages(rew, val, done, gamma=0.99, lam=0.95):
         adv.append(last)
     adv.reverse()
     return adv
+
+
+def greedy(env, policy):
+    """The trained policy without exploration noise (its mean action)."""
+
+    def act(obs):
+        names = list(env.agents)
+        x = torch.as_tensor(np.stack([flat(obs[a]) for a in names]))
+        with torch.no_grad():
+            mean = policy.dist(x)[0].mean
+        return {n: (policy.speed * torch.tanh(mean[i])).numpy() for i, n in enumerate(names)}
+
+    return act
 
 
 def run_policy(env, policy_fn) -> float:
@@ -149,9 +163,9 @@ def main() -> None:
                 nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
                 opt.step()
         steps += len(rew_l)
-        curve.append((steps, float(np.mean(finals))))
-        print(f"{time.perf_counter() - t0:6.0f} s  {steps:7d} env steps  "
-              f"final J/J(0) = {curve[-1][1]:.4f}")  # fmt: skip
+        curve.append((steps, float(np.mean(finals)), run_policy(env, greedy(env, policy))))
+        print(f"{time.perf_counter() - t0:6.0f} s  {steps:7d} env steps  final J/J(0): "
+              f"sampled {curve[-1][1]:.4f}, mean action {curve[-1][2]:.4f}")  # fmt: skip
 
     import matplotlib
 
@@ -159,13 +173,14 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    s, c = np.array(curve).T
-    ax.plot(s, c, label="PPO (shared policy)")
+    s, c, g = np.array(curve).T
+    ax.plot(s, c, label="PPO, sampled actions")
+    ax.plot(s, g, label="PPO, mean action")
     ax.axhline(expert, color="k", ls="--", label="switching law (expert)")
     ax.axhline(rand, color="tab:red", ls=":", label="random")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("final cost J(T) / J(0)")
-    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_ylim(-0.02, 1.1)
     ax.set_title("3 agents, 3 targets")
     ax.legend()
     fig.tight_layout()

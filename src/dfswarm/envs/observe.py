@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from ..sim.laws import GradientLaw, PotentialLaw, SwitchingLaw
+from ..sim.laws import PotentialLaw, SwitchingLaw
 
 VECTOR_KEYS = ("position", "velocity", "heading", "descent", "coverage", "pull")
 DEFAULT_RADIUS = 2.0  # C_i^R radius for laws that have none (SwitchingLaw's default)
@@ -59,7 +59,8 @@ class ObservationConfig:
 
 
 def sensing_gains(law) -> tuple[float, float, float]:
-    """(R, γ_PF, γ_D) an agent driven by ``law`` senses with."""
+    """(R, γ_PF, γ_D) an agent driven by ``law`` senses with (other laws than the paper's:
+    the switching law's defaults)."""
     if isinstance(law, SwitchingLaw):
         return law.neighborhood, law.potential.gamma_pf, law.potential.gamma_d
     pot = law if isinstance(law, PotentialLaw) else PotentialLaw()
@@ -83,9 +84,6 @@ class Observer:
         self.block = (c * g.dx, c * g.dy)  # size of one coarse block
         self.gains = [sensing_gains(lw) for lw in sim.laws]
         self.timings: dict[str, list] | None = None  # a dict: seconds per part, per call
-        for lw in sim.laws:
-            if not isinstance(lw, SwitchingLaw | GradientLaw | PotentialLaw):
-                raise ValueError(f"observations: law {lw.name!r} has no sensing model")
 
     # -------------------------------------------------------------- maps
     def _coarse(self, field: np.ndarray) -> np.ndarray:

@@ -99,7 +99,8 @@ class ParallelSwarmEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ActionError(f"no action for {missing[0]} (every live agent needs one)")
-        idle = [a for a in actions if a not in self.agents]
+        live = set(self.agents)
+        idle = [a for a in actions if a not in live]
         if idle:
             raise ActionError(f"action for {idle[0]}, which is not in the mission now")
         m = self.mission
