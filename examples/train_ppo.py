@@ -50,13 +50,35 @@ def flat(o: dict) -> np.ndarray:
     return np.concatenate([np.ravel(o[k]) for k in KEYS]).astype(np.float32)
 
 
+class Normalizer(nn.Module):
+    """Per-feature running mean and variance: the observations' scales differ by orders of
+    magnitude (the far-field pull is ~1e-2, patches ~1)."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.tensor(1e-4))
+
+    def update(self, x: torch.Tensor) -> None:
+        n, m, v = len(x), x.mean(0), x.var(0, unbiased=False)
+        tot = self.count + n
+        delta = m - self.mean
+        self.mean += delta * n / tot
+        self.var = (self.var * self.count + v * n + delta**2 * self.count * n / tot) / tot
+        self.count = tot
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.clamp((x - self.mean) / torch.sqrt(self.var + 1e-8), -10, 10)
+
+
 class Policy(nn.Module):
     """Gaussian policy and value function on one agent's flat observation."""
 
     def __init__(self, dim: int, speed: float) -> None:
         super().__init__()
         self.speed = speed
-        self.norm = nn.LayerNorm(dim)
+        self.norm = Normalizer(dim)
         self.pi = nn.Sequential(nn.Linear(dim, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(),
                                 nn.Linear(64, 2))  # fmt: skip
         self.v = nn.Sequential(nn.Linear(dim, 64), nn.Tanh(), nn.Linear(64, 1))
@@ -162,6 +184,7 @@ def main() -> None:
                 loss.backward()
                 nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
                 opt.step()
+        policy.norm.update(x)  # after the epochs, so that their ratios start at 1
         steps += len(rew_l)
         curve.append((steps, float(np.mean(finals)), run_policy(env, greedy(env, policy))))
         print(f"{time.perf_counter() - t0:6.0f} s  {steps:7d} env steps  final J/J(0): "
