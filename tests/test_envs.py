@@ -322,7 +322,7 @@ def test_termination_at_the_tolerance():
 def test_missing_extra_is_named(monkeypatch):
     import importlib.util
 
-    from dfswarm.envs.mission import require_rl
+    from dfswarm.envs.driver import require_rl
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec",

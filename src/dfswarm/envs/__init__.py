@@ -12,14 +12,14 @@ Both drive :class:`dfswarm.Simulator` (one ``step`` per environment step); see
 
 from __future__ import annotations
 
-from .mission import require_rl
+from .driver import require_rl
 
 require_rl()
 
 import gymnasium  # noqa: E402
 
+from .driver import ActionError  # noqa: E402
 from .expert import expert_policy  # noqa: E402
-from .mission import ActionError  # noqa: E402
 from .observe import ObservationConfig  # noqa: E402
 from .parallel import ParallelSwarmEnv  # noqa: E402
 from .single import SwarmEnv  # noqa: E402

@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from .mission import ActionError, Mission
+from .driver import ActionError, MissionDriver
 from .observe import ObservationConfig
 from .render import frame
 from .spaces import DTYPE, agent_action_space, agent_observation_space
@@ -57,9 +57,10 @@ class ParallelSwarmEnv(ParallelEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
         cfg = ObservationConfig(patch, coarsen, neighbours, comm_range)
-        self.mission = Mission(scenario, actions=actions, reward=reward, tolerance=tolerance,
-                               observation=cfg, spacing=spacing, dt=dt, duration=duration,
-                               safety=safety, speed_limit=speed_limit)  # fmt: skip
+        self.mission = MissionDriver(
+            scenario, actions=actions, reward=reward, tolerance=tolerance, observation=cfg,
+            spacing=spacing, dt=dt, duration=duration, safety=safety, speed_limit=speed_limit,
+        )  # fmt: skip
         self.render_mode = render_mode
         self.possible_agents = list(self.mission.names)
         self.agents: list[str] = []

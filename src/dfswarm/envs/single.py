@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from .mission import ActionError, Mission
+from .driver import ActionError, MissionDriver
 from .observe import ObservationConfig
 from .render import frame
 from .spaces import DTYPE, team_action_space, team_observation_space
@@ -44,9 +44,10 @@ class SwarmEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array' (got {render_mode!r})")
         cfg = ObservationConfig(patch, coarsen, neighbours, comm_range)
-        self.mission = Mission(scenario, actions=actions, tolerance=tolerance, observation=cfg,
-                               spacing=spacing, dt=dt, duration=duration, safety=safety,
-                               speed_limit=speed_limit)  # fmt: skip
+        self.mission = MissionDriver(
+            scenario, actions=actions, tolerance=tolerance, observation=cfg, spacing=spacing,
+            dt=dt, duration=duration, safety=safety, speed_limit=speed_limit,
+        )  # fmt: skip
         self.render_mode = render_mode
         self.observation_space = team_observation_space(self.mission)
         self.action_space = team_action_space(self.mission)

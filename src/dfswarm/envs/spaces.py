@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mission import MOVES, Mission
+from .driver import MOVES, MissionDriver
 from .observe import VECTOR_KEYS
 
 DTYPE = np.float32
 
 
-def _shapes(mission: Mission) -> dict[str, tuple[int, ...]]:
+def _shapes(mission: MissionDriver) -> dict[str, tuple[int, ...]]:
     cfg = mission.observer.config
     k, m = cfg.patch, cfg.neighbours
     shapes = {key: (2,) for key in VECTOR_KEYS}
@@ -22,7 +22,7 @@ def _shapes(mission: Mission) -> dict[str, tuple[int, ...]]:
 UNBOUNDED = 1e9
 
 
-def _bounds(mission: Mission) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _bounds(mission: MissionDriver) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """(low, high) of every observation of one agent."""
     (x0, x1), (y0, y1) = mission.sim.grid.bounds
     v, big = float(mission.speed.max()), UNBOUNDED
@@ -48,7 +48,7 @@ def _box(low, high, shape):
     return spaces.Box(low.copy(), high.copy(), dtype=DTYPE)
 
 
-def agent_observation_space(mission: Mission):
+def agent_observation_space(mission: MissionDriver):
     """One agent's observation: a Dict of float32 Boxes (see :mod:`dfswarm.envs.observe`)."""
     from gymnasium import spaces
 
@@ -56,7 +56,7 @@ def agent_observation_space(mission: Mission):
     return spaces.Dict({key: _box(*bounds[key], shape) for key, shape in _shapes(mission).items()})
 
 
-def agent_action_space(mission: Mission, i: int):
+def agent_action_space(mission: MissionDriver, i: int):
     """Agent ``i``'s action: a velocity within its speed limit, or one of the moves."""
     from gymnasium import spaces
 
@@ -66,7 +66,7 @@ def agent_action_space(mission: Mission, i: int):
     return spaces.Box(-s, s, (2,), DTYPE)
 
 
-def team_observation_space(mission: Mission):
+def team_observation_space(mission: MissionDriver):
     """Every agent's observation stacked (leading dimension N) and ``active`` (N,): 1 for an
     agent that is in the mission now, 0 for one not yet added or lost (its rows are 0)."""
     from gymnasium import spaces
@@ -78,7 +78,7 @@ def team_observation_space(mission: Mission):
     return spaces.Dict(parts)
 
 
-def team_action_space(mission: Mission):
+def team_action_space(mission: MissionDriver):
     """(N, 2) velocities (rows of inactive agents are ignored), or N moves."""
     from gymnasium import spaces
 

@@ -54,7 +54,7 @@ def resolve_scenario(scenario, spacing: float | None = None):
     return scenario
 
 
-class Mission:
+class MissionDriver:
     """A scenario, its simulator and observer, and the current state of one episode."""
 
     def __init__(
