@@ -27,7 +27,10 @@ from ..core.tasks import (
     Target,
     Task,
 )
+from ..core.zones import DiskZone, PolygonZone
+from ..sim.dynamics import Vehicle, make_vehicle
 from ..sim.laws import Law, make_law
+from ..sim.safety import SafetyConfig
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
 from .spec import (
@@ -35,6 +38,8 @@ from .spec import (
     _FOOTPRINT_REQUIRED,
     _REGION_COMMON,
     _REGION_KEYS,
+    _VEHICLE_KEYS,
+    _VEHICLE_REQUIRED,
     MAX_CELLS,
     AgentSpec,
     ControllerSpec,
@@ -45,6 +50,7 @@ from .spec import (
     ScenarioSpec,
     TargetSpec,
     TaskSettings,
+    VehicleSpec,
     _show,
 )
 
@@ -81,6 +87,7 @@ class Builder:
             if name not in self.served:
                 loc: Loc = ("tasks", k) if s.tasks is not None else ("agents",)
                 raise Invalid(loc, f"no agent group serves task {name!r}")
+        safety = self._safety(groups, events)
         losses = None
         if s.losses is not None:
             losses = RandomLosses(s.losses.rate, s.losses.seed, s.losses.start)
@@ -101,6 +108,7 @@ class Builder:
                 source=self.source,
                 notes=s.description,
                 record_every=sim.record_every,
+                safety=safety,
             )
         except ValueError as exc:
             raise Invalid((), str(exc)) from None
@@ -364,6 +372,9 @@ class Builder:
         law = None
         if g.controller is not None:
             law = self._law(g.controller, self.spec.controller, (*loc, "controller"))
+        vehicle = None
+        if g.vehicle is not None:
+            vehicle = self._vehicle(g.vehicle, g.max_speed, (*loc, "vehicle"))
         try:
             return AgentGroup(
                 positions=pos,
@@ -374,6 +385,7 @@ class Builder:
                 primary=g.primary,
                 weights=g.weights,
                 name=g.name,
+                vehicle=vehicle,
             )
         except ValueError as exc:
             raise Invalid(loc, str(exc)) from None
@@ -464,3 +476,92 @@ class Builder:
         if a in lost:
             j = lost[a]
             raise Invalid(loc, f"agent {a} is already lost at t = {specs[j].time:g} (events[{j}])")
+
+    # ---------------------------------------------------------------- vehicles and safety
+    def _vehicle(self, v: VehicleSpec, group_speed: float | None, loc: Loc) -> Vehicle:
+        allowed = _VEHICLE_KEYS[v.model]
+        for key in _given(v):
+            if key != "model" and key not in allowed:
+                raise Invalid(
+                    (*loc, key),
+                    f"unknown key for a {v.model!r} vehicle (keys: {', '.join(allowed)})",
+                )
+        if group_speed is not None and v.max_speed is not None:
+            raise Invalid((*loc, "max_speed"), "give max_speed here or in the group, not both")
+        limits = {k: getattr(v, k) for k in allowed}
+        if limits.get("max_speed") is None:
+            limits["max_speed"] = group_speed
+        for key in _VEHICLE_REQUIRED[v.model]:
+            if limits.get(key) is None:
+                raise Invalid((*loc, key), f"missing required key (for a {v.model!r} vehicle)")
+        try:
+            return make_vehicle(v.model, **limits)
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+
+    def _safety(self, groups: Sequence[AgentGroup], events: Sequence[Event]) -> SafetyConfig | None:
+        s = self.spec
+        if s.safety is None and not s.obstacles:
+            return None
+        zones = [self._zone(o, ("obstacles", i)) for i, o in enumerate(s.obstacles)]
+        cfg = s.safety
+        d = cfg.min_separation if cfg is not None else None
+        # every agent must start safe: the filter keeps a safe state safe
+        starts = [(("agents", i, "positions"), g) for i, g in enumerate(groups)]
+        order = sorted(range(len(s.events)), key=lambda i: s.events[i].time)
+        added = [k for k in order if s.events[k].add is not None]
+        starts += [(("events", k, "add", "positions"), e.add) for k, e in
+                   zip(added, (e for e in events if e.add is not None), strict=True)]  # fmt: skip
+        for loc, g in starts:
+            for z, zone in enumerate(zones):
+                inside = np.flatnonzero(zone.contains(g.positions))
+                if inside.size:
+                    a = int(inside[0])
+                    raise Invalid(
+                        (*loc, a),
+                        f"starts inside obstacles[{z}] (got {_show(list(g.positions[a]))})",
+                    )
+        if d is not None:
+            from scipy.spatial import cKDTree
+
+            where = [(loc, a) for loc, g in starts[: len(groups)] for a in range(len(g))]
+            p = np.concatenate([g.positions for g in groups])
+            pairs = cKDTree(p).query_pairs(d * (1 - 1e-12), output_type="ndarray")
+            if len(pairs):
+                i, j = sorted(pairs[np.lexsort(pairs.T[::-1])][0])
+                (li, ai), (lj, aj) = where[i], where[j]
+                dist = float(np.hypot(*(p[i] - p[j])))
+                raise Invalid(
+                    (*lj, aj),
+                    f"closer than safety.min_separation = {d:g} to {_key(li, ai)} "
+                    f"(distance {dist:.4g})",
+                )
+        try:
+            extra = {} if cfg is None else {"decay": cfg.decay, "hold_time": cfg.hold_time}
+            return SafetyConfig(d, tuple(zones), **extra)
+        except ValueError as exc:
+            raise Invalid(("safety",), str(exc)) from None
+
+    def _zone(self, o, loc: Loc):
+        keys = {"disk": ("center", "radius"), "polygon": ("vertices",)}[o.shape]
+        for key in _given(o):
+            if key != "shape" and key not in keys:
+                raise Invalid(
+                    (*loc, key), f"unknown key for a {o.shape!r} obstacle (keys: {', '.join(keys)})"
+                )
+        for key in keys:
+            if getattr(o, key) is None:
+                raise Invalid((*loc, key), f"missing required key (for a {o.shape!r} obstacle)")
+        try:
+            if o.shape == "disk":
+                return DiskZone((o.center[0], o.center[1]), o.radius)
+            return PolygonZone(np.asarray(o.vertices, dtype=float))
+        except ValueError as exc:
+            key = "vertices" if o.shape == "polygon" else "radius"
+            raise Invalid((*loc, key), str(exc)) from None
+
+
+def _key(loc: Loc, i: int) -> str:
+    from .spec import key_path
+
+    return key_path((*loc, i))

@@ -82,6 +82,18 @@ class ControllerSpec(_Table):
     turn_gain: NonNegative | None = None
     gamma: NonNegative | None = None
     neighborhood: Positive | None = None
+    cruise_speed: NonNegative | None = None
+
+
+class VehicleSpec(_Table):
+    """``[agents.vehicle]``: the group's vehicle model and its limits (units/s, rad/s, units/s²)."""
+
+    model: Literal["single_integrator", "unicycle", "double_integrator"] = "single_integrator"
+    max_speed: Positive | None = None
+    min_speed: NonNegative | None = None
+    max_turn_rate: Positive | None = None
+    heading_gain: Positive | None = None
+    max_accel: Positive | None = None
 
 
 class AgentSpec(_Table):
@@ -94,6 +106,7 @@ class AgentSpec(_Table):
     max_speed: Positive | None = None
     name: str = ""
     controller: ControllerSpec | None = None
+    vehicle: VehicleSpec | None = None
 
 
 class TargetSpec(_Table):
@@ -158,6 +171,23 @@ class LossesSpec(_Table):
     start: NonNegative = 0.0
 
 
+class SafetySpec(_Table):
+    """``[safety]``: the separation the filter keeps and how it reports agents it holds."""
+
+    min_separation: Positive | None = None
+    decay: Annotated[float, Field(gt=0, le=1)] = 0.5  # CBF rate: h' >= (1 - decay) h per step
+    hold_time: Positive = 5.0  # s: an agent held still this long is reported (deadlock)
+
+
+class ObstacleSpec(_Table):
+    """``[[obstacles]]``: a keep-out zone (no agent may enter; footprints still see into it)."""
+
+    shape: Literal["disk", "polygon"]
+    center: Point | None = None
+    radius: Positive | None = None
+    vertices: Annotated[list[Point], Field(min_length=3)] | None = None
+
+
 class ScenarioSpec(_Table):
     name: Name | None = None
     description: str = ""
@@ -172,6 +202,8 @@ class ScenarioSpec(_Table):
     simulation: SimulationSpec = SimulationSpec()
     events: list[EventSpec] = []
     losses: LossesSpec | None = None
+    safety: SafetySpec | None = None
+    obstacles: list[ObstacleSpec] = []
 
 
 # keys that belong to each shape (beyond `shape`); the others are refused for that shape
@@ -187,6 +219,16 @@ _REGION_KEYS = {
     "raster": ("file", "bounds"),
 }
 _REGION_COMMON = ("level", "appear", "vanish")
+_VEHICLE_KEYS = {
+    "single_integrator": ("max_speed",),
+    "unicycle": ("max_speed", "min_speed", "max_turn_rate", "heading_gain"),
+    "double_integrator": ("max_accel", "max_speed"),
+}
+_VEHICLE_REQUIRED = {
+    "single_integrator": (),
+    "unicycle": ("max_speed", "max_turn_rate"),
+    "double_integrator": ("max_accel",),
+}
 
 
 # --------------------------------------------------------------------------- messages

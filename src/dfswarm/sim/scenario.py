@@ -111,6 +111,7 @@ class Scenario:
     footprints: Mapping[str, Footprint] = field(default_factory=dict)
     source: str = ""
     notes: str = ""
+    safety: Any = None  # a dfswarm.sim.safety.SafetyConfig: separation and keep-out zones
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))

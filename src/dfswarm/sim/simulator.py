@@ -131,6 +131,10 @@ class Simulator(MissionEdits):
         # plug-ins: per-sample quantities the Recorder keeps (name -> f(sim, state, ev) -> array
         # with one row per agent, or a number); they land in Result.extra[name]
         self.probes: dict[str, Callable[[Simulator, SimState, Evaluation], Any]] = {}
+        if safety is None and getattr(sc, "safety", None) is not None:
+            from .safety import attach
+
+            attach(self)  # the scenario's [safety] / [[obstacles]]: filter and its probes
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
                              reuse_buffers=True)  # fmt: skip
         self.pf_counts: dict[str, int] = {}

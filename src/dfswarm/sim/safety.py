@@ -1,0 +1,273 @@
+"""Collision-free motion: a minimally invasive safety filter on the velocity command.
+
+The filter is a discrete-time control barrier function (CBF) quadratic program solved once per
+step over every agent that could come near another agent, a keep-out zone or the domain's
+edge within the step (one sparse QP, Clarabel's interior-point solver)::
+
+    min Σ_i |u_i − û_i|²   over the commands u of those agents, û the law's (speed-clipped)
+    s.t. h(next) ≥ (1 − γ) h(now) for every barrier h, linearised conservatively,
+         |u_i| ≤ max_speed_i                                  (second-order cones)
+
+Barriers: h_ij = |p_i − p_j|² − d² for pairs (found with a k-d tree), the distance to each
+convex piece of a zone, and the distance to the domain's edges. For a pair, with
+r = p_i − p_j and δ = dt (u_i − u_j): |r + δ|² = |r|² + 2 r·δ + |δ|² ≥ |r|² + 2 r·δ, so the
+linear constraint 2 r·δ ≥ −γ h_ij guarantees h_ij(next) ≥ (1 − γ) h_ij ≥ 0 at the next
+step, exactly (not only in continuous time). Zones use a supporting half-plane of each
+convex piece (:mod:`dfswarm.core.zones`), exact for the same reason. Pairs and zones too far
+to matter within one step at full speed are left out: their constraints cannot bind.
+
+After the solve the next positions are checked with the exact (quadratic) barriers; an agent
+whose step would still break one (solver tolerance, an infeasible jam) is held still, and the
+check repeats — holding every agent still keeps every distance, so this always ends safe.
+
+What is guaranteed: for single integrators, separation ≥ min_separation and no zone entered at
+every step, provided the initial state is safe (the loader refuses one that is not). For
+unicycles and double integrators the filter makes the *desired* velocity safe; the vehicle
+then tracks it within its turn-rate or acceleration limits, so separation is not guaranteed
+(measured, not proved, for those models).
+
+Agents the filter holds (speed ≤ 10 % of what the law asks, while the law asks ≥ 0.01) are
+counted; ``held_s`` (a probe) is each agent's current stretch of being held, in seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .simulator import Evaluation, Simulator
+    from .state import SimState
+
+TOL = 1e-9  # relative slack of the final exact check (solver round-off)
+ZONE_MARGIN = 1e-7  # units: the filter keeps agents this far outside a zone's edge
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """What the filter keeps: ``min_separation`` between agents (None: no pair constraint),
+    ``zones`` (:mod:`dfswarm.core.zones`) no agent enters; ``decay`` γ ∈ (0, 1] (how fast an
+    agent may close in on a barrier: h' ≥ (1 − γ) h each step); ``hold_time`` (s): agents
+    held at least this long are reported as deadlocked."""
+
+    min_separation: float | None = None
+    zones: tuple[Any, ...] = ()
+    decay: float = 0.5
+    hold_time: float = 5.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "zones", tuple(self.zones))
+        d = self.min_separation
+        if d is not None and not (d > 0 and np.isfinite(d)):
+            raise ValueError(f"min_separation must be > 0 (got {d})")
+        if not 0 < self.decay <= 1:
+            raise ValueError(f"decay must lie in (0, 1] (got {self.decay})")
+        if not self.hold_time > 0:
+            raise ValueError(f"hold_time must be > 0 (got {self.hold_time})")
+
+
+def attach(sim: Simulator) -> SafetyFilter:
+    """Give ``sim`` the filter its scenario asks for, and the probes that report on it."""
+    f = SafetyFilter(sim.scenario.safety)
+    sim.safety = f
+    sim.probes["safety_held_s"] = f.held_s
+    sim.probes["safety_min_distance"] = min_distance
+    return f
+
+
+def min_distance(sim: Simulator, state: SimState, ev: Evaluation | None = None) -> float:
+    """The smallest distance between two active agents (inf with fewer than two)."""
+    from scipy.spatial import cKDTree
+
+    p = state.positions[state.active]
+    if len(p) < 2:
+        return float("inf")
+    d, _ = cKDTree(p).query(p, k=2)
+    return float(d[:, 1].min())
+
+
+class SafetyFilter:
+    """The simulator's ``safety`` hook: ``filter(sim, state, u) -> u`` (see module doc).
+
+    It keeps one piece of memory, how long each agent has been held, which starts again
+    whenever the state it gets is not the successor of the last one (a reset, a branch)."""
+
+    def __init__(self, config: SafetyConfig) -> None:
+        self.config = config
+        self._held = np.zeros(0, dtype=np.int64)
+        self._last_step = -2
+        self.qp_agents = 0  # agents in the last QP (0: no constraint could bind)
+
+    # ------------------------------------------------------------------ the hook
+    def __call__(self, sim: Simulator, state: SimState, u: np.ndarray) -> np.ndarray:
+        act = np.flatnonzero(state.active)
+        out = np.array(u, dtype=float)
+        if act.size:
+            vmax = np.array([_max_speed(sim.vehicles[g]) for g in state.group[act]])
+            out[act] = self._filter(sim, state.positions[act], out[act], vmax)
+        self._count_held(state, u, out, act)
+        return out
+
+    def _filter(self, sim, p, ud, vmax) -> np.ndarray:
+        dt, cfg = sim.dt, self.config
+        g = cfg.decay
+        sp = np.hypot(ud[:, 0], ud[:, 1])
+        u0 = ud * np.where(sp > vmax, vmax / np.where(sp > 0, sp, 1.0), 1.0)[:, None]
+        # without a speed limit the QP's answer stays within twice the fastest wish
+        cap = np.where(np.isfinite(vmax), vmax, 2.0 * float(np.hypot(*u0.T).max(initial=0.0)))
+        step = dt * float(cap.max(initial=0.0))  # farthest any agent moves this step
+        if step <= 0:
+            return u0
+        rows = self._constraints(sim, p, step, g, dt)
+        self.qp_agents = 0
+        if rows is None:
+            return u0
+        i, j, a, b = rows
+        lhs = np.einsum("kc,kc->k", a, u0[i]) - np.where(
+            j >= 0, np.einsum("kc,kc->k", a, u0[np.maximum(j, 0)]), 0.0
+        )
+        x = u0
+        if (lhs < b).any():
+            x = self._solve(u0, cap, i, j, a, b)
+        return self._make_exact(sim, p, x, dt)
+
+    def _constraints(self, sim, p, step, g, dt):
+        """Linear rows a·(u_i − u_j) ≥ b (j = −1: a single agent), only those that can bind."""
+        from scipy.spatial import cKDTree
+
+        d = self.config.min_separation
+        rows: list[tuple[np.ndarray, ...]] = []  # (i, j, a, b) blocks
+        if d is not None and len(p) > 1:
+            # the constraint n·(u_i − u_j) ≥ −γ h / (2|r| dt) can bind only if
+            # γ (|r|² − d²) ≤ 2 |r| · 2 step, i.e. |r| ≤ c + sqrt(c² + d²), c = 2 step / γ
+            c = 2 * step / g
+            reach = c + np.sqrt(c * c + d * d)
+            pairs = cKDTree(p).query_pairs(reach, output_type="ndarray")
+            if len(pairs):
+                pi, pj = pairs[:, 0], pairs[:, 1]
+                r = p[pi] - p[pj]
+                dist = np.hypot(r[:, 0], r[:, 1])
+                n = r / np.where(dist > 0, dist, 1.0)[:, None]
+                n[dist == 0] = (1.0, 0.0)
+                h = dist * dist - d * d
+                rows.append((pi, pj, n, -g * h / (2 * np.maximum(dist, 1e-12) * dt)))
+        for zone in self.config.zones:
+            for dist, n in zone.nearest(p):
+                gap = dist - ZONE_MARGIN
+                near = np.flatnonzero(gap * g <= step)
+                if near.size:
+                    rows.append((near, np.full(near.size, -1), n[near], -g * gap[near] / dt))
+        (x0, x1), (y0, y1) = sim.grid.bounds
+        for axis, lo, hi in ((0, x0, x1), (1, y0, y1)):
+            e = np.zeros(2)
+            e[axis] = 1.0
+            for sign, gap in ((1.0, p[:, axis] - lo), (-1.0, hi - p[:, axis])):
+                near = np.flatnonzero(gap <= step)
+                if near.size:
+                    a = np.tile(sign * e, (near.size, 1))  # stay in the box (γ = 1)
+                    rows.append((near, np.full(near.size, -1), a, -np.maximum(gap[near], 0) / dt))
+        if not rows:
+            return None
+        return tuple(np.concatenate(x) for x in zip(*rows, strict=True))
+
+    def _solve(self, u0, cap, i, j, a, b) -> np.ndarray:
+        """The QP over the agents the rows touch; the others keep their command."""
+        import clarabel
+        from scipy import sparse
+
+        who = np.unique(np.concatenate([i, j[j >= 0]]))
+        col = np.full(len(u0), -1)
+        col[who] = np.arange(len(who))
+        m, k = len(who), len(i)
+        self.qp_agents = m
+        # rows: −a·u_i + a·u_j ≤ −b  (Clarabel: A x + s = b, s ≥ 0)
+        two = j >= 0
+        r_lin = np.concatenate([np.arange(k)] * 2 + [np.flatnonzero(two)] * 2)
+        c_lin = np.concatenate([2 * col[i], 2 * col[i] + 1, 2 * col[j[two]], 2 * col[j[two]] + 1])
+        v_lin = np.concatenate([-a[:, 0], -a[:, 1], a[two, 0], a[two, 1]])
+        # speed cones: (cap, u_x, u_y) ∈ SOC  ⇔  rows (0, −1, −1) with b = (cap, 0, 0)
+        base = k + 3 * np.arange(m)
+        r_soc = np.concatenate([base + 1, base + 2])
+        c_soc = np.concatenate([2 * np.arange(m), 2 * np.arange(m) + 1])
+        A = sparse.csc_matrix(
+            (
+                np.concatenate([v_lin, -np.ones(2 * m)]),
+                (np.concatenate([r_lin, r_soc]), np.concatenate([c_lin, c_soc])),
+            ),
+            shape=(k + 3 * m, 2 * m),
+        )
+        rhs = np.concatenate([-b, np.column_stack([cap[who], np.zeros((m, 2))]).ravel()])
+        P = sparse.identity(2 * m, format="csc")
+        q = -u0[who].ravel()
+        cones = [clarabel.NonnegativeConeT(k)] + [clarabel.SecondOrderConeT(3)] * m
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        sol = clarabel.DefaultSolver(P, q, A, rhs, cones, settings).solve()
+        x = np.array(u0)
+        if str(sol.status) in ("Solved", "AlmostSolved"):
+            x[who] = np.asarray(sol.x).reshape(m, 2)
+        # the speed cones hold to round-off: clip so the vehicle's own clip changes nothing
+        sp = np.hypot(x[:, 0], x[:, 1])
+        return x * np.where(sp > cap, cap / np.where(sp > 0, sp, 1.0), 1.0)[:, None]
+
+    def _make_exact(self, sim, p, x, dt) -> np.ndarray:
+        """Hold still every agent whose step breaks an exact barrier; repeat until none does."""
+        from scipy.spatial import cKDTree
+
+        d = self.config.min_separation
+        x = np.array(x)
+        pairs = np.zeros((0, 2), dtype=np.int64)
+        if d is not None and len(p) > 1:
+            reach = d + 2 * dt * float(np.hypot(*x.T).max(initial=0.0)) + 1e-12
+            pairs = cKDTree(p).query_pairs(reach, output_type="ndarray")
+        now_h = None
+        if len(pairs):
+            r0 = p[pairs[:, 0]] - p[pairs[:, 1]]
+            now_h = np.minimum(np.einsum("kc,kc->k", r0, r0) - d * d, 0.0)
+        now_z = [
+            np.minimum(dist, ZONE_MARGIN) for z in self.config.zones for dist, _ in z.nearest(p)
+        ]
+        for _ in range(len(p) + 1):
+            nxt = sim.grid.clip(p + dt * x)
+            bad = np.zeros(len(p), dtype=bool)
+            if now_h is not None:
+                r = nxt[pairs[:, 0]] - nxt[pairs[:, 1]]
+                broke = np.einsum("kc,kc->k", r, r) - d * d < now_h - TOL * d * d
+                bad[pairs[broke].ravel()] = True
+            pieces = [dist for z in self.config.zones for dist, _ in z.nearest(nxt)]
+            for dist, before in zip(pieces, now_z, strict=True):
+                bad |= dist < before - 1e-3 * ZONE_MARGIN
+            moving = bad & (x != 0).any(axis=1)
+            if not moving.any():
+                return x
+            x[moving] = 0.0
+        return x
+
+    # ------------------------------------------------------------------ deadlock report
+    def _count_held(self, state, ud, u, act) -> None:
+        n = state.n_agents
+        if state.step != self._last_step + 1:
+            self._held = np.zeros(n, dtype=np.int64)
+        if len(self._held) < n:
+            self._held = np.concatenate([self._held, np.zeros(n - len(self._held), np.int64)])
+        want = np.hypot(ud[:, 0], ud[:, 1])
+        got = np.hypot(u[:, 0], u[:, 1])
+        held = np.zeros(n, dtype=bool)
+        held[act] = (want[act] >= 0.01) & (got[act] <= 0.1 * want[act])
+        self._held = np.where(held, self._held + 1, 0)
+        self._last_step = state.step
+
+    def held_s(self, sim: Simulator, state: SimState, ev: Evaluation | None = None) -> np.ndarray:
+        """Per agent: how long (s) the filter has held it still, up to ``state``."""
+        h = np.zeros(state.n_agents)
+        if state.step == self._last_step + 1:
+            m = min(len(self._held), state.n_agents)
+            h[:m] = self._held[:m] * sim.dt
+        return h
+
+
+def _max_speed(vehicle) -> float:
+    v = getattr(vehicle, "max_speed", None)
+    return np.inf if v is None else float(v)
