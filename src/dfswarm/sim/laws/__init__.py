@@ -24,7 +24,7 @@ def make_law(name: str, **gains: float) -> Law:
         return grad
     if name == "potential":
         return pot
-    sw = {k: g[k] for k in ("gamma", "neighborhood") if k in g}
+    sw = {k: g[k] for k in ("gamma", "neighborhood", "cruise_speed") if k in g}
     return SwitchingLaw(gradient=grad, potential=pot, **sw)
 
 

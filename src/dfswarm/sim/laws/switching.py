@@ -4,6 +4,22 @@ Each agent measures C_i^R = ∫_{|q−p_i|≤R} (E(q) + D_i(p_i, q)) dq, the err
 up near itself. If C_i^R ≤ γ ∫_Q D_i dq it is not contributing enough and follows the
 potential-field law; otherwise it follows the gradient law. (A sentence in Section 5 words the
 rule the other way round; Eq. 16 and Section 4.3 are followed here.)
+
+Cruise speed (not in the paper). The potential field of Eq. 15 decays like 1/d², so an agent in
+potential-field mode far from the uncovered error crawls: at 14 units from one lost target of
+the paper's size it moves at ≈ 0.15 units/s even with β = 10, and takes well over a minute. A
+vehicle has a cruise speed: in potential-field mode a command weaker than ``cruise_speed`` is
+raised to it, keeping its direction (u ← c·u/|u| when 0 < |u| < c). Only agents that
+contribute too little where they are (Eq. 16) are in that mode, and only those with no demand
+(D* > 0) within R/2 (half the neighbourhood) are raised, so an agent holding its target, or sharing one
+(two agents on one target are both in potential-field mode), is never pushed away at cruise
+speed: raising them too made such a pair shuttle between the pull of the far error and of
+the error their own step opens behind them (measured on the bundled ``loss`` mission). Near
+demand the field is strong (> c) or the agent switches to the gradient law, so the paper's law
+decides the approach. Default c = 1 unit/s (a target 14 units
+away is reached in about 15 s); 0 turns it off and gives the paper's law. The pure
+potential-field law (law = "potential") has no switch to tell a far agent from one sitting on
+a target it has nearly cancelled, so it keeps the paper's magnitude.
 """
 
 from __future__ import annotations
@@ -17,6 +33,8 @@ from .base import GRADIENT, POTENTIAL, LawState, check_gain
 from .gradient import GradientLaw
 from .potential import PotentialLaw
 
+DEFAULT_CRUISE_SPEED = 1.0  # units/s (see the module docstring)
+
 if TYPE_CHECKING:
     from ...core.engine import FieldState
 
@@ -25,6 +43,7 @@ if TYPE_CHECKING:
 class SwitchingLaw:
     gamma: float = 0.4
     neighborhood: float = 2.0
+    cruise_speed: float = DEFAULT_CRUISE_SPEED
     gradient: GradientLaw = field(default_factory=GradientLaw)
     potential: PotentialLaw = field(default_factory=PotentialLaw)
     name: str = "switching"
@@ -32,11 +51,13 @@ class SwitchingLaw:
     def __post_init__(self) -> None:
         check_gain("gamma", self.gamma, strict=False)
         check_gain("neighborhood", self.neighborhood)
+        check_gain("cruise_speed", self.cruise_speed, strict=False)
 
     def gains(self) -> dict[str, float | None]:
         return {
             "gamma": self.gamma,
             "neighborhood": self.neighborhood,
+            "cruise_speed": self.cruise_speed,
             **self.gradient.gains(),
             **self.potential.gains(),
         }
@@ -59,6 +80,32 @@ class SwitchingLaw:
         turn = np.where(mode == GRADIENT, self.gradient.turn(loc), 0.0)
         pf = mode == POTENTIAL
         if pf.any():
-            u[pf] = self.potential.command(field, agents[pf])
+            u[pf] = self.cruise(self.potential.command(field, agents[pf]), field, agents[pf])
             turn[pf] = self.potential.turn(field.headings[agents[pf]], u[pf])
         return u, turn, LawState(mode)
+
+    def cruise(self, u: np.ndarray, field: FieldState, agents: np.ndarray) -> np.ndarray:
+        """Potential-field commands weaker than the cruise speed, raised to it, for agents with
+        no demand (D* > 0) within R/2."""
+        c = self.cruise_speed
+        if c <= 0:
+            return u  # the paper's law, bit for bit
+        sp = np.hypot(u[:, 0], u[:, 1])
+        weak = np.flatnonzero((sp > 0) & (sp < c))
+        if weak.size:
+            free = ~_demand_near(field, field.positions[agents[weak]], self.neighborhood / 2)
+            weak = weak[free]
+            u[weak] *= (c / sp[weak])[:, None]
+        return u
+
+
+def _demand_near(field: FieldState, points: np.ndarray, radius: float) -> np.ndarray:
+    """(n,) True where some task's desired DF is > 0 within ``radius`` of a point."""
+    grid = field.engine.grid
+    xs, ys = grid.xs, grid.ys
+    out = np.zeros(len(points), dtype=bool)
+    for a, (x, y) in enumerate(points):
+        sx, sy = grid.window((x, y), radius)
+        disk = (xs[sx, None] - x) ** 2 + (ys[None, sy] - y) ** 2 <= radius * radius
+        out[a] = any((d[sx, sy][disk] > 0).any() for d in field.desired)
+    return out
