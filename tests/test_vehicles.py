@@ -142,8 +142,9 @@ def test_fig4a_with_unicycles_covers_all_targets_within_twice_the_time():
     t_uni = _time_to_one_percent(res)
     assert t_uni <= 2 * t_si, (t_uni, t_si)  # measured on this machine: 40.2 s vs 27.7 s
     # every target has an agent on it
-    d = np.hypot(*(res.positions[-1][:, None] - sc.target_positions()[None]).T)
-    assert (d.min(axis=0) < 0.1).all(), d.min(axis=0)
+    gap = res.positions[-1][:, None] - sc.target_positions()[None]  # (agent, target, 2)
+    near = np.linalg.norm(gap, axis=-1).min(axis=0)
+    assert (near < 0.1).all(), near
 
 
 def test_no_vehicle_table_is_the_single_integrator_bit_for_bit(tmp_path):

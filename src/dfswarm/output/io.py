@@ -112,7 +112,28 @@ def summary(result: Result) -> dict[str, Any]:
         "pf_methods": dict(result.pf_methods),
         "wall_time_s": result.wall_time_s,
     }
+    if getattr(sc, "safety", None) is not None:
+        out["safety"] = safety_summary(result)
     return _jsonable(out)
+
+
+def safety_summary(result: Result) -> dict[str, Any]:
+    """The safety filter's record: separation kept, zones, agents it held still (deadlock)."""
+    cfg = result.scenario.safety
+    held = result.extra.get("safety_held_s")
+    dist = result.extra.get("safety_min_distance")
+    longest = np.nan_to_num(held).max(axis=0) if held is not None and len(held) else np.zeros(0)
+    stuck = np.flatnonzero(longest >= cfg.hold_time)
+    return {
+        "min_separation": cfg.min_separation,
+        "obstacles": len(cfg.zones),
+        "smallest_distance": float(np.min(dist)) if dist is not None and len(dist) else None,
+        "hold_time_s": cfg.hold_time,
+        "deadlocked": [{"agent": int(a), "longest_hold_s": float(longest[a])} for a in stuck],
+        "held_at_end": [int(a) for a in np.flatnonzero(held[-1] >= cfg.hold_time)]
+        if held is not None and len(held)
+        else [],
+    }
 
 
 # ------------------------------------------------------------------ NetCDF

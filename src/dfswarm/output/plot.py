@@ -122,7 +122,7 @@ def plot_trajectories(
     Returns the artists by kind (a dict of lists).
     """
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle, Patch
     from matplotlib.patheffects import withStroke
 
     ax = _axes(ax)
@@ -215,6 +215,8 @@ def plot_trajectories(
         ax.add_patch(circ)
         artists["reach"].append(circ)
 
+    artists["zones"] = _draw_zones(ax, sc)
+
     # agents
     pos = result.positions
     n = pos.shape[1]
@@ -278,12 +280,31 @@ def plot_trajectories(
         for k, name in enumerate(result.task_names):
             if multi and result.final_desired[k].max() > 0:
                 handles.append(Line2D([], [], ls="--", color=f"C{k}", label=f"D* {name} (outline)"))
+        if artists["zones"]:
+            handles.append(Patch(fc="0.35", ec="black", hatch="//", label="keep-out zone"))
         if artists["desired"] and not multi:
             handles.append(Line2D([], [], ls="--", color="#c0392b", label="D* (outline)"))
         artists["legend"] = ax.legend(
             handles=handles, loc="upper right", fontsize="small", framealpha=0.85
         )
     return artists
+
+
+def _draw_zones(ax: Axes, scenario) -> list:
+    """The keep-out zones of ``[[obstacles]]`` (grey, hatched)."""
+    from matplotlib.patches import Circle, Polygon
+
+    cfg = getattr(scenario, "safety", None)
+    out = []
+    for z in cfg.zones if cfg is not None else ():
+        style = {"fc": "0.35", "ec": "black", "hatch": "//", "alpha": 0.6, "zorder": 3.5}
+        if hasattr(z, "radius"):
+            patch = Circle(z.center, z.radius, **style)
+        else:
+            patch = Polygon(np.asarray(z.vertices), closed=True, **style)
+        ax.add_patch(patch)
+        out.append(patch)
+    return out
 
 
 # ------------------------------------------------------------------ cost
