@@ -24,6 +24,12 @@ class DiskZone:
         if not (self.radius > 0 and np.isfinite(self.radius)):
             raise ValueError(f"radius must be > 0 (got {self.radius})")
 
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower-left, upper-right) corners of a box around the zone."""
+        c = np.asarray(self.center, float)
+        return c - self.radius, c + self.radius
+
     def contains(self, p: np.ndarray) -> np.ndarray:
         """(n,) True where a point lies strictly inside the zone."""
         d = np.asarray(p, float).reshape(-1, 2) - np.asarray(self.center)
@@ -58,6 +64,10 @@ class PolygonZone:
             raise ValueError("the polygon has no area")
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "triangles", triangulate(v))
+
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     def contains(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, float).reshape(-1, 2)

@@ -1,8 +1,8 @@
 """Collision-free motion: a minimally invasive safety filter on the velocity command.
 
-The filter is a discrete-time control barrier function (CBF) quadratic program solved once per
-step over every agent that could come near another agent, a keep-out zone or the domain's
-edge within the step (one sparse QP, Clarabel's interior-point solver)::
+The filter is a discrete-time control barrier function (CBF) quadratic program, one sparse QP
+per step solved with Clarabel (an interior-point conic solver: exact speed cones, accurate
+constraints)::
 
     min Σ_i |u_i − û_i|²   over the commands u of those agents, û the law's (speed-clipped)
     s.t. h(next) ≥ (1 − γ) h(now) for every barrier h, linearised conservatively,
@@ -15,6 +15,12 @@ linear constraint 2 r·δ ≥ −γ h_ij guarantees h_ij(next) ≥ (1 − γ) h_
 step, exactly (not only in continuous time). Zones use a supporting half-plane of each
 convex piece (:mod:`dfswarm.core.zones`), exact for the same reason. Pairs and zones too far
 to matter within one step at full speed are left out: their constraints cannot bind.
+
+Which agents the QP moves: if the law's commands keep every barrier, nothing is solved and
+the commands pass unchanged. Otherwise the QP is over the agents of the broken barriers, the
+others held to their commands (their terms move to the right-hand side); if that is
+infeasible (a crowd pressing from behind) or those agents are most of the candidates, over
+every agent with a barrier near. Speed of the filter: ``benchmarks/bench_safety.py``.
 
 After the solve the next positions are checked with the exact (quadratic) barriers; an agent
 whose step would still break one (solver tolerance, an infeasible jam) is held still, and the
@@ -125,13 +131,21 @@ class SafetyFilter:
         if rows is None:
             return u0
         i, j, a, b = rows
-        lhs = np.einsum("kc,kc->k", a, u0[i]) - np.where(
-            j >= 0, np.einsum("kc,kc->k", a, u0[np.maximum(j, 0)]), 0.0
-        )
-        x = u0
-        if (lhs < b).any():
-            x = self._solve(u0, cap, i, j, a, b)
-        return self._make_exact(sim, p, x, dt)
+        broken = _lhs(a, i, j, u0) < b
+        if not broken.any():
+            return u0  # every linear barrier holds: the step is exactly safe as it is
+        # the QP over the agents of the broken rows, the others fixed at their command (which
+        # keeps every row that touches none of them); if a fixed partner makes that
+        # infeasible (a crowd pressing from behind), the QP over every agent in a row
+        who = _agents_of(i[broken], j[broken], len(p))
+        every = _agents_of(i, j, len(p))
+        ok = False
+        if who.sum() < 0.5 * every.sum():  # a large part fails more often than it saves time
+            x, ok = self._solve(u0, cap, i, j, a, b, who)
+        if not ok:
+            who = every
+            x, ok = self._solve(u0, cap, i, j, a, b, who)
+        return self._make_exact(sim, p, x, dt, who)
 
     def _constraints(self, sim, p, step, g, dt):
         """Linear rows a·(u_i − u_j) ≥ b (j = −1: a single agent), only those that can bind."""
@@ -154,11 +168,12 @@ class SafetyFilter:
                 h = dist * dist - d * d
                 rows.append((pi, pj, n, -g * h / (2 * np.maximum(dist, 1e-12) * dt)))
         for zone in self.config.zones:
-            for dist, n in zone.nearest(p):
+            who = _near_box(zone, p, step / g + ZONE_MARGIN)
+            for dist, n in zone.nearest(p[who]):
                 gap = dist - ZONE_MARGIN
                 near = np.flatnonzero(gap * g <= step)
                 if near.size:
-                    rows.append((near, np.full(near.size, -1), n[near], -g * gap[near] / dt))
+                    rows.append((who[near], np.full(near.size, -1), n[near], -g * gap[near] / dt))
         (x0, x1), (y0, y1) = sim.grid.bounds
         for axis, lo, hi in ((0, x0, x1), (1, y0, y1)):
             e = np.zeros(2)
@@ -172,21 +187,30 @@ class SafetyFilter:
             return None
         return tuple(np.concatenate(x) for x in zip(*rows, strict=True))
 
-    def _solve(self, u0, cap, i, j, a, b) -> np.ndarray:
-        """The QP over the agents the rows touch; the others keep their command."""
+    def _solve(self, u0, cap, i, j, a, b, who) -> tuple[np.ndarray, bool]:
+        """The QP over the agents ``who`` (bool mask); the others keep their command."""
         import clarabel
         from scipy import sparse
 
-        who = np.unique(np.concatenate([i, j[j >= 0]]))
+        ids = np.flatnonzero(who)
         col = np.full(len(u0), -1)
-        col[who] = np.arange(len(who))
-        m, k = len(who), len(i)
+        col[ids] = np.arange(len(ids))
+        m = len(ids)
         self.qp_agents = m
+        jj = np.maximum(j, 0)
+        free_i, free_j = who[i], (j >= 0) & who[jj]
+        keep = free_i | free_j
+        i, jj, a, free_i, free_j = i[keep], jj[keep], a[keep], free_i[keep], free_j[keep]
+        # a fixed partner's term moves to the right-hand side
+        b = b[keep] - np.where(free_i, 0.0, np.einsum("kc,kc->k", a, u0[i]))
+        b = b + np.where(free_j | (j[keep] < 0), 0.0, np.einsum("kc,kc->k", a, u0[jj]))
+        k = len(b)
         # rows: −a·u_i + a·u_j ≤ −b  (Clarabel: A x + s = b, s ≥ 0)
-        two = j >= 0
-        r_lin = np.concatenate([np.arange(k)] * 2 + [np.flatnonzero(two)] * 2)
-        c_lin = np.concatenate([2 * col[i], 2 * col[i] + 1, 2 * col[j[two]], 2 * col[j[two]] + 1])
-        v_lin = np.concatenate([-a[:, 0], -a[:, 1], a[two, 0], a[two, 1]])
+        ri, rj = np.flatnonzero(free_i), np.flatnonzero(free_j)
+        r_lin = np.concatenate([ri, ri, rj, rj])
+        c_lin = np.concatenate([2 * col[i[ri]], 2 * col[i[ri]] + 1,
+                                2 * col[jj[rj]], 2 * col[jj[rj]] + 1])  # fmt: skip
+        v_lin = np.concatenate([-a[ri, 0], -a[ri, 1], a[rj, 0], a[rj, 1]])
         # speed cones: (cap, u_x, u_y) ∈ SOC  ⇔  rows (0, −1, −1) with b = (cap, 0, 0)
         base = k + 3 * np.arange(m)
         r_soc = np.concatenate([base + 1, base + 2])
@@ -198,22 +222,27 @@ class SafetyFilter:
             ),
             shape=(k + 3 * m, 2 * m),
         )
-        rhs = np.concatenate([-b, np.column_stack([cap[who], np.zeros((m, 2))]).ravel()])
+        rhs = np.concatenate([-b, np.column_stack([cap[ids], np.zeros((m, 2))]).ravel()])
         P = sparse.identity(2 * m, format="csc")
-        q = -u0[who].ravel()
+        q = -u0[ids].ravel()
         cones = [clarabel.NonnegativeConeT(k)] + [clarabel.SecondOrderConeT(3)] * m
         settings = clarabel.DefaultSettings()
         settings.verbose = False
+        # 1e-6 instead of 1e-8: the exact check after the solve absorbs what this leaves
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-6
         sol = clarabel.DefaultSolver(P, q, A, rhs, cones, settings).solve()
         x = np.array(u0)
-        if str(sol.status) in ("Solved", "AlmostSolved"):
-            x[who] = np.asarray(sol.x).reshape(m, 2)
+        ok = str(sol.status) in ("Solved", "AlmostSolved")
+        if ok:
+            x[ids] = np.asarray(sol.x).reshape(m, 2)
         # the speed cones hold to round-off: clip so the vehicle's own clip changes nothing
         sp = np.hypot(x[:, 0], x[:, 1])
-        return x * np.where(sp > cap, cap / np.where(sp > 0, sp, 1.0), 1.0)[:, None]
+        return x * np.where(sp > cap, cap / np.where(sp > 0, sp, 1.0), 1.0)[:, None], ok
 
-    def _make_exact(self, sim, p, x, dt) -> np.ndarray:
-        """Hold still every agent whose step breaks an exact barrier; repeat until none does."""
+    def _make_exact(self, sim, p, x, dt, changed) -> np.ndarray:
+        """Hold still every agent whose step breaks an exact barrier; repeat until none does.
+        Only agents whose command the QP ``changed`` (mask) can break a zone's or the box's
+        barrier: the others' commands kept every linear barrier."""
         from scipy.spatial import cKDTree
 
         d = self.config.min_separation
@@ -226,8 +255,13 @@ class SafetyFilter:
         if len(pairs):
             r0 = p[pairs[:, 0]] - p[pairs[:, 1]]
             now_h = np.minimum(np.einsum("kc,kc->k", r0, r0) - d * d, 0.0)
+        # zones: only the agents that could reach one within this step, piece by piece
+        reach_z = dt * float(np.hypot(*x.T).max(initial=0.0)) + ZONE_MARGIN
+        sub = np.flatnonzero(changed)
+        near_z = [sub[_near_box(z, p[sub], reach_z)] for z in self.config.zones]
         now_z = [
-            np.minimum(dist, ZONE_MARGIN) for z in self.config.zones for dist, _ in z.nearest(p)
+            [np.minimum(dist, ZONE_MARGIN) for dist, _ in z.nearest(p[who])]
+            for z, who in zip(self.config.zones, near_z, strict=True)
         ]
         for _ in range(len(p) + 1):
             nxt = sim.grid.clip(p + dt * x)
@@ -236,9 +270,9 @@ class SafetyFilter:
                 r = nxt[pairs[:, 0]] - nxt[pairs[:, 1]]
                 broke = np.einsum("kc,kc->k", r, r) - d * d < now_h - TOL * d * d
                 bad[pairs[broke].ravel()] = True
-            pieces = [dist for z in self.config.zones for dist, _ in z.nearest(nxt)]
-            for dist, before in zip(pieces, now_z, strict=True):
-                bad |= dist < before - 1e-3 * ZONE_MARGIN
+            for z, who, before in zip(self.config.zones, near_z, now_z, strict=True):
+                for (dist, _), b in zip(z.nearest(nxt[who]), before, strict=True):
+                    bad[who[dist < b - 1e-3 * ZONE_MARGIN]] = True
             moving = bad & (x != 0).any(axis=1)
             if not moving.any():
                 return x
@@ -266,6 +300,27 @@ class SafetyFilter:
             m = min(len(self._held), state.n_agents)
             h[:m] = self._held[:m] * sim.dt
         return h
+
+
+def _lhs(a, i, j, u) -> np.ndarray:
+    """a·(u_i − u_j) per row (j = −1: a·u_i)."""
+    out = np.einsum("kc,kc->k", a, u[i])
+    two = j >= 0
+    out[two] -= np.einsum("kc,kc->k", a[two], u[j[two]])
+    return out
+
+
+def _agents_of(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
+    mask = np.zeros(n, dtype=bool)
+    mask[i] = True
+    mask[j[j >= 0]] = True
+    return mask
+
+
+def _near_box(zone, p: np.ndarray, margin: float) -> np.ndarray:
+    """Indices of the points within ``margin`` of the zone's box."""
+    lo, hi = zone.box
+    return np.flatnonzero(((p >= lo - margin) & (p <= hi + margin)).all(axis=1))
 
 
 def _max_speed(vehicle) -> float:

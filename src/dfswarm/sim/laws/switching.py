@@ -9,23 +9,23 @@ Cruise speed (not in the paper). The potential field of Eq. 15 decays like 1/d²
 potential-field mode far from the uncovered error crawls: at 14 units from one lost target of
 the paper's size it moves at ≈ 0.15 units/s even with β = 10, and takes well over a minute. A
 vehicle has a cruise speed: in potential-field mode a command weaker than ``cruise_speed`` is
-raised to it, keeping its direction (u ← c·u/|u| when 0 < |u| < c). Only agents that
-contribute too little where they are (Eq. 16) are in that mode, and only those with no demand
-(D* > 0) within R/2 (half the neighbourhood) are raised, so an agent holding its target, or sharing one
+raised to it, keeping its direction (u ← c·u/|u| when 0 < |u| < c). Only agents that contribute
+too little where they are (Eq. 16) are in that mode, and only those with no demand (D* > 0)
+within R/2 (half the neighbourhood) are raised, so an agent holding its target, or sharing one
 (two agents on one target are both in potential-field mode), is never pushed away at cruise
-speed: raising them too made such a pair shuttle between the pull of the far error and of
-the error their own step opens behind them (measured on the bundled ``loss`` mission). Near
-demand the field is strong (> c) or the agent switches to the gradient law, so the paper's law
-decides the approach. Default c = 1 unit/s (a target 14 units
-away is reached in about 15 s); 0 turns it off and gives the paper's law. The pure
-potential-field law (law = "potential") has no switch to tell a far agent from one sitting on
-a target it has nearly cancelled, so it keeps the paper's magnitude.
+speed: raising them too made such a pair shuttle between the pull of the far error and of the
+error their own step opens behind them (measured on the bundled ``loss`` mission). Near demand
+the field is strong (> c) or the agent switches to the gradient law, so the paper's law decides
+the approach. Default c = 1 unit/s (a target 14 units away is reached in about 15 s); 0 turns
+it off and gives the paper's law. The pure potential-field law (law = "potential") has no
+switch to tell a far agent from one sitting on a target it has nearly cancelled, so it keeps
+the paper's magnitude.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -100,12 +100,28 @@ class SwitchingLaw:
 
 
 def _demand_near(field: FieldState, points: np.ndarray, radius: float) -> np.ndarray:
-    """(n,) True where some task's desired DF is > 0 within ``radius`` of a point."""
-    grid = field.engine.grid
-    xs, ys = grid.xs, grid.ys
+    """(n,) True where some task's desired DF is > 0 at a cell centre within ``radius``."""
     out = np.zeros(len(points), dtype=bool)
-    for a, (x, y) in enumerate(points):
-        sx, sy = grid.window((x, y), radius)
-        disk = (xs[sx, None] - x) ** 2 + (ys[None, sy] - y) ** 2 <= radius * radius
-        out[a] = any((d[sx, sy][disk] > 0).any() for d in field.desired)
+    for dstar in field.desired:
+        tree = _demand_tree(field.engine.grid, dstar)
+        if tree is not None:
+            out |= np.isfinite(tree.query(points, distance_upper_bound=radius * (1 + 1e-12))[0])
     return out
+
+
+_TREES: dict[int, tuple[np.ndarray, Any]] = {}  # id(D*) -> (D*, k-d tree of its cells > 0)
+
+
+def _demand_tree(grid, dstar: np.ndarray):
+    """A k-d tree of the cell centres where D* > 0, kept while the same (static) D* comes."""
+    hit = _TREES.get(id(dstar))
+    if hit is not None and hit[0] is dstar:
+        return hit[1]
+    from scipy.spatial import cKDTree
+
+    i, j = np.unravel_index(np.flatnonzero(dstar > 0), dstar.shape)
+    tree = cKDTree(np.column_stack([grid.xs[i], grid.ys[j]])) if i.size else None
+    if len(_TREES) >= 16:  # moving targets give a new D* every step
+        _TREES.clear()
+    _TREES[id(dstar)] = (dstar, tree)
+    return tree
