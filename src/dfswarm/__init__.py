@@ -57,6 +57,12 @@ _EXPORTS = {
     "Status": "sim.state",
     "SingleIntegrator": "sim.dynamics",
     "Vehicle": "sim.dynamics",
+    "Unicycle": "sim.dynamics",
+    "DoubleIntegrator": "sim.dynamics",
+    "SafetyConfig": "sim.safety",
+    "SafetyFilter": "sim.safety",
+    "DiskZone": "core.zones",
+    "PolygonZone": "core.zones",
     "CommandError": "sim.simulator",
     "Evaluation": "sim.simulator",
     "SimulationError": "sim.simulator",
@@ -77,6 +83,8 @@ __all__ = [
     "CommandError",
     "DiskFootprint",
     "DiskRegion",
+    "DiskZone",
+    "DoubleIntegrator",
     "Engine",
     "Evaluation",
     "Event",
@@ -91,12 +99,15 @@ __all__ = [
     "Local",
     "Mode",
     "PolygonRegion",
+    "PolygonZone",
     "PotentialLaw",
     "RandomLosses",
     "RasterFootprint",
     "RasterRegion",
     "Recorder",
     "Result",
+    "SafetyConfig",
+    "SafetyFilter",
     "Scenario",
     "ScenarioError",
     "Schedule",
@@ -110,6 +121,7 @@ __all__ = [
     "SwitchingLaw",
     "Target",
     "Task",
+    "Unicycle",
     "Vehicle",
     "__version__",
     "bundled_scenarios",
@@ -155,12 +167,14 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
         Target,
         Task,
     )
+    from .core.zones import DiskZone, PolygonZone
     from .mission.load import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
     from .output.io import load_trajectory
-    from .sim.dynamics import SingleIntegrator, Vehicle
+    from .sim.dynamics import DoubleIntegrator, SingleIntegrator, Unicycle, Vehicle
     from .sim.laws import GradientLaw, Law, LawState, PotentialLaw, SwitchingLaw, make_law
     from .sim.recorder import Recorder
     from .sim.result import Result
+    from .sim.safety import SafetyConfig, SafetyFilter
     from .sim.scenario import AgentGroup, Event, RandomLosses, Scenario
     from .sim.simulate import simulate
     from .sim.simulator import (

@@ -104,6 +104,7 @@ class SafetyFilter:
         self.config = config
         self._held = np.zeros(0, dtype=np.int64)
         self._last_step = -2
+        self._pairs = np.zeros((0, 2), dtype=np.int64)
         self.qp_agents = 0  # agents in the last QP (0: no constraint could bind)
 
     # ------------------------------------------------------------------ the hook
@@ -153,12 +154,14 @@ class SafetyFilter:
 
         d = self.config.min_separation
         rows: list[tuple[np.ndarray, ...]] = []  # (i, j, a, b) blocks
+        self._pairs = np.zeros((0, 2), dtype=np.int64)
         if d is not None and len(p) > 1:
             # the constraint n·(u_i − u_j) ≥ −γ h / (2|r| dt) can bind only if
             # γ (|r|² − d²) ≤ 2 |r| · 2 step, i.e. |r| ≤ c + sqrt(c² + d²), c = 2 step / γ
             c = 2 * step / g
             reach = c + np.sqrt(c * c + d * d)
             pairs = cKDTree(p).query_pairs(reach, output_type="ndarray")
+            self._pairs = pairs  # reach >= d + 2 step: every pair the exact check needs
             if len(pairs):
                 pi, pj = pairs[:, 0], pairs[:, 1]
                 r = p[pi] - p[pj]
@@ -243,14 +246,9 @@ class SafetyFilter:
         """Hold still every agent whose step breaks an exact barrier; repeat until none does.
         Only agents whose command the QP ``changed`` (mask) can break a zone's or the box's
         barrier: the others' commands kept every linear barrier."""
-        from scipy.spatial import cKDTree
-
         d = self.config.min_separation
         x = np.array(x)
-        pairs = np.zeros((0, 2), dtype=np.int64)
-        if d is not None and len(p) > 1:
-            reach = d + 2 * dt * float(np.hypot(*x.T).max(initial=0.0)) + 1e-12
-            pairs = cKDTree(p).query_pairs(reach, output_type="ndarray")
+        pairs = self._pairs  # found by _constraints for this step
         now_h = None
         if len(pairs):
             r0 = p[pairs[:, 0]] - p[pairs[:, 1]]
