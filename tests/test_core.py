@@ -208,8 +208,14 @@ def test_switching_picks_each_law_at_the_two_extremes():
     assert loc.contribution[0] == pytest.approx(0.0, abs=1e-12)
     assert loc.capacity[0] == pytest.approx(fp.integral(), rel=2e-2)
     u = sc.control(sc.initial_positions)
-    np.testing.assert_allclose(u[0], sc.control(sc.initial_positions, law="potential")[0])
+    pf = sc.control(sc.initial_positions, law="potential")[0]
+    # the far agent follows the potential field, raised to the cruise speed (1 unit/s) ...
+    assert np.linalg.norm(pf) < 1.0
+    np.testing.assert_allclose(u[0], pf / np.linalg.norm(pf))
     np.testing.assert_allclose(u[1], sc.control(sc.initial_positions, law="gradient")[1])
+    # ... and with cruise_speed = 0 exactly as the paper's law
+    u0 = sc.control(sc.initial_positions, law=dfs.SwitchingLaw(cruise_speed=0.0))
+    np.testing.assert_allclose(u0[0], pf)
 
 
 def test_switching_sends_an_agent_away_from_an_already_covered_target():
