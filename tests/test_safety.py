@@ -77,12 +77,13 @@ def test_the_filter_leaves_safe_commands_alone():
     assert sim.safety.qp_agents == 0
 
 
-def _head_on(decay: float, steps: int = 60):
+def _head_on(decay: float, steps: int = 60, vehicle=None):
     """Two agents driven straight at each other at full speed (outside commands)."""
     sc = dfs.load_scenario("example")
     g = dataclasses.replace(
-        sc.agents[0], positions=[[-2.0, 0.0], [2.0, 1e-3]], headings=None, max_speed=2.0
-    )
+        sc.agents[0], positions=[[-2.0, 0.0], [2.0, 1e-3]], headings=None,
+        max_speed=None if vehicle else 2.0, vehicle=vehicle,
+    )  # fmt: skip
     sc = dataclasses.replace(
         sc, agents=[g], safety=SafetyConfig(min_separation=1.0, decay=decay), events=()
     )
@@ -107,6 +108,14 @@ def test_separation_is_exact_at_the_next_step(decay):
     # h' >= (1 - decay) h at every step, h = |r|² − d²
     h = np.concatenate([[16.0 + 1e-6 - 1.0], dist**2 - 1.0])
     assert (h[1:] >= (1 - decay) * h[:-1] - 1e-9).all()
+
+
+def test_double_integrator_that_can_brake_is_kept_exactly_apart():
+    # max_accel · dt = 2 units/s: it can stop within a step, so every QP is feasible and the
+    # filter's answer (a velocity reachable in one step) keeps the separation exactly
+    di = dfs.DoubleIntegrator(max_accel=40.0, max_speed=2.0)
+    dist = _head_on(0.5, steps=150, vehicle=di)
+    assert 1.0 * (1 - 1e-9) <= dist.min() <= 1.0001
 
 
 def test_deadlock_behind_a_zone_is_reported(tmp_path):

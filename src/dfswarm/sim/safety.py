@@ -27,10 +27,15 @@ whose step would still break one (solver tolerance, an infeasible jam) is held s
 check repeats — holding every agent still keeps every distance, so this always ends safe.
 
 What is guaranteed: for single integrators, separation ≥ min_separation and no zone entered at
-every step, provided the initial state is safe (the loader refuses one that is not). For
-unicycles and double integrators the filter makes the *desired* velocity safe; the vehicle
-then tracks it within its turn-rate or acceleration limits, so separation is not guaranteed
-(measured, not proved, for those models).
+every step, provided the initial state is safe (the loader refuses one that is not). For a
+double integrator the QP's answer is a velocity it reaches in one step (a cone of radius
+max_accel·dt around its velocity), so the step is exact whenever the QP is feasible; the
+barriers look one step ahead only, so a vehicle too fast to brake in time makes it infeasible
+and is then only slowed as hard as it can (measured on the bundled ``safety`` crowd with
+max_accel 2: smallest distance 0.28 for d = 0.5, zones entered). For a unicycle the filter
+makes the *desired* velocity safe and the vehicle tracks it within its turn rate, with no
+guarantee (same crowd: smallest distance 0.36, zones entered). A braking-distance
+(higher-order) barrier would be needed for either; it is not implemented.
 
 Agents the filter holds (speed ≤ 10 % of what the law asks, while the law asks ≥ 0.01) are
 counted; ``held_s`` (a probe) is each agent's current stretch of being held, in seconds.
@@ -112,41 +117,48 @@ class SafetyFilter:
         act = np.flatnonzero(state.active)
         out = np.array(u, dtype=float)
         if act.size:
-            vmax = np.array([_max_speed(sim.vehicles[g]) for g in state.group[act]])
-            out[act] = self._filter(sim, state.positions[act], out[act], vmax)
+            veh = [sim.vehicles[g] for g in state.group[act]]
+            vmax = np.array([_max_speed(v) for v in veh])
+            # a double integrator's next velocity lies within max_accel·dt of its velocity
+            room = np.array([_accel(v) * sim.dt for v in veh])
+            vel = np.asarray(state.velocities, float)[act]
+            out[act] = self._filter(sim, state.positions[act], out[act], vmax, room, vel)
         self._count_held(state, u, out, act)
         return out
 
-    def _filter(self, sim, p, ud, vmax) -> np.ndarray:
+    def _filter(self, sim, p, ud, vmax, room, vel) -> np.ndarray:
         dt, cfg = sim.dt, self.config
         g = cfg.decay
-        sp = np.hypot(ud[:, 0], ud[:, 1])
-        u0 = ud * np.where(sp > vmax, vmax / np.where(sp > 0, sp, 1.0), 1.0)[:, None]
+        u0 = _clip_speed(ud, vmax)
         # without a speed limit the QP's answer stays within twice the fastest wish
         cap = np.where(np.isfinite(vmax), vmax, 2.0 * float(np.hypot(*u0.T).max(initial=0.0)))
-        step = dt * float(cap.max(initial=0.0))  # farthest any agent moves this step
+        m0 = _motion(u0, vel, room, vmax)  # what the vehicles will do with the commands
+        reach = np.maximum(cap, np.hypot(*m0.T))
+        reach = np.where(np.isfinite(room), np.maximum(reach, np.hypot(*vel.T) + room), reach)
+        step = dt * float(reach.max(initial=0.0))  # farthest any agent moves this step
+        self.qp_agents = 0
         if step <= 0:
             return u0
         rows = self._constraints(sim, p, step, g, dt)
-        self.qp_agents = 0
         if rows is None:
             return u0
         i, j, a, b = rows
-        broken = _lhs(a, i, j, u0) < b
+        broken = _lhs(a, i, j, m0) < b
         if not broken.any():
             return u0  # every linear barrier holds: the step is exactly safe as it is
-        # the QP over the agents of the broken rows, the others fixed at their command (which
+        # the QP over the agents of the broken rows, the others fixed at their motion (which
         # keeps every row that touches none of them); if a fixed partner makes that
         # infeasible (a crowd pressing from behind), the QP over every agent in a row
         who = _agents_of(i[broken], j[broken], len(p))
         every = _agents_of(i, j, len(p))
         ok = False
+        qp = (u0, m0, cap, room, vel, i, j, a, b)
         if who.sum() < 0.5 * every.sum():  # a large part fails more often than it saves time
-            x, ok = self._solve(u0, cap, i, j, a, b, who)
+            x, ok = self._solve(*qp, who)
         if not ok:
             who = every
-            x, ok = self._solve(u0, cap, i, j, a, b, who)
-        return self._make_exact(sim, p, x, dt, who)
+            x, ok = self._solve(*qp, who)
+        return self._make_exact(sim, p, x, dt, who, (vel, room, vmax))
 
     def _constraints(self, sim, p, step, g, dt):
         """Linear rows a·(u_i − u_j) ≥ b (j = −1: a single agent), only those that can bind."""
@@ -190,8 +202,9 @@ class SafetyFilter:
             return None
         return tuple(np.concatenate(x) for x in zip(*rows, strict=True))
 
-    def _solve(self, u0, cap, i, j, a, b, who) -> tuple[np.ndarray, bool]:
-        """The QP over the agents ``who`` (bool mask); the others keep their command."""
+    def _solve(self, u0, m0, cap, room, vel, i, j, a, b, who) -> tuple[np.ndarray, bool]:
+        """The QP over the agents ``who`` (bool mask); the others keep their command (and
+        move by ``m0``). A double integrator's answer is a velocity it reaches in one step."""
         import clarabel
         from scipy import sparse
 
@@ -205,8 +218,8 @@ class SafetyFilter:
         keep = free_i | free_j
         i, jj, a, free_i, free_j = i[keep], jj[keep], a[keep], free_i[keep], free_j[keep]
         # a fixed partner's term moves to the right-hand side
-        b = b[keep] - np.where(free_i, 0.0, np.einsum("kc,kc->k", a, u0[i]))
-        b = b + np.where(free_j | (j[keep] < 0), 0.0, np.einsum("kc,kc->k", a, u0[jj]))
+        b = b[keep] - np.where(free_i, 0.0, np.einsum("kc,kc->k", a, m0[i]))
+        b = b + np.where(free_j | (j[keep] < 0), 0.0, np.einsum("kc,kc->k", a, m0[jj]))
         k = len(b)
         # rows: −a·u_i + a·u_j ≤ −b  (Clarabel: A x + s = b, s ≥ 0)
         ri, rj = np.flatnonzero(free_i), np.flatnonzero(free_j)
@@ -218,17 +231,28 @@ class SafetyFilter:
         base = k + 3 * np.arange(m)
         r_soc = np.concatenate([base + 1, base + 2])
         c_soc = np.concatenate([2 * np.arange(m), 2 * np.arange(m) + 1])
+        # reachable velocities of double integrators: (room, u − v) ∈ SOC
+        di = np.flatnonzero(np.isfinite(room[ids]))
+        base2 = k + 3 * m + 3 * np.arange(len(di))
+        r_di = np.concatenate([base2 + 1, base2 + 2])
+        c_di = np.concatenate([2 * di, 2 * di + 1])
+        nrow = k + 3 * m + 3 * len(di)
         A = sparse.csc_matrix(
             (
-                np.concatenate([v_lin, -np.ones(2 * m)]),
-                (np.concatenate([r_lin, r_soc]), np.concatenate([c_lin, c_soc])),
+                np.concatenate([v_lin, -np.ones(2 * m), -np.ones(2 * len(di))]),
+                (np.concatenate([r_lin, r_soc, r_di]), np.concatenate([c_lin, c_soc, c_di])),
             ),
-            shape=(k + 3 * m, 2 * m),
+            shape=(nrow, 2 * m),
         )
-        rhs = np.concatenate([-b, np.column_stack([cap[ids], np.zeros((m, 2))]).ravel()])
+        v_di = vel[ids[di]]
+        rhs = np.concatenate([
+            -b,
+            np.column_stack([cap[ids], np.zeros((m, 2))]).ravel(),
+            np.column_stack([room[ids[di]], -v_di[:, 0], -v_di[:, 1]]).ravel(),
+        ])  # fmt: skip
         P = sparse.identity(2 * m, format="csc")
         q = -u0[ids].ravel()
-        cones = [clarabel.NonnegativeConeT(k)] + [clarabel.SecondOrderConeT(3)] * m
+        cones = [clarabel.NonnegativeConeT(k)] + [clarabel.SecondOrderConeT(3)] * (m + len(di))
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         # 1e-6 instead of 1e-8: the exact check after the solve absorbs what this leaves
@@ -242,7 +266,7 @@ class SafetyFilter:
         sp = np.hypot(x[:, 0], x[:, 1])
         return x * np.where(sp > cap, cap / np.where(sp > 0, sp, 1.0), 1.0)[:, None], ok
 
-    def _make_exact(self, sim, p, x, dt, changed) -> np.ndarray:
+    def _make_exact(self, sim, p, x, dt, changed, dynamics) -> np.ndarray:
         """Hold still every agent whose step breaks an exact barrier; repeat until none does.
         Only agents whose command the QP ``changed`` (mask) can break a zone's or the box's
         barrier: the others' commands kept every linear barrier."""
@@ -254,7 +278,16 @@ class SafetyFilter:
             r0 = p[pairs[:, 0]] - p[pairs[:, 1]]
             now_h = np.minimum(np.einsum("kc,kc->k", r0, r0) - d * d, 0.0)
         # zones: only the agents that could reach one within this step, piece by piece
-        reach_z = dt * float(np.hypot(*x.T).max(initial=0.0)) + ZONE_MARGIN
+        vel, room, vmax = dynamics
+        reach_z = dt * float(np.hypot(*_motion(x, vel, room, vmax).T).max(initial=0.0))
+        reach_z = (
+            max(
+                reach_z,
+                dt
+                * float((np.hypot(*vel.T) + np.where(np.isfinite(room), room, 0)).max(initial=0.0)),
+            )
+            + ZONE_MARGIN
+        )
         sub = np.flatnonzero(changed)
         near_z = [sub[_near_box(z, p[sub], reach_z)] for z in self.config.zones]
         now_z = [
@@ -262,7 +295,7 @@ class SafetyFilter:
             for z, who in zip(self.config.zones, near_z, strict=True)
         ]
         for _ in range(len(p) + 1):
-            nxt = sim.grid.clip(p + dt * x)
+            nxt = sim.grid.clip(p + dt * _motion(x, vel, room, vmax))
             bad = np.zeros(len(p), dtype=bool)
             if now_h is not None:
                 r = nxt[pairs[:, 0]] - nxt[pairs[:, 1]]
@@ -319,6 +352,30 @@ def _near_box(zone, p: np.ndarray, margin: float) -> np.ndarray:
     """Indices of the points within ``margin`` of the zone's box."""
     lo, hi = zone.box
     return np.flatnonzero(((p >= lo - margin) & (p <= hi + margin)).all(axis=1))
+
+
+def _clip_speed(u: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+    sp = np.hypot(u[:, 0], u[:, 1])
+    return u * np.where(sp > vmax, vmax / np.where(sp > 0, sp, 1.0), 1.0)[:, None]
+
+
+def _motion(u, vel, room, vmax) -> np.ndarray:
+    """The velocity each agent moves with this step given commands ``u``: the command itself
+    (speed-clipped), or for a double integrator what it reaches (as its ``move`` computes)."""
+    out = _clip_speed(u, vmax)
+    di = np.flatnonzero(np.isfinite(room))
+    if di.size:
+        dv = u[di] - vel[di]
+        need = np.hypot(dv[:, 0], dv[:, 1])
+        r = room[di]
+        dv *= np.where(need > r, r / np.where(need > 0, need, 1.0), 1.0)[:, None]
+        out[di] = _clip_speed(vel[di] + dv, vmax[di])
+    return out
+
+
+def _accel(vehicle) -> float:
+    a = getattr(vehicle, "max_accel", None)
+    return np.inf if a is None else float(a)
 
 
 def _max_speed(vehicle) -> float:
