@@ -110,6 +110,7 @@ class SafetyFilter:
         self._held = np.zeros(0, dtype=np.int64)
         self._last_step = -2
         self._pairs = np.zeros((0, 2), dtype=np.int64)
+        self._skip_small = 0
         self.qp_agents = 0  # agents in the last QP (0: no constraint could bind)
 
     # ------------------------------------------------------------------ the hook
@@ -117,10 +118,10 @@ class SafetyFilter:
         act = np.flatnonzero(state.active)
         out = np.array(u, dtype=float)
         if act.size:
-            veh = [sim.vehicles[g] for g in state.group[act]]
-            vmax = np.array([_max_speed(v) for v in veh])
+            grp = state.group[act]
+            vmax = np.array([_max_speed(v) for v in sim.vehicles])[grp]
             # a double integrator's next velocity lies within max_accel·dt of its velocity
-            room = np.array([_accel(v) * sim.dt for v in veh])
+            room = np.array([_accel(v) * sim.dt for v in sim.vehicles])[grp]
             vel = np.asarray(state.velocities, float)[act]
             out[act] = self._filter(sim, state.positions[act], out[act], vmax, room, vel)
         self._count_held(state, u, out, act)
@@ -153,8 +154,12 @@ class SafetyFilter:
         every = _agents_of(i, j, len(p))
         ok = False
         qp = (u0, m0, cap, room, vel, i, j, a, b)
-        if who.sum() < 0.5 * every.sum():  # a large part fails more often than it saves time
+        # the smaller QP is worth a try unless it covers most agents anyway or failed within
+        # the last 10 steps (a crowd that presses now presses at the next steps too)
+        self._skip_small = max(self._skip_small - 1, 0)
+        if who.sum() < 0.5 * every.sum() and not self._skip_small:
             x, ok = self._solve(*qp, who)
+            self._skip_small = 0 if ok else 10
         if not ok:
             who = every
             x, ok = self._solve(*qp, who)
