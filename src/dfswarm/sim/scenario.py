@@ -19,6 +19,7 @@ from ..core.binding import Local, Slot
 from ..core.footprints import Footprint
 from ..core.grid import Grid
 from ..core.tasks import Task
+from .information import Communication
 from .laws import Law, SwitchingLaw, make_law
 
 if TYPE_CHECKING:
@@ -107,6 +108,7 @@ class Scenario:
     record_every: int = 1
     events: Sequence[Event] = ()
     random_losses: RandomLosses | None = None
+    communication: Communication | None = None  # None: global knowledge
     name: str = "scenario"
     footprints: Mapping[str, Footprint] = field(default_factory=dict)
     source: str = ""

@@ -25,6 +25,9 @@ import numpy as np
 from .control import run_laws
 from .dynamics import SingleIntegrator, Vehicle
 from .edits import MissionEdits
+from .information import KEY as COMM_KEY
+from .information import PROBES as COMM_PROBES
+from .information import Communication, communicate, empty_tables, informed
 from .state import Mode, SimState, Status
 
 if TYPE_CHECKING:
@@ -65,6 +68,7 @@ class Evaluation:
     mode: np.ndarray  # (n,) int8 Mode
     membership: np.ndarray  # (n, M) bool: active agent serves task
     law_states: tuple[Any, ...]
+    informed: Any = None  # what the laws read when agents act on their own estimates
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +108,7 @@ class Simulator(MissionEdits):
         dt: float | None = None,
         duration: float | None = None,
         safety: SafetyFilter | None = None,
+        communication: Communication | None = None,
     ) -> None:
         from ..core.engine import Engine
         from .scenario import resolve_law
@@ -128,9 +133,15 @@ class Simulator(MissionEdits):
         self.vehicles: list[Vehicle] = [_vehicle(g) for g in self.groups]
         self.events = list(sc.events)
         self.safety = safety
+        # what each agent knows (None or "global": the error field itself)
+        self.communication = (
+            getattr(sc, "communication", None) if communication is None else communication
+        )
         # plug-ins: per-sample quantities the Recorder keeps (name -> f(sim, state, ev) -> array
         # with one row per agent, or a number); they land in Result.extra[name]
         self.probes: dict[str, Callable[[Simulator, SimState, Evaluation], Any]] = {}
+        if self.communication is not None and not self.communication.is_global:
+            self.probes.update(COMM_PROBES)
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
                              reuse_buffers=True)  # fmt: skip
         self.pf_counts: dict[str, int] = {}
@@ -169,7 +180,7 @@ class Simulator(MissionEdits):
             law_states=tuple(lw.init(len(g)) for lw, g in zip(self.laws, self.groups, strict=True)),
             rng_state=rng_state,
         )
-        return self._apply_due(state, random=False)
+        return self._communicate(self._apply_due(state, random=False), None)
 
     # ------------------------------------------------------------------ evaluate
     def evaluate(self, state: SimState) -> Evaluation:
@@ -181,8 +192,9 @@ class Simulator(MissionEdits):
         pos = np.where(np.isnan(state.positions), 0.0, state.positions)
         fs = self.engine.evaluate(pos, state.headings, state.time)
         members = self.members(state)
+        view = informed(self, state, fs)
         u, turn, mode, law_states, methods = run_laws(
-            self.laws, self.law_states_for(state), fs, members
+            self.laws, self.law_states_for(state), view, members
         )
         for m in methods:
             self.pf_counts[m] = self.pf_counts.get(m, 0) + 1
@@ -196,6 +208,7 @@ class Simulator(MissionEdits):
             mode=mode,
             membership=self._serving & state.active[:, None],
             law_states=law_states,
+            informed=None if view is fs else view,
         )
         if not math.isfinite(fs.cost):
             raise SimulationError(state.step, state.time, "the cost J")
@@ -266,7 +279,18 @@ class Simulator(MissionEdits):
             velocities=vel,
             law_states=ev.law_states,
         )
-        return self._apply_due(nxt), StepInfo(ev, u, mode, {})
+        return self._communicate(self._apply_due(nxt), state), StepInfo(ev, u, mode, {})
+
+    def _communicate(self, state: SimState, before: SimState | None) -> SimState:
+        """One communication round on the new poses (nothing with global knowledge)."""
+        comm = self.communication
+        if comm is None or comm.is_global:
+            return state
+        prev = None if before is None else before.extra.get(COMM_KEY)
+        if prev is None:
+            prev = empty_tables(comm, state.n_agents)
+        tables = communicate(comm, state, prev)
+        return state.replace(extra={**state.extra, COMM_KEY: tables})
 
     def finished(self, state: SimState) -> bool:
         """True once the run's duration is reached."""

@@ -1,0 +1,202 @@
+"""Per-agent estimates of the error field, as corrections of a shared field (Numba).
+
+In decentralised execution agent i acts on its own estimate Ê_i = D* − D_i − Σ_j D_j(p̂_j)
+over the agents it knows. Ê_i is never formed on the whole grid: it equals a *base* field B
+(the true error E, or D*) plus a few signed DF *splats*:
+
+* base E: + D_j(p_j) for every agent i does not know, + D_j(p_j) − D_j(p̂_j) for every agent
+  it knows at a stale pose;
+* base D*: − D_i(p_i) − D_j(p̂_j) for every agent it knows.
+
+The caller picks, per agent, the base with fewer splats that matter. The local integrals (the
+gradient law, C_i^R, ∫D_i) are then computed on the agent's window of B plus the splats
+(:func:`local_corrected`), and the potential-field integral as the shared PF of max(0, B)
+plus Σ_q K(q − p_i)·(max(0, Ê_i) − max(0, B))·σΔA over the cells the splats touch
+(:func:`pf_correction`); both are exact, not approximations.
+
+Footprints are passed as tables: ``kinds`` (F,), ``prms`` (F, P) padded, ``ras`` (F, m, n)
+padded with each raster's shape in ``ras_shape`` (F, 2). A splat is a row of ``splats``:
+(footprint index, x, y, heading, sign).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .kernels import _JIT, _cell, _gauss_lim, _span, _turn, local
+
+
+@nb.njit(**_JIT)
+def _value(kind, prm, ras, ox, oy, c, s):
+    if kind == 0:
+        lim, inv = _gauss_lim(prm)
+        d2 = ox * ox + oy * oy
+        return prm[0] * math.exp(-d2 * inv) if d2 < lim else 0.0
+    v, _, _, _ = _cell(kind, prm, ras, ox, oy, c, s)
+    return v
+
+
+@nb.njit(**_JIT)
+def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, out):
+    """out[i, j] += sign·D(q_ij) for the cells of [i0, i1) × [j0, j1) in the
+    splat's support."""
+    f = int(sp[0])
+    kind = kinds[f]
+    prm = prms[f]
+    r = ras[f, : ras_shape[f, 0], : ras_shape[f, 1]]
+    px, py, th, sign = sp[1], sp[2], sp[3], sp[4]
+    supp = prm[3]
+    c, s = _turn(kind, prm, th)
+    a0, a1 = _span(px, supp, x0, dx, out.shape[0])
+    b0, b1 = _span(py, supp, y0, dy, out.shape[1])
+    for i in range(max(a0, i0), min(a1, i1)):
+        ox = x0 + i * dx - px
+        for j in range(max(b0, j0), min(b1, j1)):
+            v = _value(kind, prm, r, ox, y0 + j * dy - py, c, s)
+            if v != 0.0:
+                out[i, j] += sign * v
+
+
+@nb.njit(**_JIT)
+def local_corrected(
+    own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras, ras_shape,
+    base, dstar, sigma, power, area, x0, y0, dx, dy, R, out,
+):  # fmt: skip
+    """:func:`kernels.local` for each agent a on its own estimate: the window (of reach
+    max(support, R)) of ``base`` plus the splats ptr[a] … ptr[a+1]; W = f′(Ê)σΔA where
+    D* > 0 (``sigma`` of size 0: σ = 1). Results go to out[a] (area factors by the caller)."""
+    nx, ny = base.shape
+    reach = max(own_prm[3], R)
+    E = np.zeros((nx, ny))
+    W = np.zeros((nx, ny))
+    weighted = sigma.size > 0
+    one = np.empty((1, 5))
+    for a in range(pos.shape[0]):
+        px, py = pos[a, 0], pos[a, 1]
+        i0, i1 = _span(px, reach, x0, dx, nx)
+        j0, j1 = _span(py, reach, y0, dy, ny)
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                E[i, j] = base[i, j]
+        for k in range(ptr[a], ptr[a + 1]):
+            _add_splat(kinds, prms, ras, ras_shape, splats[k], x0, y0, dx, dy,
+                       i0, i1, j0, j1, E)  # fmt: skip
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                e = E[i, j]
+                if e > 0.0 and dstar[i, j] > 0.0:
+                    sw = (sigma[i, j] if weighted else 1.0) * area
+                    W[i, j] = (2.0 * e if power == 2.0 else power * e ** (power - 1.0)) * sw
+                else:
+                    W[i, j] = 0.0
+        local(own_kind, own_prm, own_ras, pos[a : a + 1], th[a : a + 1], x0, y0, dx, dy,
+              W, E, R, one)  # fmt: skip
+        for c in range(5):
+            out[a, c] = one[0, c]
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                E[i, j] = 0.0
+                W[i, j] = 0.0
+
+
+@nb.njit(**_JIT)
+def pf_correction(
+    pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma, area,
+    x0, y0, dx, dy, gpf, gd, out,
+):  # fmt: skip
+    """out[a, 0:2] += Σ_q K(q − p_a)·(max(0, B + Δ_a) − max(0, B))·σΔA over the cells where
+    D* > 0 that the splats of agent a touch (Δ_a: their sum); out[a, 2] += Σ_q over the same
+    cells of |max(0, B + Δ_a) − max(0, E)| − |max(0, B) − max(0, E)| (the change of the
+    estimate's L1 error, ``E`` the true error)."""
+    nx, ny = base.shape
+    delta = np.zeros((nx, ny))
+    mark = np.zeros((nx, ny), dtype=np.int64)
+    touched = np.empty(nx * ny, dtype=np.int64)
+    weighted = sigma.size > 0
+    g2 = gpf * gpf
+    for a in range(pos.shape[0]):
+        px, py = pos[a, 0], pos[a, 1]
+        nt = 0
+        for k in range(ptr[a], ptr[a + 1]):
+            sp = splats[k]
+            f = int(sp[0])
+            kind = kinds[f]
+            prm = prms[f]
+            r = ras[f, : ras_shape[f, 0], : ras_shape[f, 1]]
+            c, s = _turn(kind, prm, sp[3])
+            i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
+            j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+            for i in range(i0, i1):
+                ox = x0 + i * dx - sp[1]
+                for j in range(j0, j1):
+                    if dstar[i, j] <= 0.0:
+                        continue
+                    v = _value(kind, prm, r, ox, y0 + j * dy - sp[2], c, s)
+                    if v == 0.0:
+                        continue
+                    delta[i, j] += sp[4] * v
+                    if mark[i, j] != a + 1:
+                        mark[i, j] = a + 1
+                        touched[nt] = i * ny + j
+                        nt += 1
+        ux = uy = l1 = 0.0
+        for t in range(nt):
+            i = touched[t] // ny
+            j = touched[t] % ny
+            b = base[i, j]
+            est = max(0.0, b + delta[i, j])
+            tru = max(0.0, true_error[i, j])
+            l1 += abs(est - tru) - abs(max(0.0, b) - tru)
+            d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
+            delta[i, j] = 0.0
+            if d == 0.0:
+                continue
+            ox = x0 + i * dx - px
+            oy = y0 + j * dy - py
+            d2 = ox * ox + oy * oy
+            if d2 > 0.0:
+                k = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
+                ux += k * ox
+                uy += k * oy
+        out[a, 0] += ux
+        out[a, 1] += uy
+        out[a, 2] += l1
+
+
+def footprint_tables(footprints, spacing: float):
+    """(kinds, prms, ras, ras_shape) of resolved footprints, for the kernels above."""
+    fps = [fp.resolve(spacing) for fp in footprints]
+    prm = [np.asarray(fp.params(spacing), dtype=float) for fp in fps]
+    rs = [np.asarray(fp.raster_values(), dtype=float) for fp in fps]
+    P = max(len(p) for p in prm)
+    m = max(r.shape[0] for r in rs)
+    n = max(r.shape[1] for r in rs)
+    kinds = np.array([fp.kind for fp in fps], dtype=np.int64)
+    prms = np.zeros((len(fps), P))
+    ras = np.zeros((len(fps), m, n))
+    shape = np.zeros((len(fps), 2), dtype=np.int64)
+    for f, (p, r) in enumerate(zip(prm, rs, strict=True)):
+        prms[f, : len(p)] = p
+        ras[f, : r.shape[0], : r.shape[1]] = r
+        shape[f] = r.shape
+    return kinds, prms, ras, shape
+
+
+@nb.njit(**_JIT)
+def merge_freshest(ptr, senders, stamp, pos, head, out_stamp, out_pos, out_head):
+    """Max-consensus: receiver r takes, for every agent m, the freshest entry among the tables
+    of its senders senders[ptr[r] … ptr[r+1]] (rows of ``stamp``/``pos``/``head``) when it is
+    fresher than its own out_stamp[r, m]."""
+    n = stamp.shape[1]
+    for r in range(ptr.shape[0] - 1):
+        for k in range(ptr[r], ptr[r + 1]):
+            j = senders[k]
+            for m in range(n):
+                if stamp[j, m] > out_stamp[r, m]:
+                    out_stamp[r, m] = stamp[j, m]
+                    out_pos[r, m, 0] = pos[j, m, 0]
+                    out_pos[r, m, 1] = pos[j, m, 1]
+                    out_head[r, m] = head[j, m]
