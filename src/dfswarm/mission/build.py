@@ -28,6 +28,7 @@ from ..core.tasks import (
     Task,
 )
 from ..sim.laws import Law, make_law
+from ..sim.information import Communication
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
 from .spec import (
@@ -96,6 +97,7 @@ class Builder:
                 stop_tolerance=sim.stop_tolerance,
                 events=events,
                 random_losses=losses,
+                communication=self._communication(),
                 name=name or "scenario",
                 footprints=self.footprints,
                 source=self.source,
@@ -105,6 +107,14 @@ class Builder:
         except ValueError as exc:
             raise Invalid((), str(exc)) from None
         return sc
+
+    def _communication(self) -> Communication | None:
+        c = self.spec.communication
+        if c is None:
+            return None
+        inf = math.inf
+        return Communication(c.knowledge, inf if c.range is None else c.range, c.loss, c.delay,
+                             c.period, inf if c.max_age is None else c.max_age, c.seed)  # fmt: skip
 
     def _grid(self) -> Grid:
         d = self.spec.domain

@@ -158,6 +158,16 @@ class LossesSpec(_Table):
     start: NonNegative = 0.0
 
 
+class CommunicationSpec(_Table):
+    knowledge: Literal["global", "neighbors", "gossip"] = "global"
+    range: NonNegative | None = None  # length units; omitted: everyone hears everyone
+    loss: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability a message is dropped
+    delay: Annotated[int, Field(ge=0)] = 0  # steps
+    period: Annotated[int, Field(ge=1)] = 1  # steps between broadcasts
+    max_age: NonNegative | None = None  # s; omitted: never forgotten
+    seed: Index = 0
+
+
 class ScenarioSpec(_Table):
     name: Name | None = None
     description: str = ""
@@ -172,6 +182,7 @@ class ScenarioSpec(_Table):
     simulation: SimulationSpec = SimulationSpec()
     events: list[EventSpec] = []
     losses: LossesSpec | None = None
+    communication: CommunicationSpec | None = None
 
 
 # keys that belong to each shape (beyond `shape`); the others are refused for that shape

@@ -220,14 +220,13 @@ def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
             np.cumsum(np.bincount(r, minlength=n), out=ptr[1:])
             merge_freshest(ptr, np.ascontiguousarray(s), own_s, own_p, own_h, inc_s, inc_p, inc_h)
     queue = (*tables.queue, (inc_s, inc_p, inc_h))
-    due, queue = queue[0], queue[1:]
-    if len(queue) > comm.delay:  # a shorter delay than the tables were built with
-        queue = queue[len(queue) - comm.delay :]
     st, ps, hd = np.array(tables.stamp), np.array(tables.pos), np.array(tables.head)
-    fresher = due[0] > st
-    st[fresher] = due[0][fresher]
-    ps[fresher] = due[1][fresher]
-    hd[fresher] = due[2][fresher]
+    while len(queue) > comm.delay:  # what was sent `delay` rounds ago arrives now
+        due, queue = queue[0], queue[1:]
+        fresher = due[0] > st
+        st[fresher] = due[0][fresher]
+        ps[fresher] = due[1][fresher]
+        hd[fresher] = due[2][fresher]
     if math.isfinite(comm.max_age):
         st[t - st > comm.max_age + 1e-9] = -np.inf
     st[~act, :] = -np.inf  # an agent that is not active keeps no table
@@ -380,35 +379,26 @@ class InformedFields:
             w, e = fs.descent_weight(k), fs.error[k]
             out = np.zeros((len(ids), 5))
             args = (g.origin[0], g.origin[1], g.dx, g.dy)
-            kernels.local(grp.footprint.kind, grp.prm, grp.ras, np.ascontiguousarray(fs.positions[ids]),
-                          np.ascontiguousarray(fs.headings[ids]), *args, w, e, float(radius), out)  # fmt: skip
+            kernels.local(grp.footprint.kind, grp.prm, grp.ras,
+                          np.ascontiguousarray(fs.positions[ids]),
+                          np.ascontiguousarray(fs.headings[ids]), *args, w, e, float(radius),
+                          out)  # fmt: skip
             reach = np.full(len(ids), max(grp.prm[3], float(radius)))
             base, ptr, sp = self.splats(k, ids, reach)
-            fix = np.flatnonzero(np.diff(ptr) > 0)
-            if fix.size:
-                sub_ptr = np.concatenate([[0], np.cumsum(np.diff(ptr)[fix])])
-                sub_sp = np.concatenate([sp[ptr[a] : ptr[a + 1]] for a in fix])
-                bases = (e, fs.desired[k])
-                sig = eng.sigma[k]
-                sig = np.empty((0, 0)) if sig is None else np.ascontiguousarray(sig, dtype=float)
-                for b in (0, 1):
-                    pick = base[fix] == b
-                    if not pick.any():
-                        continue
-                    fa = fix[pick]
-                    lens = np.diff(sub_ptr)[pick]
-                    pp = np.concatenate([[0], np.cumsum(lens)])
-                    ss = np.concatenate(
-                        [sub_sp[sub_ptr[q] : sub_ptr[q + 1]] for q in np.flatnonzero(pick)]
-                    )
-                    o = np.zeros((fa.size, 5))
-                    local_corrected(grp.footprint.kind, grp.prm, grp.ras,
-                                    np.ascontiguousarray(fs.positions[ids[fa]]),
-                                    np.ascontiguousarray(fs.headings[ids[fa]]), pp, ss,
-                                    *self._fp_tables, np.ascontiguousarray(bases[b]),
-                                    fs.desired[k], sig, float(eng.tasks[k].penalty.power),
-                                    area, *args, float(radius), o)  # fmt: skip
-                    out[fa] = o
+            sig = _sigma(eng.sigma[k])
+            for b, base_field in ((0, e), (1, fs.desired[k])):
+                pick = np.flatnonzero((base == b) & (np.diff(ptr) > 0))
+                if pick.size == 0:
+                    continue
+                pp, ss = _subset(ptr, sp, pick)
+                o = np.zeros((pick.size, 5))
+                local_corrected(grp.footprint.kind, grp.prm, grp.ras,
+                                np.ascontiguousarray(fs.positions[ids[pick]]),
+                                np.ascontiguousarray(fs.headings[ids[pick]]), pp, ss,
+                                *self._fp_tables, np.ascontiguousarray(base_field), fs.desired[k],
+                                sig, float(eng.tasks[k].penalty.power), area, *args,
+                                float(radius), o)  # fmt: skip
+                out[pick] = o
             np.add.at(acc, rows, grp.weights[sel, None] * out)
         return Local(acc[:, 0:2], acc[:, 2], acc[:, 3] * area, acc[:, 4] * area)
 
@@ -420,16 +410,13 @@ class InformedFields:
         g = eng.grid
         base, ptr, sp = self.splats(k, uniq_agents, None)
         out = np.zeros((len(uniq_agents), 3))
-        sig = eng.sigma[k]
-        sig = np.empty((0, 0)) if sig is None else np.ascontiguousarray(sig, dtype=float)
+        sig = _sigma(eng.sigma[k])
         bases = (fs.error[k], fs.desired[k])
         for b in (0, 1):
             pick = np.flatnonzero((base == b) & (np.diff(ptr) > 0))
             if pick.size == 0:
                 continue
-            lens = np.diff(ptr)[pick]
-            pp = np.concatenate([[0], np.cumsum(lens)])
-            ss = np.concatenate([sp[ptr[a] : ptr[a + 1]] for a in pick])
+            pp, ss = _subset(ptr, sp, pick)
             o = np.zeros((pick.size, 3))
             pf_correction(np.ascontiguousarray(self.positions[uniq_agents[pick]]), pp, ss,
                           *self._fp_tables, np.ascontiguousarray(bases[b]), fs.error[k],
@@ -498,6 +485,24 @@ class InformedFields:
         with np.errstate(invalid="ignore", divide="ignore"):
             err = np.where(den > 0, np.maximum(num, 0.0) / np.where(den > 0, den, 1.0), 0.0)
         return np.where(serves, err, np.nan)
+
+
+def _cat(parts: list[np.ndarray], dtype) -> np.ndarray:
+    return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)
+
+
+def _sigma(sigma) -> np.ndarray:
+    """σ for the kernels: an empty array means σ = 1."""
+    return np.empty((0, 0)) if sigma is None else np.ascontiguousarray(sigma, dtype=float)
+
+
+def _subset(ptr: np.ndarray, rows: np.ndarray, pick: np.ndarray):
+    """The CSR list (ptr, rows) restricted to the entries ``pick``."""
+    lens = np.diff(ptr)[pick]
+    pp = np.zeros(pick.size + 1, dtype=np.int64)
+    np.cumsum(lens, out=pp[1:])
+    take = np.concatenate([np.arange(ptr[a], ptr[a + 1]) for a in pick])
+    return pp, np.ascontiguousarray(rows[take])
 
 
 def informed(sim: Simulator, state: SimState, fs: FieldState):

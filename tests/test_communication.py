@@ -1,0 +1,195 @@
+"""Decentralised execution (issue 8): each agent acts on what reaches it over a graph."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import dfswarm as dfs
+from dfswarm.sim.information import KEY, Communication
+
+BOX = ((-5.0, 5.0), (-5.0, 5.0))
+FP = dfs.GaussianFootprint(1.0, 0.8, 1.6)
+START = [[-3.0, -3.0], [-2.2, -3.0], [-3.0, -2.1], [3.0, 3.0], [2.0, 3.2], [0.0, 0.5], [0.6, 0.5]]
+TARGETS = [(-2.5, 2.5), (2.5, -2.5), (0.0, 0.0), (2.6, 2.6)]
+
+
+def scenario(law="switching", positions=START, comm=None, duration=1.0):
+    task = dfs.Task("t", [dfs.Target(FP, p) for p in TARGETS])
+    group = dfs.AgentGroup(np.array(positions, float), FP)
+    return dfs.Scenario(dfs.Grid(BOX, 0.1), [group], [task], law=dfs.make_law(law), dt=0.05,
+                        duration=duration, communication=comm)  # fmt: skip
+
+
+def run(sc, steps, **kw):
+    sim = dfs.Simulator(sc, pf_method="direct", **kw)
+    s = sim.reset()
+    out = [s.positions]
+    for _ in range(steps):
+        s, _ = sim.step(s)
+        out.append(s.positions)
+    return sim, s, np.array(out)
+
+
+def by_hand(sim, state, i, known, law):
+    """Agent i's command from a dense Ê_i = D* − D_i − Σ_{j ∈ known} D_j, every cell."""
+    g = sim.grid
+    X, Y = g.mesh()
+    p = state.positions
+    est = sim.engine.desired(0, state.time).copy()
+    for j in [i, *known]:
+        est -= FP.evaluate(X - p[j, 0], Y - p[j, 1])[0]
+    pos = np.maximum(est, 0.0) * g.cell_area
+    if law == "gradient":
+        _, dx, dy, _ = FP.evaluate(X - p[i, 0], Y - p[i, 1])
+        return sim.laws[0].alpha * 2.0 * np.array([(dx * pos).sum(), (dy * pos).sum()])
+    pl = sim.laws[0]
+    ox, oy = X - p[i, 0], Y - p[i, 1]
+    d2 = ox * ox + oy * oy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(d2 > 0, pl.gamma_pf / (np.sqrt(d2) * (pl.gamma_d + pl.gamma_pf**2 * d2)), 0)
+    return pl.beta * np.array([(k * ox * pos).sum(), (k * oy * pos).sum()])
+
+
+# ------------------------------------------------------------ exact cases
+@pytest.mark.parametrize("law", ["switching", "potential"])
+def test_gossip_with_full_range_no_loss_no_delay_is_global(law):
+    diag = math.hypot(10.0, 10.0)
+    _, _, ref = run(scenario(law), 20)
+    _, _, got = run(scenario(law, comm=Communication("gossip", range=diag + 1)), 20)
+    assert np.abs(got - ref).max() <= 1e-12
+
+
+@pytest.mark.parametrize("law", ["gradient", "potential"])
+def test_neighbors_with_range_zero_act_on_dstar_minus_own_df(law):
+    sim, s, _ = run(scenario(law, comm=Communication("neighbors", range=0.0)), 0)
+    u = sim.evaluate(s).command
+    for i in range(len(START)):
+        np.testing.assert_allclose(u[i], by_hand(sim, s, i, [], law), rtol=1e-9, atol=1e-12)
+    # and it is not the global command (the others' DFs overlap the targets)
+    g, gs, _ = run(scenario(law), 0)
+    assert np.abs(g.evaluate(gs).command - u).max() > 1e-3
+
+
+def test_gossip_with_total_loss_forgets_everyone_after_max_age():
+    comm = Communication("gossip", range=100.0, max_age=0.5)
+    sc = scenario("gradient", comm=comm)
+    sim, s, _ = run(sc, 4)  # everyone knows everyone (stale by at most a step)
+    lossy = dfs.Simulator(dataclasses.replace(sc, communication=dataclasses.replace(comm, loss=1.0)),
+                          pf_method="direct")  # fmt: skip
+    t_heard = s.time
+    while s.time - t_heard <= 0.5 + 1e-9:  # an entry older than max_age is forgotten
+        assert np.isfinite(s.extra[KEY].stamp).sum() > len(START)  # still remembered
+        s, _ = lossy.step(s)
+    tab = s.extra[KEY]
+    assert tab.delivered == 0 and tab.dropped > 0
+    assert not np.isfinite(tab.stamp).any()
+    u = lossy.evaluate(s).command
+    for i in range(len(START)):
+        np.testing.assert_allclose(u[i], by_hand(lossy, s, i, [], "gradient"), rtol=1e-9,
+                                   atol=1e-12)  # fmt: skip
+
+
+def test_seeded_runs_are_reproducible_and_the_seed_matters():
+    def go(seed):
+        c = Communication("gossip", range=3.0, loss=0.3, delay=1, seed=seed)
+        return run(scenario(comm=c), 15)[2]
+
+    a, b, c = go(7), go(7), go(8)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_neighbors_command_ignores_agents_beyond_range_and_not_those_within():
+    comm = Communication("neighbors", range=1.5)
+
+    def cmd(moved):
+        # the potential-field law reads the estimate over the whole domain
+        sim, s, _ = run(scenario("potential", positions=moved, comm=comm), 0)
+        return sim.evaluate(s).command
+
+    base = cmd(START)
+    far = [list(p) for p in START]
+    far[3] = [2.8, 2.5]  # agent 3 moves onto a target; it is > 1.5 from agent 5 throughout
+    assert np.array_equal(cmd(far)[5], base[5])
+    near = [list(p) for p in START]
+    near[6] = [0.4, 0.2]  # agent 6 is within range of agent 5 and moves
+    assert np.abs(cmd(near)[5] - base[5]).max() > 1e-6
+    # the same move of a far agent does change the global command
+    g0 = run(scenario("potential", positions=START), 0)
+    g1 = run(scenario("potential", positions=far), 0)
+    assert np.abs(g0[0].evaluate(g0[1]).command[5] - g1[0].evaluate(g1[1]).command[5]).max() > 1e-6
+
+
+def test_a_dropped_message_is_not_used():
+    comm = Communication("neighbors", range=1.5, loss=0.5, seed=3)
+    sim, s, _ = run(scenario("potential", comm=comm), 0)
+    tab = s.extra[KEY]
+    u = sim.evaluate(s).command
+    p = s.positions
+    checked = 0
+    for i in range(len(START)):
+        in_range = [j for j in range(len(START)) if j != i and np.hypot(*(p[j] - p[i])) <= 1.5]
+        heard = [j for j in in_range if np.isfinite(tab.stamp[i, j])]
+        np.testing.assert_allclose(u[i], by_hand(sim, s, i, heard, "potential"), rtol=1e-9,
+                                   atol=1e-12)  # fmt: skip
+        if len(heard) < len(in_range):  # a dropped link: acting on all would differ
+            checked += np.abs(u[i] - by_hand(sim, s, i, in_range, "potential")).max() > 1e-6
+    assert tab.dropped > 0 and checked > 0
+
+
+def test_delay_makes_knowledge_older():
+    sim, s, _ = run(scenario(comm=Communication("neighbors", range=100.0, delay=2)), 5)
+    st = s.extra[KEY].stamp
+    off = ~np.eye(len(START), dtype=bool)
+    np.testing.assert_allclose(st[off], s.time - 2 * 0.05, atol=1e-12)
+
+
+# ------------------------------------------------------------ what it costs, measured
+def test_probes_record_estimate_error_messages_and_components():
+    res = dfs.simulate(scenario(comm=Communication("neighbors", range=0.0), duration=0.2),
+                       pf_method="direct")  # fmt: skip
+    err = res.extra["estimate_error"]
+    assert err.shape == (len(res.time), len(START)) and (err[0] > 0).all()
+    assert (res.extra["neighbors"] == 0).all() and (res.extra["components"] == len(START)).all()
+    full = dfs.simulate(scenario(comm=Communication("gossip"), duration=0.2), pf_method="direct")
+    assert np.abs(full.extra["estimate_error"]).max() == 0.0
+    n = len(START)
+    assert (full.extra["messages"] == n).all() and (full.extra["components"] == 1).all()
+    # gossip: each broadcast carries the sender's table (n entries once everyone is known)
+    assert full.extra["bytes"][-1] == n * n * 36
+
+
+def test_estimate_error_matches_a_dense_computation():
+    comm = Communication("neighbors", range=1.5)
+    sim, s, _ = run(scenario(comm=comm), 0)
+    ev = sim.evaluate(s)
+    err = ev.informed.estimate_error()
+    E = np.maximum(ev.fields.error[0], 0.0)
+    X, Y = sim.grid.mesh()
+    p = s.positions
+    for i in range(len(START)):
+        est = sim.engine.desired(0, 0.0).copy()
+        for j in range(len(START)):
+            if j == i or np.hypot(*(p[j] - p[i])) <= 1.5:
+                est -= FP.evaluate(X - p[j, 0], Y - p[j, 1])[0]
+        want = np.abs(np.maximum(est, 0) - E).sum() / E.sum()
+        assert err[i] == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+# ------------------------------------------------------------ bad input
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"range": -1.0}, "communication.range"),
+        ({"loss": 1.5}, "communication.loss"),
+        ({"delay": 1.5}, "communication.delay"),
+        ({"knowledge": "gosip"}, "communication.knowledge"),
+    ],
+)
+def test_bad_settings_are_refused_in_python(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        Communication(**{"knowledge": "gossip", **kw})
