@@ -77,9 +77,9 @@ def test_neighbors_with_range_zero_act_on_dstar_minus_own_df(law):
 def test_gossip_with_total_loss_forgets_everyone_after_max_age():
     comm = Communication("gossip", range=100.0, max_age=0.5)
     sc = scenario("gradient", comm=comm)
-    sim, s, _ = run(sc, 4)  # everyone knows everyone (stale by at most a step)
-    lossy = dfs.Simulator(dataclasses.replace(sc, communication=dataclasses.replace(comm, loss=1.0)),
-                          pf_method="direct")  # fmt: skip
+    _, s, _ = run(sc, 4)  # everyone knows everyone (stale by at most a step)
+    lossy_sc = dataclasses.replace(sc, communication=dataclasses.replace(comm, loss=1.0))
+    lossy = dfs.Simulator(lossy_sc, pf_method="direct")
     t_heard = s.time
     while s.time - t_heard <= 0.5 + 1e-9:  # an entry older than max_age is forgotten
         assert np.isfinite(s.extra[KEY].stamp).sum() > len(START)  # still remembered
@@ -142,7 +142,7 @@ def test_a_dropped_message_is_not_used():
 
 
 def test_delay_makes_knowledge_older():
-    sim, s, _ = run(scenario(comm=Communication("neighbors", range=100.0, delay=2)), 5)
+    _, s, _ = run(scenario(comm=Communication("neighbors", range=100.0, delay=2)), 5)
     st = s.extra[KEY].stamp
     off = ~np.eye(len(START), dtype=bool)
     np.testing.assert_allclose(st[off], s.time - 2 * 0.05, atol=1e-12)

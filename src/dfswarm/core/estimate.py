@@ -52,9 +52,24 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
     c, s = _turn(kind, prm, th)
     a0, a1 = _span(px, supp, x0, dx, out.shape[0])
     b0, b1 = _span(py, supp, y0, dy, out.shape[1])
+    ja, jb = max(b0, j0), min(b1, j1)
+    if kind == 0:  # separable: a·e^(−ox²/σ²)·e^(−oy²/σ²) inside the cut d² < lim
+        lim, inv = _gauss_lim(prm)
+        ey = np.empty(max(jb - ja, 0))
+        for j in range(ja, jb):
+            oy = y0 + j * dy - py
+            ey[j - ja] = math.exp(-oy * oy * inv)
+        for i in range(max(a0, i0), min(a1, i1)):
+            ox = x0 + i * dx - px
+            ex = sign * prm[0] * math.exp(-ox * ox * inv)
+            for j in range(ja, jb):
+                oy = y0 + j * dy - py
+                if ox * ox + oy * oy < lim:
+                    out[i, j] += ex * ey[j - ja]
+        return
     for i in range(max(a0, i0), min(a1, i1)):
         ox = x0 + i * dx - px
-        for j in range(max(b0, j0), min(b1, j1)):
+        for j in range(ja, jb):
             v = _value(kind, prm, r, ox, y0 + j * dy - py, c, s)
             if v != 0.0:
                 out[i, j] += sign * v
@@ -122,23 +137,13 @@ def pf_correction(
         nt = 0
         for k in range(ptr[a], ptr[a + 1]):
             sp = splats[k]
-            f = int(sp[0])
-            kind = kinds[f]
-            prm = prms[f]
-            r = ras[f, : ras_shape[f, 0], : ras_shape[f, 1]]
-            c, s = _turn(kind, prm, sp[3])
+            prm = prms[int(sp[0])]
             i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
             j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+            _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, delta)
             for i in range(i0, i1):
-                ox = x0 + i * dx - sp[1]
                 for j in range(j0, j1):
-                    if dstar[i, j] <= 0.0:
-                        continue
-                    v = _value(kind, prm, r, ox, y0 + j * dy - sp[2], c, s)
-                    if v == 0.0:
-                        continue
-                    delta[i, j] += sp[4] * v
-                    if mark[i, j] != a + 1:
+                    if mark[i, j] != a + 1 and delta[i, j] != 0.0:
                         mark[i, j] = a + 1
                         touched[nt] = i * ny + j
                         nt += 1
@@ -146,6 +151,9 @@ def pf_correction(
         for t in range(nt):
             i = touched[t] // ny
             j = touched[t] % ny
+            if dstar[i, j] <= 0.0:
+                delta[i, j] = 0.0
+                continue
             b = base[i, j]
             est = max(0.0, b + delta[i, j])
             tru = max(0.0, true_error[i, j])

@@ -27,8 +27,8 @@ from ..core.tasks import (
     Target,
     Task,
 )
-from ..sim.laws import Law, make_law
 from ..sim.information import Communication
+from ..sim.laws import Law, make_law
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
 from .spec import (

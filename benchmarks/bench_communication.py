@@ -1,0 +1,84 @@
+"""Decentralised execution against global knowledge, in one run (issue 8).
+
+The configuration is ``dfswarm bench``'s "1000 agents switching" case: 1,000 agents, the
+paper's DF (a = σ = 1, cut at R = 2) on [−10, 10]² at spacing 0.05 (400² cells), 500 targets
+in the left 40 % of Q, half the agents on a target and half away from any error. One *step* is
+``Simulator.step`` (fields, what each agent knows, laws, motion, the communication round).
+Every case starts from the same state; the first steps compile and fill the tables, then the
+median of ``--reps`` steps is reported, and its ratio to the global step measured in the same
+run. Usage: ``python benchmarks/bench_communication.py [--n 1000] [--reps 5] [--json out]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+
+import dfswarm as dfs
+from dfswarm.apps.bench import paper_case
+from dfswarm.sim.information import Communication
+
+
+def scenario(n: int, comm: Communication | None) -> dfs.Scenario:
+    case = paper_case("comm", "switching", n, 2)
+    task = dfs.Task("targets", [dfs.Target(case.footprint, tuple(p)) for p in case.targets])
+    group = dfs.AgentGroup(case.positions, case.footprint)
+    law = dfs.make_law("switching", neighborhood=case.neighborhood)
+    return dfs.Scenario(case.grid, [group], [task], law=law, communication=comm)
+
+
+def time_steps(sc: dfs.Scenario, reps: int, warm: int = 2) -> dict:
+    sim = dfs.Simulator(sc)
+    s = sim.reset()
+    for _ in range(warm):
+        s, _ = sim.step(s)
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        s, _ = sim.step(s)
+        times.append(time.perf_counter() - t0)
+    ev = sim.evaluate(s)
+    pf = int((ev.mode == dfs.POTENTIAL).sum()) if hasattr(dfs, "POTENTIAL") else -1
+    return {"median_s": statistics.median(times), "min_s": min(times), "pf_agents": pf}
+
+
+CASES = [
+    ("global", None),
+    ("neighbors r=4", Communication("neighbors", range=4.0)),
+    ("neighbors r=2", Communication("neighbors", range=2.0)),
+    ("gossip r=4", Communication("gossip", range=4.0)),
+    ("gossip r=inf", Communication("gossip")),
+]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--only", default=None, help="comma-separated case names")
+    a = ap.parse_args()
+    rows = []
+    ref = None
+    for name, comm in CASES:
+        if a.only and name != "global" and name not in a.only.split(","):
+            continue
+        r = time_steps(scenario(a.n, comm), a.reps)
+        ref = r["median_s"] if ref is None else ref
+        r.update(name=name, ratio=r["median_s"] / ref)
+        rows.append(r)
+        print(f"{name:16s} {r['median_s'] * 1e3:9.1f} ms  {r['ratio']:6.2f}x  (min "
+              f"{r['min_s'] * 1e3:.1f} ms, {r['pf_agents']} agents on the potential field)",
+              flush=True)  # fmt: skip
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"n": a.n, "rows": rows}, f, indent=1)
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
