@@ -246,5 +246,8 @@ def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
     _bench(json_out=json_out, plot=plot, quick=quick)
 
 
+from .comm_sweep import _command as _comm_sweep  # noqa: E402  (its own module)
+
+main.add_command(_comm_sweep())
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -76,6 +76,54 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
 
 
 @nb.njit(**_JIT)
+def _splat_marked(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, dstar,
+                  delta, mark, tag, touched, nt):  # fmt: skip
+    """delta += sign·D on the cells where D* > 0 (one pass), appending each cell first
+    touched for agent ``tag`` to ``touched``; the new count is left in touched[-1]."""
+    f = int(sp[0])
+    kind, prm = kinds[f], prms[f]
+    px, py, sign = sp[1], sp[2], sp[4]
+    ny = dstar.shape[1]
+    if kind == 0:
+        lim, inv = _gauss_lim(prm)
+        ey = np.empty(max(j1 - j0, 0))
+        oy2 = np.empty(max(j1 - j0, 0))
+        for j in range(j0, j1):
+            oy = y0 + j * dy - py
+            oy2[j - j0] = oy * oy
+            ey[j - j0] = math.exp(-oy * oy * inv)
+        for i in range(i0, i1):
+            ox = x0 + i * dx - px
+            ox2 = ox * ox
+            if ox2 >= lim:
+                continue
+            ex = sign * prm[0] * math.exp(-ox2 * inv)
+            for j in range(j0, j1):
+                if dstar[i, j] > 0.0 and ox2 + oy2[j - j0] < lim:
+                    delta[i, j] += ex * ey[j - j0]
+                    if mark[i, j] != tag:
+                        mark[i, j] = tag
+                        touched[nt] = i * ny + j
+                        nt += 1
+    else:
+        r = ras[f, : ras_shape[f, 0], : ras_shape[f, 1]]
+        c, s = _turn(kind, prm, sp[3])
+        for i in range(i0, i1):
+            ox = x0 + i * dx - px
+            for j in range(j0, j1):
+                if dstar[i, j] <= 0.0:
+                    continue
+                v = _value(kind, prm, r, ox, y0 + j * dy - py, c, s)
+                if v != 0.0:
+                    delta[i, j] += sign * v
+                    if mark[i, j] != tag:
+                        mark[i, j] = tag
+                        touched[nt] = i * ny + j
+                        nt += 1
+    touched[-1] = nt
+
+
+@nb.njit(**_JIT)
 def local_corrected(
     own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras, ras_shape,
     base, dstar, sigma, power, area, x0, y0, dx, dy, R, out,
@@ -129,7 +177,7 @@ def pf_correction(
     nx, ny = base.shape
     delta = np.zeros((nx, ny))
     mark = np.zeros((nx, ny), dtype=np.int64)
-    touched = np.empty(nx * ny, dtype=np.int64)
+    touched = np.empty(nx * ny + 1, dtype=np.int64)  # the last entry: how many are used
     weighted = sigma.size > 0
     g2 = gpf * gpf
     for a in range(pos.shape[0]):
@@ -140,13 +188,9 @@ def pf_correction(
             prm = prms[int(sp[0])]
             i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
             j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
-            _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, delta)
-            for i in range(i0, i1):
-                for j in range(j0, j1):
-                    if mark[i, j] != a + 1 and delta[i, j] != 0.0:
-                        mark[i, j] = a + 1
-                        touched[nt] = i * ny + j
-                        nt += 1
+            _splat_marked(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1,
+                          dstar, delta, mark, a + 1, touched, nt)  # fmt: skip
+            nt = touched[-1]
         ux = uy = l1 = 0.0
         for t in range(nt):
             i = touched[t] // ny

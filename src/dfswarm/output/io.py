@@ -112,7 +112,40 @@ def summary(result: Result) -> dict[str, Any]:
         "pf_methods": dict(result.pf_methods),
         "wall_time_s": result.wall_time_s,
     }
+    comm = communication_summary(result)
+    if comm is not None:
+        out["communication"] = comm
     return _jsonable(out)
+
+
+def communication_summary(result: Result) -> dict[str, Any] | None:
+    """Settings and measured costs of decentralised execution (None with global knowledge)."""
+    c = getattr(result.scenario, "communication", None)
+    x = result.extra
+    if c is None or c.is_global or "estimate_error" not in x:
+        return None
+    err = np.asarray(x["estimate_error"], float)
+    fin = err[np.isfinite(err)]
+    return {
+        "knowledge": c.knowledge,
+        "range": c.range if np.isfinite(c.range) else None,  # None: unlimited
+        "loss": c.loss,
+        "delay_steps": c.delay,
+        "period_steps": c.period,
+        "max_age_s": c.max_age if np.isfinite(c.max_age) else None,
+        "seed": c.seed,
+        "estimate_error_mean": float(fin.mean()) if fin.size else None,
+        "estimate_error_final_mean": float(np.nanmean(err[-1])) if fin.size else None,
+        "estimate_error_max": float(fin.max()) if fin.size else None,
+        "messages_sent": int(x["messages_total"][-1]),  # broadcasts
+        "bytes_sent": int(x["bytes_total"][-1]),
+        "messages_dropped": int(x["dropped_total"][-1]),  # links that lost their message
+        "mean_neighbors": float(np.nanmean(x["neighbors"])),
+        "components_final": int(x["components"][-1]),
+        "components_max": int(np.max(x["components"])),
+        "note": "counts since t = 0 (36 bytes per table entry); estimate error = "
+        "|max(0, E_i) - max(0, E)|_1 / |max(0, E)|_1 per agent, over the recorded samples",
+    }
 
 
 # ------------------------------------------------------------------ NetCDF
@@ -212,6 +245,16 @@ def to_dataset(result: Result) -> xr.Dataset:
         "x": var(("x",), g.xs, "cell centre x", L),
         "y": var(("y",), g.ys, "cell centre y", L),
     }
+    if communication_summary(result) is not None:
+        x = result.extra
+        data["estimate_error"] = var(("time", "agent"), np.asarray(x["estimate_error"], float),
+                                     "agent's estimate error |max(0,E_i)-max(0,E)|_1/|max(0,E)|_1",
+                                     "1")  # fmt: skip
+        data["neighbors"] = var(("time", "agent"), np.asarray(x["neighbors"], float),
+                                "agents within communication range", "1")  # fmt: skip
+        data["components"] = var(("time",), np.asarray(x["components"], float),
+                                 "connected components of the communication graph",
+                                 "1")  # fmt: skip
     if result.target_task.size == 0:  # SciPy cannot read back a zero-length dimension
         for name in ("target_positions", "target_task"):
             del data[name]

@@ -101,6 +101,7 @@ class Tables:
     dropped: int = 0
     degree: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     components: int = 0
+    totals: tuple[int, int, int, int] = (0, 0, 0, 0)  # since reset: sent, bytes, delivered, dropped
 
     @property
     def n(self) -> int:
@@ -231,8 +232,11 @@ def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
         st[t - st > comm.max_age + 1e-9] = -np.inf
     st[~act, :] = -np.inf  # an agent that is not active keeps no table
     _frozen(st, ps, hd, degree, *[a for q in queue for a in q])
+    tot = tuple(
+        a + b for a, b in zip(tables.totals, (sent, nbytes, delivered, dropped), strict=True)
+    )
     return Tables(st, ps, hd, queue, rng_state, sent, nbytes, delivered, dropped, degree,
-                  components)  # fmt: skip
+                  components, tot)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------- estimates
@@ -325,7 +329,7 @@ class InformedFields:
             rel_bel = self._touches_need(k, flat, np.tile(ss, na)).reshape(kn.shape)
         else:
             p = self.positions[agents][:, None, :]
-            lim = (reach[:, None] + ss[None, :] + 2 * self._h) ** 2
+            lim = (reach[:, None] + ss[None, :]) ** 2  # cells within both: triangle inequality
             rel_true = ((truep[None] - p) ** 2).sum(-1) <= lim
             rel_bel = ((tp - p) ** 2).sum(-1) <= lim
         # base E: + true DF of every other slot not known exactly, − believed DF of stale ones
@@ -530,4 +534,7 @@ PROBES = {
     "delivered": lambda sim, state, ev: float(_tables(state).delivered),
     "dropped": lambda sim, state, ev: float(_tables(state).dropped),
     "components": lambda sim, state, ev: float(_tables(state).components),
+    "messages_total": lambda sim, state, ev: float(_tables(state).totals[0]),
+    "bytes_total": lambda sim, state, ev: float(_tables(state).totals[1]),
+    "dropped_total": lambda sim, state, ev: float(_tables(state).totals[3]),
 }
