@@ -42,14 +42,22 @@ def time_steps(sc: dfs.Scenario, reps: int, warm: int = 2) -> dict:
         s, _ = sim.step(s)
         times.append(time.perf_counter() - t0)
     ev = sim.evaluate(s)
-    pf = int((ev.mode == dfs.POTENTIAL).sum()) if hasattr(dfs, "POTENTIAL") else -1
-    return {"median_s": statistics.median(times), "min_s": min(times), "pf_agents": pf}
+    pf = int((ev.mode == 1).sum())  # Mode.POTENTIAL
+    view = ev.informed
+    splats = 0
+    if view is not None:  # the per-agent corrections the potential field needed
+        splats = int(view.splats(0, np.flatnonzero(ev.mode == 1), None)[1][-1])
+    return {"median_s": statistics.median(times), "min_s": min(times), "pf_agents": pf,
+            "pf_splats": splats}  # fmt: skip
 
 
 CASES = [
     ("global", None),
-    ("neighbors r=4", Communication("neighbors", range=4.0)),
+    ("neighbors r=1", Communication("neighbors", range=1.0)),
     ("neighbors r=2", Communication("neighbors", range=2.0)),
+    ("neighbors r=4", Communication("neighbors", range=4.0)),
+    ("neighbors r=inf", Communication("neighbors")),
+    ("gossip r=2", Communication("gossip", range=2.0)),
     ("gossip r=4", Communication("gossip", range=4.0)),
     ("gossip r=inf", Communication("gossip")),
 ]
@@ -72,7 +80,8 @@ def main() -> None:
         r.update(name=name, ratio=r["median_s"] / ref)
         rows.append(r)
         print(f"{name:16s} {r['median_s'] * 1e3:9.1f} ms  {r['ratio']:6.2f}x  (min "
-              f"{r['min_s'] * 1e3:.1f} ms, {r['pf_agents']} agents on the potential field)",
+              f"{r['min_s'] * 1e3:.1f} ms, {r['pf_agents']} agents on the potential field, "
+              f"{r['pf_splats']} DF corrections)",
               flush=True)  # fmt: skip
     if a.json:
         with open(a.json, "w") as f:

@@ -193,3 +193,108 @@ def test_estimate_error_matches_a_dense_computation():
 def test_bad_settings_are_refused_in_python(kw, msg):
     with pytest.raises(ValueError, match=msg):
         Communication(**{"knowledge": "gossip", **kw})
+
+
+MISSION = """\
+[domain]
+bounds = [[-3.0, 3.0], [-3.0, 3.0]]
+spacing = 0.25
+
+[footprints.sensor]
+shape = "gaussian"
+sigma = 0.5
+radius = 1.0
+
+[[targets]]
+footprint = "sensor"
+positions = [[1.0, 1.0], [-1.0, 1.0]]
+
+[[agents]]
+footprint = "sensor"
+positions = [[0.0, -1.0], [0.5, -1.5], [-2.0, -2.0]]
+
+[simulation]
+duration = 0.3
+
+[communication]
+{comm}
+"""
+
+
+def _write(tmp_path, comm):
+    f = tmp_path / "m.toml"
+    f.write_text(MISSION.format(comm=comm))
+    return f
+
+
+@pytest.mark.parametrize(
+    "line, key",
+    [
+        ("range = -1.0", "communication.range"),
+        ("loss = 1.5", "communication.loss"),
+        ("loss = -0.1", "communication.loss"),
+        ("delay = 1.5", "communication.delay"),
+        ('knowledge = "gosip"', "communication.knowledge"),
+        ("latency = 1", "communication.latency"),
+    ],
+)
+def test_bad_communication_is_one_line_exit_2_nothing_written(tmp_path, line, key):
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+
+    f = _write(tmp_path, line)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["run", str(f), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and key in lines[0], res.output
+    assert str(f) in lines[0] and not out.exists()
+
+
+def test_run_writes_the_communication_section_and_trajectory_variables(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+
+    f = _write(tmp_path, 'knowledge = "neighbors"\nrange = 1.0\nloss = 0.2\nseed = 4')
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["run", str(f), "--out", str(out), "--no-figure"])
+    assert res.exit_code == 0, res.output
+    c = json.loads((out / "summary.json").read_text())["communication"]
+    assert c["knowledge"] == "neighbors" and c["range"] == 1.0 and c["loss"] == 0.2
+    steps = 6  # 0.3 s at dt = 0.05: rounds at t = 0 … 0.3
+    assert c["messages_sent"] == 3 * (steps + 1)
+    assert c["bytes_sent"] == 36 * c["messages_sent"]
+    ds = dfs.load_trajectory(out / "trajectory.nc")
+    assert ds["estimate_error"].shape == ds["neighbors"].shape == (steps + 1, 3)
+    # agents 0 and 1 are 0.71 apart (each other's only neighbour); agent 2 is alone
+    np.testing.assert_array_equal(ds["neighbors"].values[0], [1, 1, 0])
+    err = ds["estimate_error"].values
+    assert (err >= 0).all() and err.max() > 0  # once a DF that i does not know meets D* > 0
+    # global knowledge (the default) writes no communication section
+    g = tmp_path / "g.toml"
+    g.write_text(MISSION.format(comm="").replace("[communication]\n", ""))
+    res = CliRunner().invoke(main, ["run", str(g), "--out", str(tmp_path / "g"), "--no-figure"])
+    assert res.exit_code == 0 and "communication" not in json.loads(
+        (tmp_path / "g" / "summary.json").read_text()
+    )
+
+
+def test_comm_sweep_runs_and_refuses_a_negative_range(tmp_path):
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+    from dfswarm.apps.comm_sweep import sweep
+
+    f = _write(tmp_path, 'knowledge = "gossip"')
+    res = sweep(dfs.load_scenario(f), ranges=(0.0, math.inf), losses=(0.0,))
+    ratio = {(r["knowledge"], r["range"]): r["ratio"] for r in res["rows"]}
+    assert ratio[("gossip", math.inf)] == pytest.approx(1.0, abs=1e-12)  # exactly global
+    assert ratio[("neighbors", math.inf)] == pytest.approx(1.0, abs=1e-12)
+    assert ratio[("neighbors", 0.0)] != pytest.approx(1.0, abs=1e-6)
+    bad = CliRunner().invoke(main, ["comm-sweep", str(f), "--ranges", "1,-2",
+                                    "--out", str(tmp_path / "p.png")])  # fmt: skip
+    assert bad.exit_code == 2 and not (tmp_path / "p.png").exists()

@@ -464,6 +464,29 @@ def plot_error_surface(result: Result, ax: Axes | None = None, task: int = 0):
 
 
 # ------------------------------------------------------------------ composite
+def plot_communication_graph(result: Result, ax: Axes | None = None, sample: int = -1):
+    """The communication graph at one recorded sample (default: the last): a line between
+    every two active agents within range. Returns the LineCollection (None without a graph)."""
+    from matplotlib.collections import LineCollection
+
+    ax = _axes(ax)
+    c = getattr(result.scenario, "communication", None)
+    if c is None or c.is_global:
+        return None
+    p = result.positions[sample]
+    act = np.flatnonzero(result.status[sample] == 1)
+    if act.size < 2:
+        return None
+    q = p[act]
+    d2 = ((q[:, None, :] - q[None, :, :]) ** 2).sum(-1)
+    i, j = np.nonzero(np.triu(d2 <= c.range**2, 1))
+    label = f"communication (range {c.range:g})"
+    lines = LineCollection(np.stack([q[i], q[j]], axis=1), colors="0.25", linewidths=0.5,
+                           alpha=0.45, zorder=2, label=label)  # fmt: skip
+    ax.add_collection(lines)
+    return lines
+
+
 def _compose(fig: Figure, result: Result, task: int = 0, **kw) -> Figure:
     """Trajectories (left) beside cost, mode raster and (M > 1) task membership (right)."""
     multi = result.task_cost.shape[1] > 1
@@ -474,6 +497,7 @@ def _compose(fig: Figure, result: Result, task: int = 0, **kw) -> Figure:
     gs = fig.add_gridspec(len(rows), 2, width_ratios=[1.0, 1.05], height_ratios=rows)
     ax_tr = fig.add_subplot(gs[:, 0])
     art = plot_trajectories(result, ax_tr, task=task, **kw)
+    plot_communication_graph(result, ax_tr)
     if art["background"] is not None:
         fig.colorbar(
             art["background"], ax=ax_tr, shrink=0.75, pad=0.02, label=art["background"].get_label()
