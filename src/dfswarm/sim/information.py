@@ -316,31 +316,42 @@ class InformedFields:
         sa, sf, ss = self._slots(k)
         agents = np.asarray(agents, dtype=np.int64)
         na = len(agents)
-        tp = self.tables.pos[agents[:, None], sa[None, :]]  # (na, S, 2) believed poses
-        th = self.tables.head[agents[:, None], sa[None, :]]
-        truep = self.positions[sa]
-        trueh = self.headings[sa]
-        kn = self.known[agents[:, None], sa[None, :]]
-        ex = self.exact[agents[:, None], sa[None, :]]
         me = sa[None, :] == agents[:, None]
+        wrong = ~me & ~self.exact[agents[:, None], sa[None, :]]
+        # only agents that do not know every other DF exactly can need a correction
+        cand = np.flatnonzero(wrong.any(axis=1))
+        base = np.zeros(na, dtype=np.int8)
+        if cand.size == 0:
+            return base, np.zeros(na + 1, dtype=np.int64), np.zeros((0, 5))
+        ag, me, wrong = agents[cand], me[cand], wrong[cand]
+        kn = self.known[ag[:, None], sa[None, :]] & ~me
+        truep, trueh = self.positions[sa], self.headings[sa]
+        kr, kc = np.nonzero(kn)
+        bel_p = self.tables.pos[ag[kr], sa[kc]]  # believed poses of the known pairs
+        bel_h = self.tables.head[ag[kr], sa[kc]]
+        rel_bel = np.zeros(kn.shape, dtype=bool)
         if reach is None:
             rel_true = np.broadcast_to(self._touches_need(k, truep, ss)[None, :], kn.shape)
-            flat = tp.reshape(-1, 2)
-            rel_bel = self._touches_need(k, flat, np.tile(ss, na)).reshape(kn.shape)
+            rel_bel[kr, kc] = self._touches_need(k, bel_p, ss[kc])
         else:
-            p = self.positions[agents][:, None, :]
-            lim = (reach[:, None] + ss[None, :]) ** 2  # cells within both: triangle inequality
-            rel_true = ((truep[None] - p) ** 2).sum(-1) <= lim
-            rel_bel = ((tp - p) ** 2).sum(-1) <= lim
+            r = np.asarray(reach, float)[cand]
+            p = self.positions[ag]
+            lim = (r[:, None] + ss[None, :]) ** 2  # cells within both: triangle inequality
+            rel_true = ((truep[None] - p[:, None]) ** 2).sum(-1) <= lim
+            rel_bel[kr, kc] = ((bel_p - p[kr]) ** 2).sum(-1) <= lim[kr, kc]
+        tp = np.zeros((*kn.shape, 2))
+        th = np.zeros(kn.shape)
+        tp[kr, kc], th[kr, kc] = bel_p, bel_h
         # base E: + true DF of every other slot not known exactly, − believed DF of stale ones
-        e_plus = ~me & ~ex & rel_true
-        e_minus = ~me & kn & ~ex & rel_bel
+        e_plus = wrong & rel_true
+        e_minus = wrong & kn & rel_bel
         # base D*: − own DF (true pose), − believed DF of every known slot
         d_own = me & rel_true
-        d_minus = ~me & kn & rel_bel
+        d_minus = kn & rel_bel
         n_e = e_plus.sum(1) + e_minus.sum(1)
         n_d = d_own.sum(1) + d_minus.sum(1)
-        base = (n_d < n_e).astype(np.int8)
+        sub = (n_d < n_e).astype(np.int8)
+        base[cand] = sub
         rows = []  # (agent row, footprint, x, y, θ, sign)
         for mask, xy, hh, sign, b in (
             (e_plus, None, None, 1.0, 0),
@@ -348,13 +359,13 @@ class InformedFields:
             (d_own, None, None, -1.0, 1),
             (d_minus, tp, th, -1.0, 1),
         ):
-            m = mask & (base[:, None] == b)
+            m = mask & (sub[:, None] == b)
             r, c = np.nonzero(m)
             if r.size == 0:
                 continue
             x = truep[c] if xy is None else xy[r, c]
             h = trueh[c] if hh is None else hh[r, c]
-            rows.append(np.column_stack([r, sf[c], x, h, np.full(r.size, sign)]))
+            rows.append(np.column_stack([cand[r], sf[c], x, h, np.full(r.size, sign)]))
         if rows:
             allr = np.concatenate(rows)
             allr = allr[np.argsort(allr[:, 0], kind="stable")]
