@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm.sim.information import KEY, Communication
+from dfswarm.sim.information import KEY
+
+Communication = dfs.Communication  # the public name
 
 BOX = ((-5.0, 5.0), (-5.0, 5.0))
 FP = dfs.GaussianFootprint(1.0, 0.8, 1.6)

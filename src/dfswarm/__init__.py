@@ -52,6 +52,7 @@ _EXPORTS = {
     "Event": "sim.scenario",
     "RandomLosses": "sim.scenario",
     "Scenario": "sim.scenario",
+    "Communication": "sim.information",
     "Mode": "sim.state",
     "SimState": "sim.state",
     "Status": "sim.state",
@@ -75,6 +76,7 @@ _EXPORTS = {
 __all__ = [
     "AgentGroup",
     "CommandError",
+    "Communication",
     "DiskFootprint",
     "DiskRegion",
     "Engine",
@@ -158,6 +160,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
     from .mission.load import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
     from .output.io import load_trajectory
     from .sim.dynamics import SingleIntegrator, Vehicle
+    from .sim.information import Communication
     from .sim.laws import GradientLaw, Law, LawState, PotentialLaw, SwitchingLaw, make_law
     from .sim.recorder import Recorder
     from .sim.result import Result

@@ -238,16 +238,24 @@ def footprint_tables(footprints, spacing: float):
 
 
 @nb.njit(**_JIT)
-def merge_freshest(ptr, senders, stamp, pos, head, out_stamp, out_pos, out_head):
+def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_stamp, out_pos,
+                   out_head):  # fmt: skip
     """Max-consensus: receiver r takes, for every agent m, the freshest entry among the tables
-    of its senders senders[ptr[r] … ptr[r+1]] (rows of ``stamp``/``pos``/``head``) when it is
-    fresher than its own out_stamp[r, m]."""
+    of its senders senders[ptr[r] … ptr[r+1]] (rows of ``stamp``/``pos``/``head``; a sender's
+    entry for itself is its current pose, stamped ``t``) when it is fresher than its own
+    out_stamp[r, m]."""
     n = stamp.shape[1]
     for r in range(ptr.shape[0] - 1):
         for k in range(ptr[r], ptr[r + 1]):
             j = senders[k]
             for m in range(n):
-                if stamp[j, m] > out_stamp[r, m]:
+                if m == j:
+                    if t > out_stamp[r, m]:
+                        out_stamp[r, m] = t
+                        out_pos[r, m, 0] = own_pos[j, 0]
+                        out_pos[r, m, 1] = own_pos[j, 1]
+                        out_head[r, m] = own_head[j]
+                elif stamp[j, m] > out_stamp[r, m]:
                     out_stamp[r, m] = stamp[j, m]
                     out_pos[r, m, 0] = pos[j, m, 0]
                     out_pos[r, m, 1] = pos[j, m, 1]

@@ -139,37 +139,25 @@ def _fit(t: Tables, n: int) -> Tables:
                    queue=q)  # fmt: skip
 
 
-def links(comm: Communication, pos: np.ndarray, active: np.ndarray) -> np.ndarray:
-    """(receiver, sender) pairs of the disk graph among active agents, i ≠ j."""
-    idx = np.flatnonzero(active)
-    if idx.size < 2:
-        return np.zeros((0, 2), dtype=np.int64)
-    p = pos[idx]
-    if math.isinf(comm.range):
-        a, b = np.nonzero(~np.eye(idx.size, dtype=bool))
-    else:
-        from scipy.spatial import cKDTree
-
-        pairs = cKDTree(p).query_pairs(comm.range, output_type="ndarray")
-        a = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        b = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    out = np.stack([idx[a], idx[b]], axis=1)
-    return out[np.lexsort((out[:, 1], out[:, 0]))]
+def adjacency(comm: Communication, pos: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """A[i, j]: active agent i hears active agent j ≠ i (|p_i − p_j| ≤ range), dense (n, n)."""
+    A = active[:, None] & active[None, :]
+    if not math.isinf(comm.range):
+        d2 = (pos[:, 0, None] - pos[None, :, 0]) ** 2 + (pos[:, 1, None] - pos[None, :, 1]) ** 2
+        A &= d2 <= comm.range * comm.range
+    np.fill_diagonal(A, False)
+    return A
 
 
-def _components(n_active: int, pairs: np.ndarray, active: np.ndarray) -> int:
-    if n_active == 0:
-        return 0
-    from scipy.sparse import coo_matrix
+def _components(A: np.ndarray, active: np.ndarray, unlimited: bool) -> int:
+    n_active = int(active.sum())
+    if n_active <= 1 or unlimited:
+        return min(n_active, 1)
+    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
     idx = np.flatnonzero(active)
-    where = np.full(len(active), -1)
-    where[idx] = np.arange(idx.size)
-    g = coo_matrix(
-        (np.ones(len(pairs)), (where[pairs[:, 0]], where[pairs[:, 1]])), shape=(idx.size,) * 2
-    )
-    return int(connected_components(g, directed=False)[0])
+    return int(connected_components(csr_matrix(A[np.ix_(idx, idx)]), directed=False)[0])
 
 
 def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
@@ -181,53 +169,54 @@ def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
     act = state.active
     pos = np.where(np.isnan(state.positions), 0.0, state.positions)
     head = np.asarray(state.headings)
-    pairs = links(comm, pos, act)
-    degree = np.bincount(pairs[:, 0], minlength=n) if len(pairs) else np.zeros(n, np.int64)
-    components = _components(int(act.sum()), pairs, act)
+    A = adjacency(comm, pos, act)
+    degree = A.sum(axis=1)
+    components = _components(A, act, math.isinf(comm.range))
     broadcasting = state.step % comm.period == 0
-    # what is sent this round: (stamp, pos, head) per receiver, merged over its senders
-    inc_s = np.full((n, n), -np.inf)
-    inc_p = np.zeros((n, n, 2))
-    inc_h = np.zeros((n, n))
+    st, ps, hd = np.array(tables.stamp), np.array(tables.pos), np.array(tables.head)
+    # this round's messages go straight into the tables (no delay) or into the queue
+    if comm.delay == 0:
+        inc_s, inc_p, inc_h = st, ps, hd
+    else:
+        inc_s, inc_p, inc_h = np.full((n, n), -np.inf), np.zeros((n, n, 2)), np.zeros((n, n))
     sent = nbytes = delivered = dropped = 0
     rng_state = tables.rng_state
     if broadcasting and act.any():
         senders = np.flatnonzero(act)
         sent = int(senders.size)
-        live = pairs
-        if comm.loss > 0 and len(pairs):
+        live = A
+        if comm.loss > 0:
             rng = np.random.Generator(np.random.PCG64())
             rng.bit_generator.state = rng_state
-            keep = rng.random(len(pairs)) >= comm.loss
+            n_links = int(degree.sum())
+            live = A.copy()  # one draw per link, links in (receiver, sender) order
+            live[A] = rng.random(n_links) >= comm.loss
             rng_state = rng.bit_generator.state
-            live = pairs[keep]
-            dropped = int(len(pairs) - len(live))
-        delivered = int(len(live))
-        r, s = live[:, 0], live[:, 1]
-        if comm.knowledge == "neighbors":
+            dropped = n_links - int(live.sum())
+        delivered = int(live.sum())
+        if comm.knowledge == "neighbors":  # t is fresher than anything held
             nbytes = sent * ENTRY_BYTES
-            inc_s[r, s] = t
-            inc_p[r, s] = pos[s]
-            inc_h[r, s] = head[s]
-        else:  # gossip: each sender's table with its own entry made current
-            own_s = np.array(tables.stamp)
-            own_p = np.array(tables.pos)
-            own_h = np.array(tables.head)
-            own_s[senders, senders] = t
-            own_p[senders, senders] = pos[senders]
-            own_h[senders, senders] = head[senders]
-            nbytes = int(np.isfinite(own_s[senders]).sum()) * ENTRY_BYTES
+            inc_s[live] = t
+            np.copyto(inc_p, pos[None, :, :], where=live[:, :, None])
+            np.copyto(inc_h, head[None, :], where=live)
+        else:  # gossip: each sender's table (as it was) with its own entry made current
+            known = np.isfinite(tables.stamp[senders])
+            known[np.arange(senders.size), senders] = True
+            nbytes = int(known.sum()) * ENTRY_BYTES
+            _, snd = np.nonzero(live)
             ptr = np.zeros(n + 1, dtype=np.int64)
-            np.cumsum(np.bincount(r, minlength=n), out=ptr[1:])
-            merge_freshest(ptr, np.ascontiguousarray(s), own_s, own_p, own_h, inc_s, inc_p, inc_h)
-    queue = (*tables.queue, (inc_s, inc_p, inc_h))
-    st, ps, hd = np.array(tables.stamp), np.array(tables.pos), np.array(tables.head)
+            np.cumsum(live.sum(axis=1), out=ptr[1:])
+            merge_freshest(ptr, snd, tables.stamp, tables.pos, tables.head, t, pos, head,
+                           inc_s, inc_p, inc_h)  # fmt: skip
+    queue = tables.queue
+    if comm.delay > 0:
+        queue = (*queue, (inc_s, inc_p, inc_h))
     while len(queue) > comm.delay:  # what was sent `delay` rounds ago arrives now
         due, queue = queue[0], queue[1:]
         fresher = due[0] > st
-        st[fresher] = due[0][fresher]
-        ps[fresher] = due[1][fresher]
-        hd[fresher] = due[2][fresher]
+        np.copyto(st, due[0], where=fresher)
+        np.copyto(ps, due[1], where=fresher[:, :, None])
+        np.copyto(hd, due[2], where=fresher)
     if math.isfinite(comm.max_age):
         st[t - st > comm.max_age + 1e-9] = -np.inf
     st[~act, :] = -np.inf  # an agent that is not active keeps no table
