@@ -300,3 +300,19 @@ def test_comm_sweep_runs_and_refuses_a_negative_range(tmp_path):
     bad = CliRunner().invoke(main, ["comm-sweep", str(f), "--ranges", "1,-2",
                                     "--out", str(tmp_path / "p.png")])  # fmt: skip
     assert bad.exit_code == 2 and not (tmp_path / "p.png").exists()
+
+
+def test_agents_added_and_lost_while_running_join_and_leave_the_tables():
+    sim = dfs.Simulator(scenario(comm=Communication("gossip", range=100.0)), pf_method="direct")
+    s = sim.reset()
+    s, _ = sim.step(s)
+    s = sim.add_agents(s, [[0.0, -2.0], [1.0, -2.0]], footprint=FP)
+    s, _ = sim.step(s)
+    n = len(START) + 2
+    tab = s.extra[KEY]
+    assert tab.n == n and np.isfinite(tab.stamp[:, -2:][: n - 2]).all()  # everyone heard them
+    s = sim.lose_agents(s, [0])
+    s, _ = sim.step(s)
+    assert not np.isfinite(s.extra[KEY].stamp[0]).any()  # a lost agent keeps no table
+    err = sim.evaluate(s).informed.estimate_error()
+    assert np.isnan(err[0]) and np.all(err[1:] == 0.0)  # the others still know everyone exactly
