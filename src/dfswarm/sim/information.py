@@ -514,7 +514,10 @@ def informed(sim: Simulator, state: SimState, fs: FieldState):
     comm = sim.communication
     if comm is None or comm.is_global:
         return fs
-    return InformedFields(fs, state.extra[KEY], state)
+    tables = state.extra.get(KEY)
+    if tables is None:  # a state made elsewhere: what one round at this instant would give
+        tables = communicate(comm, state, empty_tables(comm, state.n_agents))
+    return InformedFields(fs, tables, state)
 
 
 def _estimate_error(sim, state, ev) -> np.ndarray:

@@ -95,7 +95,8 @@ class Simulator(MissionEdits):
 
     ``law`` overrides every group's law (a name keeps the group's gains); ``backend`` and
     ``pf_method`` choose the numerical path (see :class:`dfswarm.core.engine.Engine`);
-    ``dt`` and ``duration`` override the scenario's.
+    ``dt`` and ``duration`` override the scenario's; ``communication`` (a
+    :class:`dfswarm.Communication`) overrides the scenario's information model.
     """
 
     def __init__(
