@@ -26,7 +26,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .kernels import _JIT, _cell, _gauss_lim, _span, _turn, local
+from .kernels import _JIT, _add_row, _cell, _chord, _gauss_lim, _span, _turn, local
 
 
 @nb.njit(**_JIT)
@@ -37,6 +37,29 @@ def _value(kind, prm, ras, ox, oy, c, s):
         return prm[0] * math.exp(-d2 * inv) if d2 < lim else 0.0
     v, _, _, _ = _cell(kind, prm, ras, ox, oy, c, s)
     return v
+
+
+@nb.njit(**_JIT)
+def _gauss_rows(prm, px, py, sign, x0, y0, dx, dy, i0, i1, j0, j1, out):
+    """out += sign·a·e^(−d²/σ²) over the cells of [i0, i1) × [j0, j1) with d² < lim: each row
+    cut to its chord (the same cells as the cell-by-cell test), one multiply-add loop a row."""
+    n = j1 - j0
+    if n <= 0:
+        return
+    lim, inv = _gauss_lim(prm)
+    oy2 = np.empty(n)
+    ey = np.empty(n)
+    for j in range(n):
+        oy = y0 + (j0 + j) * dy - py
+        oy2[j] = oy * oy
+        ey[j] = math.exp(-oy * oy * inv)
+    jc = (py - y0) / dy - j0
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, oy2, lim, True, jc, 1.0 / dy)
+        if jb > ja:
+            _add_row(out, i, j0, ja, jb, sign * prm[0] * math.exp(-ox2 * inv), ey)
 
 
 @nb.njit(**_JIT)
@@ -54,18 +77,7 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
     b0, b1 = _span(py, supp, y0, dy, out.shape[1])
     ja, jb = max(b0, j0), min(b1, j1)
     if kind == 0:  # separable: a·e^(−ox²/σ²)·e^(−oy²/σ²) inside the cut d² < lim
-        lim, inv = _gauss_lim(prm)
-        ey = np.empty(max(jb - ja, 0))
-        for j in range(ja, jb):
-            oy = y0 + j * dy - py
-            ey[j - ja] = math.exp(-oy * oy * inv)
-        for i in range(max(a0, i0), min(a1, i1)):
-            ox = x0 + i * dx - px
-            ex = sign * prm[0] * math.exp(-ox * ox * inv)
-            for j in range(ja, jb):
-                oy = y0 + j * dy - py
-                if ox * ox + oy * oy < lim:
-                    out[i, j] += ex * ey[j - ja]
+        _gauss_rows(prm, px, py, sign, x0, y0, dx, dy, max(a0, i0), min(a1, i1), ja, jb, out)
         return
     for i in range(max(a0, i0), min(a1, i1)):
         ox = x0 + i * dx - px
@@ -73,54 +85,6 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
             v = _value(kind, prm, r, ox, y0 + j * dy - py, c, s)
             if v != 0.0:
                 out[i, j] += sign * v
-
-
-@nb.njit(**_JIT)
-def _splat_marked(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, dstar,
-                  delta, mark, tag, touched, nt):  # fmt: skip
-    """delta += sign·D on the cells where D* > 0 (one pass), appending each cell first
-    touched for agent ``tag`` to ``touched``; the new count is left in touched[-1]."""
-    f = int(sp[0])
-    kind, prm = kinds[f], prms[f]
-    px, py, sign = sp[1], sp[2], sp[4]
-    ny = dstar.shape[1]
-    if kind == 0:
-        lim, inv = _gauss_lim(prm)
-        ey = np.empty(max(j1 - j0, 0))
-        oy2 = np.empty(max(j1 - j0, 0))
-        for j in range(j0, j1):
-            oy = y0 + j * dy - py
-            oy2[j - j0] = oy * oy
-            ey[j - j0] = math.exp(-oy * oy * inv)
-        for i in range(i0, i1):
-            ox = x0 + i * dx - px
-            ox2 = ox * ox
-            if ox2 >= lim:
-                continue
-            ex = sign * prm[0] * math.exp(-ox2 * inv)
-            for j in range(j0, j1):
-                if dstar[i, j] > 0.0 and ox2 + oy2[j - j0] < lim:
-                    delta[i, j] += ex * ey[j - j0]
-                    if mark[i, j] != tag:
-                        mark[i, j] = tag
-                        touched[nt] = i * ny + j
-                        nt += 1
-    else:
-        r = ras[f, : ras_shape[f, 0], : ras_shape[f, 1]]
-        c, s = _turn(kind, prm, sp[3])
-        for i in range(i0, i1):
-            ox = x0 + i * dx - px
-            for j in range(j0, j1):
-                if dstar[i, j] <= 0.0:
-                    continue
-                v = _value(kind, prm, r, ox, y0 + j * dy - py, c, s)
-                if v != 0.0:
-                    delta[i, j] += sign * v
-                    if mark[i, j] != tag:
-                        mark[i, j] = tag
-                        touched[nt] = i * ny + j
-                        nt += 1
-    touched[-1] = nt
 
 
 @nb.njit(**_JIT)
@@ -176,43 +140,43 @@ def pf_correction(
     estimate's L1 error, ``E`` the true error)."""
     nx, ny = base.shape
     delta = np.zeros((nx, ny))
-    mark = np.zeros((nx, ny), dtype=np.int64)
-    touched = np.empty(nx * ny + 1, dtype=np.int64)  # the last entry: how many are used
     weighted = sigma.size > 0
     g2 = gpf * gpf
     for a in range(pos.shape[0]):
         px, py = pos[a, 0], pos[a, 1]
-        nt = 0
         for k in range(ptr[a], ptr[a + 1]):
             sp = splats[k]
             prm = prms[int(sp[0])]
             i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
             j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
-            _splat_marked(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1,
-                          dstar, delta, mark, a + 1, touched, nt)  # fmt: skip
-            nt = touched[-1]
+            _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, delta)
+        # every cell a splat touched, once: it is reset to 0 on its first visit
         ux = uy = l1 = 0.0
-        for t in range(nt):
-            i = touched[t] // ny
-            j = touched[t] % ny
-            if dstar[i, j] <= 0.0:
-                delta[i, j] = 0.0
-                continue
-            b = base[i, j]
-            est = max(0.0, b + delta[i, j])
-            tru = max(0.0, true_error[i, j])
-            l1 += abs(est - tru) - abs(max(0.0, b) - tru)
-            d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
-            delta[i, j] = 0.0
-            if d == 0.0:
-                continue
-            ox = x0 + i * dx - px
-            oy = y0 + j * dy - py
-            d2 = ox * ox + oy * oy
-            if d2 > 0.0:
-                k = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
-                ux += k * ox
-                uy += k * oy
+        for k in range(ptr[a], ptr[a + 1]):
+            sp = splats[k]
+            prm = prms[int(sp[0])]
+            i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
+            j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+            for i in range(i0, i1):
+                for j in range(j0, j1):
+                    dl = delta[i, j]
+                    if dl == 0.0:
+                        continue
+                    delta[i, j] = 0.0
+                    if dstar[i, j] <= 0.0:
+                        continue
+                    b = base[i, j]
+                    est = max(0.0, b + dl)
+                    tru = max(0.0, true_error[i, j])
+                    l1 += abs(est - tru) - abs(max(0.0, b) - tru)
+                    d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
+                    ox = x0 + i * dx - px
+                    oy = y0 + j * dy - py
+                    d2 = ox * ox + oy * oy
+                    if d != 0.0 and d2 > 0.0:
+                        c = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
+                        ux += c * ox
+                        uy += c * oy
         out[a, 0] += ux
         out[a, 1] += uy
         out[a, 2] += l1
