@@ -365,6 +365,10 @@ from .live.command import serve  # noqa: E402  (its own module: the live interfa
 
 main.add_command(serve)
 
+from .comm_sweep import _command as _comm_sweep  # noqa: E402  (its own module)
+
+main.add_command(_comm_sweep())
+
 if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual
     signal.signal(signal.SIGINT, _SIGINT)
 

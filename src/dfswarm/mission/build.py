@@ -29,6 +29,7 @@ from ..core.tasks import (
 )
 from ..core.zones import DiskZone, PolygonZone
 from ..sim.dynamics import Vehicle, make_vehicle
+from ..sim.information import Communication
 from ..sim.laws import Law, make_law
 from ..sim.safety import SafetyConfig
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
@@ -114,6 +115,7 @@ class Builder:
                 stop_tolerance=sim.stop_tolerance,
                 events=events,
                 random_losses=losses,
+                communication=self._communication(),
                 name=name or "scenario",
                 footprints=self.footprints,
                 source=self.source,
@@ -124,6 +126,14 @@ class Builder:
         except ValueError as exc:
             raise Invalid((), str(exc)) from None
         return sc
+
+    def _communication(self) -> Communication | None:
+        c = self.spec.communication
+        if c is None:
+            return None
+        inf = math.inf
+        return Communication(c.knowledge, inf if c.range is None else c.range, c.loss, c.delay,
+                             c.period, inf if c.max_age is None else c.max_age, c.seed)  # fmt: skip
 
     def _grid(self) -> Grid:
         d = self.spec.domain

@@ -1,0 +1,318 @@
+"""Decentralised execution (issue 8): each agent acts on what reaches it over a graph."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import dfswarm as dfs
+from dfswarm.sim.information import KEY
+
+Communication = dfs.Communication  # the public name
+
+BOX = ((-5.0, 5.0), (-5.0, 5.0))
+FP = dfs.GaussianFootprint(1.0, 0.8, 1.6)
+START = [[-3.0, -3.0], [-2.2, -3.0], [-3.0, -2.1], [3.0, 3.0], [2.0, 3.2], [0.0, 0.5], [0.6, 0.5]]
+TARGETS = [(-2.5, 2.5), (2.5, -2.5), (0.0, 0.0), (2.6, 2.6)]
+
+
+def scenario(law="switching", positions=START, comm=None, duration=1.0):
+    task = dfs.Task("t", [dfs.Target(FP, p) for p in TARGETS])
+    group = dfs.AgentGroup(np.array(positions, float), FP)
+    return dfs.Scenario(dfs.Grid(BOX, 0.1), [group], [task], law=dfs.make_law(law), dt=0.05,
+                        duration=duration, communication=comm)  # fmt: skip
+
+
+def run(sc, steps, **kw):
+    sim = dfs.Simulator(sc, pf_method="direct", **kw)
+    s = sim.reset()
+    out = [s.positions]
+    for _ in range(steps):
+        s, _ = sim.step(s)
+        out.append(s.positions)
+    return sim, s, np.array(out)
+
+
+def by_hand(sim, state, i, known, law):
+    """Agent i's command from a dense Ê_i = D* − D_i − Σ_{j ∈ known} D_j, every cell."""
+    g = sim.grid
+    X, Y = g.mesh()
+    p = state.positions
+    est = sim.engine.desired(0, state.time).copy()
+    for j in [i, *known]:
+        est -= FP.evaluate(X - p[j, 0], Y - p[j, 1])[0]
+    pos = np.maximum(est, 0.0) * g.cell_area
+    if law == "gradient":
+        _, dx, dy, _ = FP.evaluate(X - p[i, 0], Y - p[i, 1])
+        return sim.laws[0].alpha * 2.0 * np.array([(dx * pos).sum(), (dy * pos).sum()])
+    pl = sim.laws[0]
+    ox, oy = X - p[i, 0], Y - p[i, 1]
+    d2 = ox * ox + oy * oy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(d2 > 0, pl.gamma_pf / (np.sqrt(d2) * (pl.gamma_d + pl.gamma_pf**2 * d2)), 0)
+    return pl.beta * np.array([(k * ox * pos).sum(), (k * oy * pos).sum()])
+
+
+# ------------------------------------------------------------ exact cases
+@pytest.mark.parametrize("law", ["switching", "potential"])
+def test_gossip_with_full_range_no_loss_no_delay_is_global(law):
+    diag = math.hypot(10.0, 10.0)
+    _, _, ref = run(scenario(law), 20)
+    _, _, got = run(scenario(law, comm=Communication("gossip", range=diag + 1)), 20)
+    assert np.abs(got - ref).max() <= 1e-12
+
+
+@pytest.mark.parametrize("law", ["gradient", "potential"])
+def test_neighbors_with_range_zero_act_on_dstar_minus_own_df(law):
+    sim, s, _ = run(scenario(law, comm=Communication("neighbors", range=0.0)), 0)
+    u = sim.evaluate(s).command
+    for i in range(len(START)):
+        np.testing.assert_allclose(u[i], by_hand(sim, s, i, [], law), rtol=1e-9, atol=1e-12)
+    # and it is not the global command (the others' DFs overlap the targets)
+    g, gs, _ = run(scenario(law), 0)
+    assert np.abs(g.evaluate(gs).command - u).max() > 1e-3
+
+
+def test_gossip_with_total_loss_forgets_everyone_after_max_age():
+    comm = Communication("gossip", range=100.0, max_age=0.5)
+    sc = scenario("gradient", comm=comm)
+    _, s, _ = run(sc, 4)  # everyone knows everyone (stale by at most a step)
+    lossy_sc = dataclasses.replace(sc, communication=dataclasses.replace(comm, loss=1.0))
+    lossy = dfs.Simulator(lossy_sc, pf_method="direct")
+    t_heard = s.time
+    while s.time - t_heard <= 0.5 + 1e-9:  # an entry older than max_age is forgotten
+        assert np.isfinite(s.extra[KEY].stamp).sum() > len(START)  # still remembered
+        s, _ = lossy.step(s)
+    tab = s.extra[KEY]
+    assert tab.delivered == 0 and tab.dropped > 0
+    assert not np.isfinite(tab.stamp).any()
+    u = lossy.evaluate(s).command
+    for i in range(len(START)):
+        np.testing.assert_allclose(u[i], by_hand(lossy, s, i, [], "gradient"), rtol=1e-9,
+                                   atol=1e-12)  # fmt: skip
+
+
+def test_seeded_runs_are_reproducible_and_the_seed_matters():
+    def go(seed):
+        c = Communication("gossip", range=3.0, loss=0.3, delay=1, seed=seed)
+        return run(scenario(comm=c), 15)[2]
+
+    a, b, c = go(7), go(7), go(8)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_neighbors_command_ignores_agents_beyond_range_and_not_those_within():
+    comm = Communication("neighbors", range=1.5)
+
+    def cmd(moved):
+        # the potential-field law reads the estimate over the whole domain
+        sim, s, _ = run(scenario("potential", positions=moved, comm=comm), 0)
+        return sim.evaluate(s).command
+
+    base = cmd(START)
+    far = [list(p) for p in START]
+    far[3] = [2.8, 2.5]  # agent 3 moves onto a target; it is > 1.5 from agent 5 throughout
+    assert np.array_equal(cmd(far)[5], base[5])
+    near = [list(p) for p in START]
+    near[6] = [0.4, 0.2]  # agent 6 is within range of agent 5 and moves
+    assert np.abs(cmd(near)[5] - base[5]).max() > 1e-6
+    # the same move of a far agent does change the global command
+    g0 = run(scenario("potential", positions=START), 0)
+    g1 = run(scenario("potential", positions=far), 0)
+    assert np.abs(g0[0].evaluate(g0[1]).command[5] - g1[0].evaluate(g1[1]).command[5]).max() > 1e-6
+
+
+def test_a_dropped_message_is_not_used():
+    comm = Communication("neighbors", range=1.5, loss=0.5, seed=3)
+    sim, s, _ = run(scenario("potential", comm=comm), 0)
+    tab = s.extra[KEY]
+    u = sim.evaluate(s).command
+    p = s.positions
+    checked = 0
+    for i in range(len(START)):
+        in_range = [j for j in range(len(START)) if j != i and np.hypot(*(p[j] - p[i])) <= 1.5]
+        heard = [j for j in in_range if np.isfinite(tab.stamp[i, j])]
+        np.testing.assert_allclose(u[i], by_hand(sim, s, i, heard, "potential"), rtol=1e-9,
+                                   atol=1e-12)  # fmt: skip
+        if len(heard) < len(in_range):  # a dropped link: acting on all would differ
+            checked += np.abs(u[i] - by_hand(sim, s, i, in_range, "potential")).max() > 1e-6
+    assert tab.dropped > 0 and checked > 0
+
+
+def test_delay_makes_knowledge_older():
+    _, s, _ = run(scenario(comm=Communication("neighbors", range=100.0, delay=2)), 5)
+    st = s.extra[KEY].stamp
+    off = ~np.eye(len(START), dtype=bool)
+    np.testing.assert_allclose(st[off], s.time - 2 * 0.05, atol=1e-12)
+
+
+# ------------------------------------------------------------ what it costs, measured
+def test_probes_record_estimate_error_messages_and_components():
+    res = dfs.simulate(scenario(comm=Communication("neighbors", range=0.0), duration=0.2),
+                       pf_method="direct")  # fmt: skip
+    err = res.extra["estimate_error"]
+    assert err.shape == (len(res.time), len(START)) and (err[0] > 0).all()
+    assert (res.extra["neighbors"] == 0).all() and (res.extra["components"] == len(START)).all()
+    full = dfs.simulate(scenario(comm=Communication("gossip"), duration=0.2), pf_method="direct")
+    assert np.abs(full.extra["estimate_error"]).max() == 0.0
+    n = len(START)
+    assert (full.extra["messages"] == n).all() and (full.extra["components"] == 1).all()
+    # gossip: each broadcast carries the sender's table (n entries once everyone is known)
+    assert full.extra["bytes"][-1] == n * n * 36
+
+
+def test_estimate_error_matches_a_dense_computation():
+    comm = Communication("neighbors", range=1.5)
+    sim, s, _ = run(scenario(comm=comm), 0)
+    ev = sim.evaluate(s)
+    err = ev.informed.estimate_error()
+    E = np.maximum(ev.fields.error[0], 0.0)
+    X, Y = sim.grid.mesh()
+    p = s.positions
+    for i in range(len(START)):
+        est = sim.engine.desired(0, 0.0).copy()
+        for j in range(len(START)):
+            if j == i or np.hypot(*(p[j] - p[i])) <= 1.5:
+                est -= FP.evaluate(X - p[j, 0], Y - p[j, 1])[0]
+        want = np.abs(np.maximum(est, 0) - E).sum() / E.sum()
+        assert err[i] == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+# ------------------------------------------------------------ bad input
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"range": -1.0}, "communication.range"),
+        ({"loss": 1.5}, "communication.loss"),
+        ({"delay": 1.5}, "communication.delay"),
+        ({"knowledge": "gosip"}, "communication.knowledge"),
+    ],
+)
+def test_bad_settings_are_refused_in_python(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        Communication(**{"knowledge": "gossip", **kw})
+
+
+MISSION = """\
+[domain]
+bounds = [[-3.0, 3.0], [-3.0, 3.0]]
+spacing = 0.25
+
+[footprints.sensor]
+shape = "gaussian"
+sigma = 0.5
+radius = 1.0
+
+[[targets]]
+footprint = "sensor"
+positions = [[1.0, 1.0], [-1.0, 1.0]]
+
+[[agents]]
+footprint = "sensor"
+positions = [[0.0, -1.0], [0.5, -1.5], [-2.0, -2.0]]
+
+[simulation]
+duration = 0.3
+
+[communication]
+{comm}
+"""
+
+
+def _write(tmp_path, comm):
+    f = tmp_path / "m.toml"
+    f.write_text(MISSION.format(comm=comm))
+    return f
+
+
+@pytest.mark.parametrize(
+    "line, key",
+    [
+        ("range = -1.0", "communication.range"),
+        ("loss = 1.5", "communication.loss"),
+        ("loss = -0.1", "communication.loss"),
+        ("delay = 1.5", "communication.delay"),
+        ('knowledge = "gosip"', "communication.knowledge"),
+        ("latency = 1", "communication.latency"),
+    ],
+)
+def test_bad_communication_is_one_line_exit_2_nothing_written(tmp_path, line, key):
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+
+    f = _write(tmp_path, line)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["run", str(f), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and key in lines[0], res.output
+    assert str(f) in lines[0] and not out.exists()
+
+
+def test_run_writes_the_communication_section_and_trajectory_variables(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+
+    f = _write(tmp_path, 'knowledge = "neighbors"\nrange = 1.0\nloss = 0.2\nseed = 4')
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["run", str(f), "--out", str(out), "--no-figure"])
+    assert res.exit_code == 0, res.output
+    c = json.loads((out / "summary.json").read_text())["communication"]
+    assert c["knowledge"] == "neighbors" and c["range"] == 1.0 and c["loss"] == 0.2
+    steps = 6  # 0.3 s at dt = 0.05: rounds at t = 0 … 0.3
+    assert c["messages_sent"] == 3 * (steps + 1)
+    assert c["bytes_sent"] == 36 * c["messages_sent"]
+    ds = dfs.load_trajectory(out / "trajectory.nc")
+    assert ds["estimate_error"].shape == ds["neighbors"].shape == (steps + 1, 3)
+    # agents 0 and 1 are 0.71 apart (each other's only neighbour); agent 2 is alone
+    np.testing.assert_array_equal(ds["neighbors"].values[0], [1, 1, 0])
+    err = ds["estimate_error"].values
+    assert (err >= 0).all() and err.max() > 0  # once a DF that i does not know meets D* > 0
+    # global knowledge (the default) writes no communication section
+    g = tmp_path / "g.toml"
+    g.write_text(MISSION.format(comm="").replace("[communication]\n", ""))
+    res = CliRunner().invoke(main, ["run", str(g), "--out", str(tmp_path / "g"), "--no-figure"])
+    assert res.exit_code == 0 and "communication" not in json.loads(
+        (tmp_path / "g" / "summary.json").read_text()
+    )
+
+
+def test_comm_sweep_runs_and_refuses_a_negative_range(tmp_path):
+    from click.testing import CliRunner
+
+    from dfswarm.apps.cli import main
+    from dfswarm.apps.comm_sweep import sweep
+
+    f = _write(tmp_path, 'knowledge = "gossip"')
+    res = sweep(dfs.load_scenario(f), ranges=(0.0, math.inf), losses=(0.0,))
+    ratio = {(r["knowledge"], r["range"]): r["ratio"] for r in res["rows"]}
+    assert ratio[("gossip", math.inf)] == pytest.approx(1.0, abs=1e-12)  # exactly global
+    assert ratio[("neighbors", math.inf)] == pytest.approx(1.0, abs=1e-12)
+    assert ratio[("neighbors", 0.0)] != pytest.approx(1.0, abs=1e-6)
+    bad = CliRunner().invoke(main, ["comm-sweep", str(f), "--ranges", "1,-2",
+                                    "--out", str(tmp_path / "p.png")])  # fmt: skip
+    assert bad.exit_code == 2 and not (tmp_path / "p.png").exists()
+
+
+def test_agents_added_and_lost_while_running_join_and_leave_the_tables():
+    sim = dfs.Simulator(scenario(comm=Communication("gossip", range=100.0)), pf_method="direct")
+    s = sim.reset()
+    s, _ = sim.step(s)
+    s = sim.add_agents(s, [[0.0, -2.0], [1.0, -2.0]], footprint=FP)
+    s, _ = sim.step(s)
+    n = len(START) + 2
+    tab = s.extra[KEY]
+    assert tab.n == n and np.isfinite(tab.stamp[:, -2:][: n - 2]).all()  # everyone heard them
+    s = sim.lose_agents(s, [0])
+    s, _ = sim.step(s)
+    assert not np.isfinite(s.extra[KEY].stamp[0]).any()  # a lost agent keeps no table
+    err = sim.evaluate(s).informed.estimate_error()
+    assert np.isnan(err[0]) and np.all(err[1:] == 0.0)  # the others still know everyone exactly
