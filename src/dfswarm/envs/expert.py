@@ -1,7 +1,8 @@
 """The paper's switching law (Eq. 16) as a policy that reads the observations only.
 
 Per agent, from its own observation: C_i^R and ∫D_i (``coverage``) choose the mode; the
-gradient mode commands α·``descent`` (Eq. 8), the potential-field mode β·``pull`` (Eq. 15).
+gradient mode commands α·``descent`` (Eq. 8), the potential-field mode β·``pull`` (Eq. 15),
+raised to the law's cruise speed when weak and no demand is near (``demand_near``).
 Only the law's gains are taken from the mission (they are the policy's parameters, not its
 state). A pure gradient or potential-field law is followed likewise.
 """
@@ -14,10 +15,10 @@ import numpy as np
 
 from ..sim.laws import GradientLaw, PotentialLaw, SwitchingLaw
 
-SENSED = ("descent", "coverage", "pull")  # the only observations the expert reads
+SENSED = ("descent", "coverage", "pull", "demand_near")  # the only observations it reads
 
 
-def _law_command(law, descent, coverage, pull) -> np.ndarray:
+def _law_command(law, descent, coverage, pull, near) -> np.ndarray:
     """(n, 2) commands of ``law`` for rows of observations."""
     if isinstance(law, GradientLaw):
         return law.alpha * descent
@@ -25,7 +26,13 @@ def _law_command(law, descent, coverage, pull) -> np.ndarray:
         return law.beta * pull
     if isinstance(law, SwitchingLaw):
         weak = coverage[:, 0] <= law.gamma * coverage[:, 1]
-        return np.where(weak[:, None], law.potential.beta * pull, law.gradient.alpha * descent)
+        u_pf = law.potential.beta * pull
+        c = law.cruise_speed
+        if c > 0:  # the law's cruise rule: weak pulls far from any demand raised to c
+            sp = np.hypot(u_pf[:, 0], u_pf[:, 1])
+            slow = np.flatnonzero((sp > 0) & (sp < c) & (near[:, 0] == 0))
+            u_pf[slow] *= (c / sp[slow])[:, None]
+        return np.where(weak[:, None], u_pf, law.gradient.alpha * descent)
     raise ValueError(f"expert_policy: no expert for law {getattr(law, 'name', law)!r}")
 
 
@@ -43,12 +50,12 @@ def expert_policy(env) -> Callable:
     group = mission.group
 
     def team(obs: dict[str, np.ndarray]) -> np.ndarray:
-        d, c, p = (np.asarray(obs[k], dtype=float) for k in SENSED)
+        d, c, p, near = (np.asarray(obs[k], dtype=float) for k in SENSED)
         u = np.zeros((len(group), 2))
         for gi, law in enumerate(laws):
             rows = group == gi
             if rows.any():
-                u[rows] = _law_command(law, d[rows], c[rows], p[rows])
+                u[rows] = _law_command(law, d[rows], c[rows], p[rows], near[rows])
         return u.astype(np.float32)
 
     if isinstance(base, ParallelSwarmEnv):

@@ -13,7 +13,9 @@ that are not active are zero. One observation, per agent ``i``:
   nearest first, zero-padded; ``neighbour_mask`` (m,): 1 where a row is a neighbour;
 * ``descent`` (2,): −∂J/∂p_i = ∫ ∂D_i/∂p_i f′(E) σ dq (the gradient of Eq. 8, α = 1);
   ``coverage`` (2,): (C_i^R, ∫ D_i dq) of Eq. 16, R = the law's neighbourhood;
-  ``pull`` (2,): the potential-field integral of Eq. 15 (β = 1, the law's γ_PF and γ_D).
+  ``pull`` (2,): the potential-field integral of Eq. 15 (β = 1, the law's γ_PF and γ_D);
+  ``demand_near`` (1,): 1 where D* > 0 at some cell within R/2 of the agent (the switching
+  law's cruise-speed rule reads it), else 0.
 
 The last three are what an agent computes from its own sensor over its footprint (the first
 two) and from a map of the far error (the pull): the potential field needs the error far from
@@ -31,6 +33,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from ..sim.laws import PotentialLaw, SwitchingLaw
+from ..sim.laws.switching import demand_near
 
 VECTOR_KEYS = ("position", "velocity", "heading", "descent", "coverage", "pull")
 DEFAULT_RADIUS = 2.0  # C_i^R radius for laws that have none (SwitchingLaw's default)
@@ -116,6 +119,7 @@ class Observer:
         act = state.active
         pos = np.where(np.isnan(state.positions), 0.0, state.positions)
         obs = {key: np.zeros((n, 2)) for key in VECTOR_KEYS}
+        obs["demand_near"] = np.zeros((n, 1))
         obs["position"][act] = pos[act]
         obs["velocity"][act] = state.velocities[act]
         obs["heading"][act] = np.stack([np.cos(state.headings), np.sin(state.headings)], 1)[act]
@@ -143,6 +147,7 @@ class Observer:
             clock("descent, C_i^R")
             obs["pull"][members] = fs.potential(members, gpf, gd)
             clock("pull (Eq. 15)")
+            obs["demand_near"][members, 0] = demand_near(fs, pos[members], radius / 2)
         return obs
 
     def _clock(self):

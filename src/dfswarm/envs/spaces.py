@@ -14,7 +14,9 @@ def _shapes(mission: MissionDriver) -> dict[str, tuple[int, ...]]:
     cfg = mission.observer.config
     k, m = cfg.patch, cfg.neighbours
     shapes = {key: (2,) for key in VECTOR_KEYS}
-    shapes.update(error=(k, k), desired=(k, k), neighbours=(m, 2), neighbour_mask=(m,))
+    shapes.update(
+        error=(k, k), desired=(k, k), neighbours=(m, 2), neighbour_mask=(m,), demand_near=(1,)
+    )
     return shapes
 
 
@@ -36,6 +38,7 @@ def _bounds(mission: MissionDriver) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         desired=(0.0, big),
         neighbours=(np.array([x0 - x1, y0 - y1]), np.array([x1 - x0, y1 - y0])),
         neighbour_mask=(0.0, 1.0),
+        demand_near=(0.0, 1.0),
     )
     return out
 

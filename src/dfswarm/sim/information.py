@@ -242,6 +242,7 @@ class InformedFields:
 
         self.fs = fs
         self.engine = fs.engine
+        self.desired = fs.desired  # D* is mission knowledge: every agent knows it exactly
         self.positions = fs.positions
         self.headings = fs.headings
         self.time = fs.time

@@ -93,13 +93,13 @@ class SwitchingLaw:
         sp = np.hypot(u[:, 0], u[:, 1])
         weak = np.flatnonzero((sp > 0) & (sp < c))
         if weak.size:
-            free = ~_demand_near(field, field.positions[agents[weak]], self.neighborhood / 2)
+            free = ~demand_near(field, field.positions[agents[weak]], self.neighborhood / 2)
             weak = weak[free]
             u[weak] *= (c / sp[weak])[:, None]
         return u
 
 
-def _demand_near(field: FieldState, points: np.ndarray, radius: float) -> np.ndarray:
+def demand_near(field: FieldState, points: np.ndarray, radius: float) -> np.ndarray:
     """(n,) True where some task's desired DF is > 0 at a cell centre within ``radius``."""
     out = np.zeros(len(points), dtype=bool)
     for dstar in field.desired:
