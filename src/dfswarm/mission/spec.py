@@ -73,7 +73,9 @@ class FootprintSpec(_Table):
 
 
 class ControllerSpec(_Table):
-    law: Literal["gradient", "potential", "switching"] | None = None
+    law: Literal["gradient", "potential", "switching", "lloyd", "assignment", "ergodic"] | None = (
+        None
+    )
     alpha: Positive | None = None
     alpha_heading: NonNegative | None = None
     beta: Positive | None = None
@@ -82,6 +84,13 @@ class ControllerSpec(_Table):
     turn_gain: NonNegative | None = None
     gamma: NonNegative | None = None
     neighborhood: Positive | None = None
+    # the classical baselines' gains (see dfswarm.sim.laws.lloyd, assignment, ergodic)
+    lloyd_gain: Positive | None = None
+    lloyd_density: Literal["desired", "error"] | None = None
+    assign_gain: Positive | None = None
+    assign_speed: Positive | None = None
+    ergodic_coefficients: Annotated[int, Field(ge=1, le=64)] | None = None
+    ergodic_speed: Positive | None = None
 
 
 class AgentSpec(_Table):

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from ...core.engine import FieldState
 
 GRADIENT, POTENTIAL, INACTIVE = int(Mode.GRADIENT), int(Mode.POTENTIAL), int(Mode.INACTIVE)
+BASELINE = int(Mode.BASELINE)
 
 
 @dataclass(frozen=True)

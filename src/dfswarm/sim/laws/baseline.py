@@ -1,0 +1,29 @@
+"""What the classical baselines share: the mission's demand density read off the fields."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .base import BASELINE
+
+if TYPE_CHECKING:
+    from ...core.engine import FieldState
+
+DENSITIES = ("desired", "error")
+
+
+def demand(field: FieldState, kind: str = "desired") -> np.ndarray:
+    """φ = Σ_k w_k D*_k (``"desired"``) or Σ_k w_k max(0, E_k) (``"error"``) on the grid."""
+    tasks = field.engine.tasks
+    src = field.desired if kind == "desired" else field.error
+    phi = np.zeros(field.engine.grid.shape)
+    for task, f in zip(tasks, src, strict=True):
+        if task.weight > 0:
+            phi += task.weight * (f if kind == "desired" else np.maximum(f, 0.0))
+    return phi
+
+
+def baseline_modes(n: int) -> np.ndarray:
+    return np.full(n, BASELINE, dtype=np.int8)

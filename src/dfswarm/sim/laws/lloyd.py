@@ -1,0 +1,64 @@
+"""Lloyd's algorithm on a centroidal Voronoi tessellation (Cortés, Martínez, Karataş & Bullo
+2004): each agent moves toward the centroid of its Voronoi cell under a density φ,
+
+    u_i = k (C_i − p_i),   C_i = ∫_{V_i} q φ dq / ∫_{V_i} φ dq,
+
+which descends the locational cost H = Σ_i ∫_{V_i} ‖q − p_i‖² φ dq. φ is the mission's desired
+DF D* (``lloyd_density = "desired"``) or its unmet part max(0, E) (``"error"``). An agent whose
+cell holds no demand (M_i = 0) stays where it is: Lloyd has no pull from afar. The cells are
+found on the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`), O(G) per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ...core.voronoi import voronoi_cells
+from .base import LawState, check_gain
+from .baseline import DENSITIES, baseline_modes, demand
+
+if TYPE_CHECKING:
+    from ...core.engine import FieldState
+
+
+@dataclass(frozen=True)
+class LloydLaw:
+    lloyd_gain: float = 1.0  # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
+    lloyd_density: str = "desired"
+    name: str = "lloyd"
+
+    def __post_init__(self) -> None:
+        check_gain("lloyd_gain", self.lloyd_gain)
+        if self.lloyd_density not in DENSITIES:
+            raise ValueError(
+                f"lloyd_density must be one of {', '.join(DENSITIES)} (got {self.lloyd_density!r})"
+            )
+
+    def gains(self) -> dict[str, float | None]:
+        return {"lloyd_gain": self.lloyd_gain}
+
+    def init(self, n: int) -> LawState:
+        return LawState(baseline_modes(n))
+
+    def cells(self, field: FieldState, agents: np.ndarray):
+        """The agents' Voronoi cells (on the cells where φ > 0) and φ itself."""
+        phi = demand(field, self.lloyd_density)
+        grid = field.engine.grid
+        support = np.flatnonzero(phi > 0.0)
+        X, Y = field.engine.mesh()
+        centres = np.column_stack([X.ravel()[support], Y.ravel()[support]])
+        p = field.positions[np.asarray(agents)]
+        return voronoi_cells(grid, p, phi.ravel()[support], centres), phi
+
+    def step(
+        self, state: LawState, field: FieldState, agents: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, LawState]:
+        agents = np.asarray(agents)
+        cells, _ = self.cells(field, agents)
+        p = field.positions[agents]
+        u = self.lloyd_gain * (cells.centroid - p)
+        u[~np.isfinite(u).all(axis=1)] = 0.0  # no demand in the cell: stay
+        return u, np.zeros(len(agents)), LawState(baseline_modes(len(agents)))
