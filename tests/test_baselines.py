@@ -1,0 +1,158 @@
+"""The classical baselines: facts of Lloyd's algorithm, the Hungarian assignment and SMC."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import dfswarm as dfs
+from dfswarm.core.ergodic import CosineBasis
+from dfswarm.core.voronoi import locational_cost, voronoi_cells
+from dfswarm.mission.load import ScenarioError, scenario_from_dict
+from dfswarm.sim.laws import AssignmentLaw, ErgodicLaw, LloydLaw, make_law
+from dfswarm.sim.laws.baseline import demand
+from dfswarm.sim.state import Mode
+
+
+def _mission(law: str, positions, *, targets=None, duration=5.0, **gains) -> dfs.Scenario:
+    doc = {
+        "domain": {"bounds": [[-5.0, 5.0], [-5.0, 5.0]], "spacing": 0.1},
+        "footprints": {"s": {"shape": "gaussian", "sigma": 0.5, "radius": 1.0}},
+        "agents": [{"footprint": "s", "positions": [list(map(float, p)) for p in positions]}],
+        "controller": {"law": law, **gains},
+        "simulation": {"dt": 0.05, "duration": duration},
+    }
+    if targets is None:
+        doc["regions"] = [
+            {"shape": "disk", "center": [1.0, 0.5], "radius": 3.0},
+            {"shape": "disk", "center": [-2.0, -2.0], "radius": 1.5, "level": 2.0},
+        ]
+    else:
+        doc["targets"] = [{"footprint": "s", "positions": [list(map(float, t)) for t in targets]}]
+    return scenario_from_dict(doc)
+
+
+START = np.random.default_rng(3).uniform(-4.5, 4.5, size=(6, 2))
+
+
+def _run(sc, steps, law=None):
+    sim = dfs.Simulator(sc, law)
+    state = sim.reset()
+    states = [state]
+    for _ in range(steps):
+        state, _ = sim.step(state)
+        states.append(state)
+    return sim, states
+
+
+def test_cells_against_brute_force():
+    sc = _mission("lloyd", START)
+    g = sc.grid
+    X, Y = g.mesh()
+    phi = np.exp(-(X**2 + Y**2) / 8)
+    cells = voronoi_cells(g, START, phi)
+    d2 = (X[..., None] - START[:, 0]) ** 2 + (Y[..., None] - START[:, 1]) ** 2
+    lab = np.argmin(d2, axis=-1)
+    for i in range(len(START)):
+        w = np.where(lab == i, phi, 0.0) * g.cell_area
+        assert cells.mass[i] == pytest.approx(w.sum(), rel=1e-12)
+        assert cells.centroid[i, 0] == pytest.approx((w * X).sum() / w.sum(), rel=1e-10)
+        assert cells.cost[i] == pytest.approx((w * d2[..., i]).sum(), rel=1e-10)
+
+
+def test_lloyd_cost_never_increases_and_agents_end_at_centroids():
+    sc = _mission("lloyd", START, lloyd_gain=4.0)  # k·dt = 0.2: a fifth of the way a step
+    sim, states = _run(sc, 300)
+    phi = demand(sim.evaluate(states[0]).fields)
+    H = np.array([locational_cost(sc.grid, s.positions, phi) for s in states])
+    assert np.all(np.diff(H) <= 1e-9 * H[0]), np.diff(H).max()
+    assert H[-1] < 0.5 * H[0]
+    last = states[-1]
+    cells = voronoi_cells(sc.grid, last.positions, phi)
+    err = np.linalg.norm(cells.centroid - last.positions, axis=1)
+    assert err.max() <= max(sc.grid.dx, sc.grid.dy), err
+    assert set(sim.evaluate(last).mode.tolist()) == {int(Mode.BASELINE)}
+
+
+def test_lloyd_on_the_unmet_demand_is_a_choice():
+    law = make_law("lloyd", lloyd_density="error", lloyd_gain=2.0, alpha=3.0)
+    assert isinstance(law, LloydLaw) and law.lloyd_density == "error"
+    with pytest.raises(ValueError, match="lloyd_density"):
+        LloydLaw(lloyd_density="elsewhere")
+
+
+def _total(p, goals, match):
+    return sum(np.linalg.norm(p[r] - goals[c]) for r, c in match.items())
+
+
+def test_assignment_is_optimal_and_redone_on_a_loss():
+    rng = np.random.default_rng(7)
+    goals = rng.uniform(-4.5, 4.5, size=(6, 2))
+    sc = _mission("assignment", START, targets=goals, duration=8.0)
+    sim, states = _run(sc, 1)
+    match = states[1].law_states[0].goal_of
+    assert sorted(match) == list(range(6)) and sorted(match.values()) == list(range(6))
+    best = min(
+        sum(np.linalg.norm(START[i] - goals[j]) for i, j in enumerate(perm))
+        for perm in itertools.permutations(range(6))
+    )
+    assert _total(START, goals, match) == pytest.approx(best, rel=1e-12)
+
+    # lose agent 2 mid-way: the five left are matched again, optimally, from where they are
+    state = states[1]
+    for _ in range(10):
+        state, _ = sim.step(state)
+    state = sim.lose_agents(state, [2])
+    state, _ = sim.step(state)
+    left = [0, 1, 3, 4, 5]
+    new = state.law_states[0].goal_of
+    assert sorted(new) == left
+    p = sim.evaluate(state).fields.positions  # positions at the re-match
+    best = min(
+        sum(np.linalg.norm(p[a] - goals[j]) for a, j in zip(left, perm, strict=True))
+        for perm in itertools.permutations(range(6), 5)
+    )
+    # the matching was made one step earlier; allow that step's motion
+    assert _total(p, goals, {a: new[a] for a in left}) <= best + 5 * 0.05 * 2 * 10
+
+
+def test_assignment_reaches_every_target():
+    goals = np.random.default_rng(8).uniform(-4, 4, size=(6, 2))
+    sc = _mission("assignment", START, targets=goals, duration=8.0)
+    res = dfs.simulate(sc)
+    assert res.cost[-1] < 1e-6 * res.cost[0]
+    assert res.law == "assignment" or "assignment" in str(res.law)
+
+
+def test_assignment_without_targets_goes_to_demand_peaks():
+    sc = _mission("assignment", START, duration=6.0)
+    res = dfs.simulate(sc)
+    assert res.cost[-1] < 0.9 * res.cost[0]
+    with pytest.raises(ValueError, match="assign_gain"):
+        AssignmentLaw(assign_gain=0.0)
+
+
+def test_ergodic_metric_decreases():
+    sc = _mission("ergodic", START, duration=30.0, ergodic_coefficients=8)
+    sim, states = _run(sc, 600)
+    metric = np.array([s.law_states[0].metric for s in states[2:]])
+    assert np.all(np.isfinite(metric))
+    # agents that stay put keep the metric of their starting points, whatever t
+    basis = CosineBasis(sc.grid, 8)
+    mu = basis.coefficients(demand(sim.evaluate(states[0]).fields))
+    still = basis.metric(basis.at(START)[0].mean(axis=0), mu)
+    assert metric[0] == pytest.approx(still, rel=1e-9)
+    # SMC's time-averaged visits spread over the demand: the metric falls by far
+    late = metric[len(metric) // 2 :]
+    assert late.max() < 0.1 * still
+    assert late.max() < metric[: len(metric) // 10].max()
+
+
+def test_ergodic_keys_are_checked_by_the_file():
+    with pytest.raises(ScenarioError, match=r"controller\.ergodic_coefficients"):
+        _mission("ergodic", START, ergodic_coefficients=0)
+    with pytest.raises(ScenarioError, match=r"controller\.law"):
+        _mission("voronoi", START)
+    assert ErgodicLaw(ergodic_coefficients=3).gains()["ergodic_coefficients"] == 3
