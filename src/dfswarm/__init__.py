@@ -48,6 +48,9 @@ _EXPORTS = {
     "PotentialLaw": "sim.laws",
     "SwitchingLaw": "sim.laws",
     "make_law": "sim.laws",
+    "LloydLaw": "sim.laws",
+    "AssignmentLaw": "sim.laws",
+    "ErgodicLaw": "sim.laws",
     "AgentGroup": "sim.scenario",
     "Event": "sim.scenario",
     "RandomLosses": "sim.scenario",
@@ -70,14 +73,19 @@ _EXPORTS = {
     "load_scenario": "mission.load",
     "scenario_from_dict": "mission.load",
     "load_trajectory": "output.io",
+    "run_metrics": "output.metrics",
+    "compare": "apps.compare",
+    "sweep": "apps.sweep",
 }
 
 __all__ = [
     "AgentGroup",
+    "AssignmentLaw",
     "CommandError",
     "DiskFootprint",
     "DiskRegion",
     "Engine",
+    "ErgodicLaw",
     "Evaluation",
     "Event",
     "FieldState",
@@ -88,6 +96,7 @@ __all__ = [
     "HingePenalty",
     "Law",
     "LawState",
+    "LloydLaw",
     "Local",
     "Mode",
     "PolygonRegion",
@@ -113,12 +122,15 @@ __all__ = [
     "Vehicle",
     "__version__",
     "bundled_scenarios",
+    "compare",
     "load_raster",
     "load_scenario",
     "load_trajectory",
     "make_law",
+    "run_metrics",
     "scenario_from_dict",
     "simulate",
+    "sweep",
 ]
 
 
@@ -136,6 +148,8 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported eagerly
+    from .apps.compare import compare
+    from .apps.sweep import sweep
     from .core.binding import Local, Slot
     from .core.engine import Engine, FieldState
     from .core.footprints import (
@@ -157,8 +171,19 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
     )
     from .mission.load import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
     from .output.io import load_trajectory
+    from .output.metrics import run_metrics
     from .sim.dynamics import SingleIntegrator, Vehicle
-    from .sim.laws import GradientLaw, Law, LawState, PotentialLaw, SwitchingLaw, make_law
+    from .sim.laws import (
+        AssignmentLaw,
+        ErgodicLaw,
+        GradientLaw,
+        Law,
+        LawState,
+        LloydLaw,
+        PotentialLaw,
+        SwitchingLaw,
+        make_law,
+    )
     from .sim.recorder import Recorder
     from .sim.result import Result
     from .sim.scenario import AgentGroup, Event, RandomLosses, Scenario

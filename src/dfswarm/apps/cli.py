@@ -246,5 +246,9 @@ def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
     _bench(json_out=json_out, plot=plot, quick=quick)
 
 
+from . import compare, sweep  # noqa: E402  (their commands are built with the helpers above)
+
+main.add_command(compare.command()), main.add_command(sweep.command())
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -1,0 +1,118 @@
+"""``dfswarm compare``: every law on the same mission, same vehicles and safety filter; a table
+of the same measures for each (:mod:`dfswarm.output.metrics`) and one figure."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..sim.laws import LAWS
+
+if TYPE_CHECKING:
+    from ..sim.scenario import Scenario
+
+
+def _controller_gains(mission: str | os.PathLike) -> dict[str, Any]:
+    """The flat gains of the file's [controller] table (every law reads its own keys)."""
+    import tomllib
+
+    from ..mission.load import bundled_path, bundled_scenarios
+
+    path = Path(mission)
+    if not path.is_file() and isinstance(mission, str) and mission in bundled_scenarios():
+        path = bundled_path(mission)
+    with path.open("rb") as fh:
+        table = tomllib.load(fh).get("controller", {})
+    return {k: v for k, v in table.items() if k != "law"}
+
+
+def compare(
+    mission: str | os.PathLike | Scenario,
+    laws: Sequence[str] = LAWS,
+    *,
+    out: str | os.PathLike | None = None,
+    duration: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``mission`` (a bundled name, a TOML file or a Scenario) once per law and return one
+    row of measures per law; with ``out``, write comparison.md/.json/.png there.
+
+    Each law takes its gains from the mission's [controller] table (keys it does not read are
+    ignored); the groups' own laws are overridden.
+    """
+    from ..mission.load import load_scenario
+    from ..output.comparison import write_comparison
+    from ..output.metrics import run_metrics
+    from ..sim.laws import make_law
+    from ..sim.scenario import Scenario
+    from ..sim.simulate import simulate
+
+    laws = list(laws)
+    if not laws:
+        raise ValueError("laws: name at least one law")
+    unknown = [name for name in laws if name not in LAWS]
+    if unknown:
+        raise ValueError(f"laws: unknown law {unknown[0]!r} (choose from {', '.join(LAWS)})")
+    if isinstance(mission, Scenario):
+        sc, gains = mission, dict(mission.law.gains())
+    else:
+        sc, gains = load_scenario(mission), _controller_gains(mission)
+    rows, results = [], {}
+    for name in laws:
+        if progress is not None:
+            progress(name)
+        res = simulate(sc, law=make_law(name, **gains), duration=duration)
+        results[name] = res
+        rows.append({"law": name, **run_metrics(res)})
+    if out is not None:
+        write_comparison(Path(out), rows, results, sc.name)
+    return rows
+
+
+def command():
+    """The ``dfswarm compare`` click command (built on demand: it uses the CLI's helpers)."""
+    import click
+
+    from .cli import EXIT_WRITE_FAILED, _BadInput, _check_out_dir, _handled, _load, _one_line
+
+    @click.command(name="compare")
+    @click.argument("mission")
+    @click.option(
+        "--laws",
+        default=",".join(LAWS),
+        show_default=True,
+        help="Comma-separated laws to run.",
+    )
+    @click.option("--out", required=True, type=click.Path(path_type=Path),
+                  help="Output directory (comparison.md, .json, .png).")  # fmt: skip
+    @click.option("--duration", type=click.FloatRange(min=0.0), default=None,
+                  help="Override the simulated duration [s].")  # fmt: skip
+    @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
+    @_handled
+    def compare_cmd(mission: str, laws: str, out: Path, duration: float | None, quiet: bool):
+        """Run every law of --laws on MISSION and write a table and a figure to --out."""
+        from ..output.comparison import markdown_table
+
+        names = [s.strip() for s in laws.split(",") if s.strip()]
+        bad = [s for s in names if s not in LAWS]
+        if bad or not names:
+            what = f"unknown law {bad[0]!r}" if bad else "name at least one law"
+            raise _BadInput(f"--laws: {what} (choose from {', '.join(LAWS)})")
+        _load(mission)  # a bad file is bad input, before anything runs
+        _check_out_dir(out)
+
+        def say(name: str) -> None:
+            if not quiet:
+                click.echo(f"running {name} ...", err=True)
+
+        try:
+            rows = compare(mission, names, out=out, duration=duration, progress=say)
+        except OSError as exc:
+            click.echo(f"error: cannot write {out}: {_one_line(exc)}", err=True)
+            raise SystemExit(EXIT_WRITE_FAILED) from None
+        click.echo(markdown_table(rows), nl=False)
+        click.echo(f"-> {out}/comparison.md, comparison.json, comparison.png")
+
+    return compare_cmd
