@@ -67,11 +67,18 @@ def comparison_figure(results: Mapping[str, Result], title: str = "") -> Figure:
     fig = plt.figure(figsize=(4.0 * cols, 3.2 + 3.6 * rows), layout="constrained")
     grid = fig.add_gridspec(rows + 1, cols, height_ratios=[0.9] + [1.0] * rows)
     ax = fig.add_subplot(grid[0, :])
+    import numpy as np
+
+    costs = np.concatenate([r.cost for r in results.values()])
+    floor = 1e-12  # a cost of exactly 0 (every target met) is drawn at the floor
+    log = costs.max() > 100 * max(costs.min(), floor)
     for i, (law, res) in enumerate(results.items()):
-        ax.plot(res.time, res.cost, color=f"C{i}", lw=1.8, label=law)
-    ax.set_yscale("symlog", linthresh=1e-3)
+        ax.plot(res.time, np.maximum(res.cost, floor) if log else res.cost,
+                color=f"C{i}", lw=1.8, label=law)  # fmt: skip
+    if log:
+        ax.set_yscale("log")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("mission cost J")
+    ax.set_ylabel("mission cost J" + (f" (floored at {floor:g})" if log else ""))
     ax.set_title(title or "cost against time", loc="left")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small", ncol=min(n, 6))
