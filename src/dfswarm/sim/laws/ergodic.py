@@ -34,6 +34,7 @@ class ErgodicState:
     last: np.ndarray | None = None  # Σ_j f_k(x_j) at the last step (added on the next)
     last_n: int = 0  # how many agents added to ``last``
     metric: float = float("nan")  # Φ at the last step (time-averaged statistics so far)
+    target: tuple | None = None  # (key of a static D*, its μ_k): computed once, not per step
 
 
 @dataclass(frozen=True)
@@ -64,11 +65,17 @@ class ErgodicLaw:
     ) -> tuple[np.ndarray, np.ndarray, ErgodicState]:
         agents = np.asarray(agents)
         basis = CosineBasis(field.engine.grid, self.ergodic_coefficients)
-        phi = demand(field, "desired")
         n = len(agents)
-        if not phi.sum() > 0:
-            return np.zeros((n, 2)), np.zeros(n), ErgodicState(baseline_modes(n), field.time)
-        mu = basis.coefficients(phi)
+        # a static D* is the same cached array every step (the engine keeps it alive)
+        static = all(t.is_static for t in field.engine.tasks)
+        key = (tuple(id(d) for d in field.desired), id(field.engine)) if static else None
+        if key is not None and state.target is not None and state.target[0] == key:
+            mu = state.target[1]
+        else:
+            phi = demand(field, "desired")
+            if not phi.sum() > 0:
+                return np.zeros((n, 2)), np.zeros(n), ErgodicState(baseline_modes(n), field.time)
+            mu = basis.coefficients(phi)
         f, grad = basis.at(field.positions[agents])
         now = f.sum(axis=0)
         visits, exposure = state.visits, state.exposure
@@ -83,5 +90,7 @@ class ErgodicLaw:
         norm = np.hypot(b[:, 0], b[:, 1])
         u = -self.ergodic_speed * b / np.where(norm > 0, norm, 1.0)[:, None]
         metric = basis.metric(visits / exposure, mu) if exposure > 0 else float("nan")
-        new = ErgodicState(baseline_modes(n), field.time, visits, exposure, now, n, metric)
+        new = ErgodicState(
+            baseline_modes(n), field.time, visits, exposure, now, n, metric, (key, mu)
+        )
         return u, np.zeros(n), new
