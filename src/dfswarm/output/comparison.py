@@ -81,7 +81,7 @@ def comparison_figure(results: Mapping[str, Result], title: str = "") -> Figure:
     ax.set_ylabel("mission cost J" + (f" (floored at {floor:g})" if log else ""))
     ax.set_title(title or "cost against time", loc="left")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", ncol=min(n, 6))
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
     for i, (law, res) in enumerate(results.items()):
         sub = fig.add_subplot(grid[1 + i // cols, i % cols])
         plot_trajectories(res, sub, background="desired", legend=False)
