@@ -156,3 +156,23 @@ def test_ergodic_keys_are_checked_by_the_file():
     with pytest.raises(ScenarioError, match=r"controller\.law"):
         _mission("voronoi", START)
     assert ErgodicLaw(ergodic_coefficients=3).gains()["ergodic_coefficients"] == 3
+
+
+def test_assignment_is_redone_when_a_target_appears():
+    doc = {
+        "domain": {"bounds": [[-5.0, 5.0], [-5.0, 5.0]], "spacing": 0.2},
+        "footprints": {"s": {"shape": "gaussian", "sigma": 0.5, "radius": 1.0}},
+        "agents": [{"footprint": "s", "positions": [[-4.0, 0.0], [0.0, -4.0], [4.0, 0.0]]}],
+        "targets": [
+            {"footprint": "s", "positions": [[-3.0, 1.0], [3.0, 1.0]]},
+            {"footprint": "s", "positions": [[0.0, -3.0]], "appear": 1.0},
+        ],
+        "controller": {"law": "assignment"},
+        "simulation": {"dt": 0.05, "duration": 6.0},
+    }
+    sim, states = _run(scenario_from_dict(doc), 120)
+    before = states[10].law_states[0].goal_of  # t = 0.45: two targets, one agent left over
+    after = states[-1].law_states[0].goal_of
+    assert len(before) == 2 and 1 not in before  # agent 1 is the farthest from both
+    assert len(after) == 3 and after[1] == 2  # the new target is agent 1's
+    assert sim.evaluate(states[-1]).cost < 1e-6

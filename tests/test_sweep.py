@@ -200,3 +200,16 @@ seed = {range = 3}
     assert r.exit_code == 0, r.output
     assert r.output.startswith("9 runs (2 done before, 7 now, 0 failed)")
     assert len(_runs(out)) == 9 and (out / "table.csv").read_text().count("\n") == 10
+
+
+def test_without_the_extra_the_error_names_it(base, monkeypatch):
+    import sys
+
+    from dfswarm.apps.sweep import sweep
+
+    f = _sweep(base, "[parameters]\ncontroller.beta = [1.0]\n")
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"dfswarm\[sweep\]"):
+        sweep(f, base / "out")
+    r = CliRunner().invoke(main, ["sweep", str(f), "--out", str(base / "out")])
+    assert r.exit_code == 2 and "pip install 'dfswarm[sweep]'" in r.output
