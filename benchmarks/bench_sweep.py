@@ -7,8 +7,10 @@ Three times: serial (the same runs, ``run_one``, one after another in this proce
 warm-up run), the start of a LocalCluster of two single-threaded worker processes with their
 first imports (numba loads the kernels from its cache), and the ``sweep()`` call on that
 cluster (every run, the summaries, the table and the plot). The ratios are printed with and
-without the start. The load average is printed too: on a shared machine other processes take
-cores away from the workers, and no ratio measured under load means much.
+without the start. So are the load average and the cores each side actually obtained (CPU
+seconds of the runs per wall second): on a shared machine other processes take cores away
+from the workers, and a ratio measured while the sweep got no more cores than the serial
+loop says nothing about Dask.
 """
 
 from __future__ import annotations
@@ -47,18 +49,19 @@ def main() -> None:
         sw = load_sweep(f)
         docs = [scenario_doc(sw, p) for p in sw.runs]
         run_one(docs[0], str(sw.base), str(sw.base.parent), 0.5)  # warm-up: kernels, imports
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for doc in docs:
             rec = run_one(doc, str(sw.base), str(sw.base.parent), sw.duration)
             assert rec["status"] == "ok", rec
         serial = time.perf_counter() - t0
-        from distributed import Client, LocalCluster
+        serial_cpu = time.process_time() - c0
+        from distributed import Client
+
+        from dfswarm.apps.sweep import local_cluster
 
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        cluster = LocalCluster(
-            n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
+        cluster = local_cluster(args.workers)
         with cluster, Client(cluster) as client:
             client.run(run_one, docs[0], str(sw.base), str(sw.base.parent), 0.5)
             start = time.perf_counter() - t0
@@ -66,6 +69,8 @@ def main() -> None:
             res = sweep(f, Path(tmp) / "out", scheduler=cluster.scheduler_address)
             parallel = time.perf_counter() - t0
         assert res["failed"] == 0 and res["ran"] == len(docs)
+        runs = [json.loads(p.read_text()) for p in (Path(tmp) / "out" / "runs").glob("*.json")]
+        sweep_cpu = sum(r["cpu_s"] for r in runs)
     out = {
         "runs": len(docs),
         "workers": args.workers,
@@ -76,6 +81,9 @@ def main() -> None:
         "sweep_s": round(parallel, 2),
         "ratio": round(parallel / serial, 3),
         "ratio_with_start": round((parallel + start) / serial, 3),
+        # CPU seconds per wall second: the cores each side actually got on a shared machine
+        "serial_cores": round(serial_cpu / serial, 2),
+        "sweep_cores": round(sweep_cpu / parallel, 2),
     }
     if args.json:
         print(json.dumps(out))
@@ -85,7 +93,8 @@ def main() -> None:
             f"{out['sweep_s']} s (+ {out['cluster_start_s']} s cluster start); ratio "
             f"{out['ratio']} ({out['ratio_with_start']} with the start; target <= 0.6); "
             f"load average {out['load_average'][0]} -> {out['load_average'][1]} "
-            f"on {out['cpus']} CPUs"
+            f"on {out['cpus']} CPUs; cores obtained: serial {out['serial_cores']}, "
+            f"sweep {out['sweep_cores']}"
         )
 
 

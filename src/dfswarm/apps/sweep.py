@@ -31,6 +31,21 @@ def _distributed():
     return distributed
 
 
+def local_cluster(workers: int | None = None, processes: bool = True):
+    """A LocalCluster of single-threaded workers, one per CPU by default. The workers'
+    statistical profiler is off: it samples every 10 ms and cost a third of a run's time."""
+    import dask
+
+    distributed = _distributed()
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        return distributed.LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=processes,
+            dashboard_address=None,
+        )
+
+
 def run_one(doc: dict[str, Any], source: str, base_dir: str, duration: float | None):
     """One run (on a worker): build, simulate, measure. Failures come back as a record."""
     import time
@@ -39,7 +54,7 @@ def run_one(doc: dict[str, Any], source: str, base_dir: str, duration: float | N
     from ..output.metrics import run_metrics
     from ..sim.simulate import simulate
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         sc = scenario_from_dict(doc, source=source, base_dir=base_dir)
         res = simulate(sc, duration=duration)
@@ -48,6 +63,7 @@ def run_one(doc: dict[str, Any], source: str, base_dir: str, duration: float | N
         text = " ".join(str(exc).split()) or type(exc).__name__
         out = {"status": "failed", "error": f"{type(exc).__name__}: {text}"}
     out["run_time_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0  # below run_time_s when other work shares the CPU
     return out
 
 
@@ -98,10 +114,7 @@ def sweep(
     if todo:
         cluster = None
         if scheduler is None:
-            n = workers or os.cpu_count() or 1
-            cluster = distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None
-            )
+            cluster = local_cluster(workers, processes)
         client = distributed.Client(cluster if cluster is not None else scheduler)
         try:
             futures = {}

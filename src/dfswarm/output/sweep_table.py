@@ -17,7 +17,7 @@ EXTRA_HINT = "install the optional extra: pip install 'dfswarm[sweep]'"
 
 def _columns(rows: Sequence[dict[str, Any]], params: Sequence[str]) -> list[str]:
     lead = ["id", *params, "status", "error"]
-    rest = [k for k in (*METRICS, "run_time_s") if any(k in r for r in rows)]
+    rest = [k for k in (*METRICS, "run_time_s", "cpu_s") if any(k in r for r in rows)]
     return lead + rest
 
 
