@@ -553,7 +553,8 @@ BAD = [
         "unknown-law",
         [('law = "switching"', 'law = "pid"')],
         "controller.law",
-        "must be 'gradient', 'potential' or 'switching' (got 'pid')",
+        "must be 'gradient', 'potential', 'switching', 'lloyd', 'assignment' or 'ergodic' "
+        "(got 'pid')",
     ),
     (
         "negative-gamma",
