@@ -32,12 +32,21 @@ def _distributed():
 
 
 def local_cluster(workers: int | None = None, processes: bool = True):
-    """A LocalCluster of single-threaded workers, one per CPU by default. The workers'
-    statistical profiler is off: it samples every 10 ms and cost a third of a run's time."""
+    """A LocalCluster of single-threaded workers, one per CPU by default, tuned for many short
+    simulations: the workers' statistical profiler is off (it samples every 10 ms), and they
+    keep glibc's own memory-trimming threshold instead of Dask's 64 KiB, which returned every
+    freed field array to the OS and made the same run take about 1.6x the CPU time (both
+    measured on this 2-CPU machine, same runs, same process count)."""
     import dask
 
     distributed = _distributed()
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    settings = {
+        "distributed.worker.profile.enabled": False,
+        "distributed.nanny.pre-spawn-environ": environ,
+    }
+    with dask.config.set(settings):
         return distributed.LocalCluster(
             n_workers=workers or os.cpu_count() or 1,
             threads_per_worker=1,
