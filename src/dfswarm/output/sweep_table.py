@@ -69,7 +69,8 @@ def plot_sweep(path: Path, rows: Sequence[dict[str, Any]], x: str, metric: str,
     ok = [r for r in rows if r.get("status") == "ok" and r.get(metric) is not None]
     if not ok:
         return None
-    others = [p for p in params if p not in (x, "seed")]
+    # one line per setting of the other parameters that vary (not x, not the seed)
+    others = [p for p in params if p not in (x, "seed") and len({str(r.get(p)) for r in ok}) > 1]
     lines: dict[tuple, dict[Any, list[float]]] = {}
     for r in ok:
         key = tuple(str(r.get(p)) for p in others)
