@@ -369,6 +369,10 @@ from .comm_sweep import _command as _comm_sweep  # noqa: E402  (its own module)
 
 main.add_command(_comm_sweep())
 
+from . import compare, sweep  # noqa: E402  (their commands are built with the helpers above)
+
+main.add_command(compare.command()), main.add_command(sweep.command())
+
 if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual
     signal.signal(signal.SIGINT, _SIGINT)
 
