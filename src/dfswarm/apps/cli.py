@@ -106,6 +106,25 @@ def _terminate_like_ctrl_c():
         return None
 
 
+def _check_out_dir(out: Path) -> None:
+    """Refuse, before any work, a place that cannot become a directory (for outputs that are
+    filled step by step and resumed, such as a sweep's; a run directory uses
+    :func:`dfswarm.output.io.check_output_dir`)."""
+    if not str(out).strip():
+        raise _BadInput("--out: the output directory name is empty")
+    if out.is_symlink() and not out.exists():
+        raise _BadInput(f"{out}: is a dangling symbolic link")
+    if out.exists() and not out.is_dir():
+        raise _BadInput(f"{out}: exists and is not a directory")
+    parent = Path(os.path.abspath(out))
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise _BadInput(f"{out}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _BadInput(f"{out}: {parent} is not writable")
+
+
 def _load(scenario: str):
     """Load and validate a scenario (bundled name or path); any problem is bad input."""
     from ..mission.load import load_scenario

@@ -66,8 +66,11 @@ def compare(
         res = simulate(sc, law=make_law(name, **gains), duration=duration)
         results[name] = res
         rows.append({"law": name, **run_metrics(res)})
-    if out is not None:
-        write_comparison(Path(out), rows, results, sc.name)
+    if out is not None:  # complete or untouched, like a run directory
+        from ..output.io import run_directory
+
+        with run_directory(out, overwrite=True) as stage:
+            write_comparison(stage, rows, results, sc.name)
     return rows
 
 
@@ -75,7 +78,8 @@ def command():
     """The ``dfswarm compare`` click command (built on demand: it uses the CLI's helpers)."""
     import click
 
-    from .cli import EXIT_WRITE_FAILED, _BadInput, _check_out_dir, _handled, _load, _one_line
+    from ..output.io import check_output_dir
+    from .cli import EXIT_WRITE_FAILED, _BadInput, _handled, _load, _one_line
 
     @click.command(name="compare")
     @click.argument("mission")
@@ -101,7 +105,7 @@ def command():
             what = f"unknown law {bad[0]!r}" if bad else "name at least one law"
             raise _BadInput(f"--laws: {what} (choose from {', '.join(LAWS)})")
         _load(mission)  # a bad file is bad input, before anything runs
-        _check_out_dir(out)
+        check_output_dir(out, overwrite=True)  # an OutputError is bad input (exit 2)
 
         def say(name: str) -> None:
             if not quiet:
