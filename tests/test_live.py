@@ -116,7 +116,7 @@ def test_law_gains_and_targets(mission):
         ("edit_agents", {"op": "fly"}, "agents: op: must be 'add' or 'lose' (got 'fly')"),
         ("edit_agents", {"op": "lose", "agents": [99]}, "agents: agents: no agent 99 (5 agents)"),
         ("set_law", {"alpha": -1.0}, "law: alpha: must be > 0 (got -1.0)"),
-        ("set_law", {"law": "magic"}, "law: law: must be 'gradient', 'potential' or"),
+        ("set_law", {"law": "magic"}, "law: law: must be 'gradient', 'potential', 'switching'"),
         ("set_law", {"spin": 1}, "law: spin: unknown key"),
         ("edit_targets", {"op": "move", "index": 7, "position": [0, 0]},
          "targets: index: 7 out of range (3 targets)"),
