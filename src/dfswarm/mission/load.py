@@ -156,7 +156,7 @@ def _too_deep(data: Any) -> tuple | None:
     return None
 
 
-def _first_error(errors: list[dict]) -> dict:
+def _first_error(errors: list[Any]) -> Any:
     """The error to report: a misspelt key first (it often explains a "missing" one)."""
     for err in errors:
         if err["type"] == "extra_forbidden":

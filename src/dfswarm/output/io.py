@@ -576,8 +576,12 @@ def write_result_files(result: Result, directory: str | Path, figure: bool = Tru
     write_atomic(directory / TRAJECTORY, lambda p: ds.to_netcdf(p, engine="scipy"))
     if figure:
         write_atomic(directory / FIGURE, lambda p: _write_figure(result, p))
-    write_atomic(directory / SUMMARY, lambda p: p.write_text(text, encoding="utf-8"))
+    write_atomic(directory / SUMMARY, lambda p: _write_text(p, text))
     return directory
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.write_text(text, encoding="utf-8")
 
 
 def save_result(

@@ -37,7 +37,10 @@ def _weights(result: Result) -> list[float]:
 
 def demand_density(result: Result) -> np.ndarray:
     """φ = Σ_k w_k D*_k at the end of the run."""
-    return sum(w * d for w, d in zip(_weights(result), result.final_desired, strict=True))
+    out = np.zeros_like(result.final_desired[0])
+    for w, d in zip(_weights(result), result.final_desired, strict=True):
+        out += w * d
+    return out
 
 
 def final_active_positions(result: Result) -> np.ndarray:

@@ -8,7 +8,7 @@ ends on its edge. ``SingleIntegrator`` is the paper's ṗ = u with an optional s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -19,8 +19,11 @@ from ..core.grid import Grid
 class Vehicle(Protocol):
     """One step of motion for a set of agents of one group."""
 
-    name: str
-    max_speed: float | None
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def max_speed(self) -> float | None: ...
 
     def move(
         self,
@@ -41,7 +44,7 @@ class SingleIntegrator:
     """ṗ = u (Eq. 1), |u| clipped to ``max_speed``; θ̇ = the law's heading rate."""
 
     max_speed: float | None = None
-    name: str = "single_integrator"
+    name: ClassVar[str] = "single_integrator"
 
     def __post_init__(self) -> None:
         if self.max_speed is not None and not (self.max_speed > 0 and np.isfinite(self.max_speed)):
@@ -80,7 +83,7 @@ class Unicycle:
     max_turn_rate: float
     min_speed: float = 0.0
     heading_gain: float = 2.0
-    name: str = "unicycle"
+    name: ClassVar[str] = "unicycle"
 
     def __post_init__(self) -> None:
         for key in ("max_speed", "max_turn_rate", "heading_gain"):
@@ -113,7 +116,7 @@ class DoubleIntegrator:
 
     max_accel: float
     max_speed: float | None = None
-    name: str = "double_integrator"
+    name: ClassVar[str] = "double_integrator"
 
     def __post_init__(self) -> None:
         if not (self.max_accel > 0 and np.isfinite(self.max_accel)):

@@ -133,7 +133,7 @@ class MissionEdits:
 
     def law_states_for(self, state: SimState) -> tuple[Any, ...]:
         """The state's law states, restarted for groups whose law changed since."""
-        reset = getattr(self, "_reset_law_states", set())
+        reset: set[int] = getattr(self, "_reset_law_states", set())
         if not reset:
             return state.law_states
         states = list(state.law_states)

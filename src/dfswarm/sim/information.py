@@ -101,7 +101,7 @@ class Tables:
     dropped: int = 0
     degree: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     components: int = 0
-    totals: tuple[int, int, int, int] = (0, 0, 0, 0)  # since reset: sent, bytes, delivered, dropped
+    totals: tuple[int, ...] = (0, 0, 0, 0)  # since reset: sent, bytes, delivered, dropped
 
     @property
     def n(self) -> int:
@@ -250,7 +250,7 @@ class InformedFields:
         eng = fs.engine
         self._h = min(eng.grid.dx, eng.grid.dy)
         fps = [grp.footprint for grp in eng.groups]
-        self._fp_tables = footprint_tables(fps, self._h) if fps else None
+        self._fp_tables: Any = footprint_tables(fps, self._h) if fps else None
         self._cache: dict[tuple, Any] = {}
         n = len(fs.positions)
         st = self.tables.stamp

@@ -275,10 +275,10 @@ class SafetyFilter:
         """Hold still every agent whose step breaks an exact barrier; repeat until none does.
         Only agents whose command the QP ``changed`` (mask) can break a zone's or the box's
         barrier: the others' commands kept every linear barrier."""
-        d = self.config.min_separation
+        d = self.config.min_separation or 0.0  # pairs exist only when it is set
         x = np.array(x)
         pairs = self._pairs  # found by _constraints for this step
-        now_h = None
+        now_h: np.ndarray | None = None
         if len(pairs):
             r0 = p[pairs[:, 0]] - p[pairs[:, 1]]
             now_h = np.minimum(np.einsum("kc,kc->k", r0, r0) - d * d, 0.0)

@@ -3,6 +3,8 @@ classical baselines: Lloyd (centroidal Voronoi), optimal assignment and ergodic 
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..state import MODE_NAMES
 from .assignment import AssignmentLaw
 from .base import BASELINE, GRADIENT, INACTIVE, POTENTIAL, Law, LawState
@@ -22,7 +24,7 @@ _BASELINE_KEYS = {
 }
 
 
-def make_law(name: str, **gains: float) -> Law:
+def make_law(name: str, **gains: Any) -> Law:
     """Build a law by name from flat gains (the keys of the scenario's ``[controller]``)."""
     if name not in LAWS:
         raise ValueError(f"unknown law {name!r} (choose one of {', '.join(LAWS)})")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -58,7 +58,7 @@ def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
     eng = field.engine
     left = demand(field, "desired").copy()
     X, Y = eng.mesh()
-    fp_of = {}
+    fp_of: dict[int, Any] = {}
     for grp in eng.groups:
         for a in grp.agents:
             fp_of.setdefault(int(a), (grp.footprint, eng.tasks[grp.task].weight))
@@ -79,7 +79,7 @@ def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
 class AssignmentLaw:
     assign_gain: float = 2.0  # 1/s near the goal
     assign_speed: float | None = None  # m/s cap (None: the vehicle's limit only)
-    name: str = "assignment"
+    name: ClassVar[str] = "assignment"
 
     def __post_init__(self) -> None:
         check_gain("assign_gain", self.assign_gain)
@@ -105,9 +105,9 @@ class AssignmentLaw:
         if key != state.key:  # an event changed who or what: match again
             if not live:
                 peaks = demand_peaks(field, agents)
-            match = optimal_assignment(p, goals if live else peaks)
+            match = optimal_assignment(p, goals if live or peaks is None else peaks)
             goal_of = {int(agents[r]): c for r, c in match.items()}
-        if not live:
+        if not live and peaks is not None:
             goals = peaks
         u = np.zeros((len(agents), 2))
         for row, a in enumerate(agents.tolist()):

@@ -34,7 +34,8 @@ class LawState:
 
 @runtime_checkable
 class Law(Protocol):
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def init(self, n: int) -> LawState: ...
 

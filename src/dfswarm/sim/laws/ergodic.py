@@ -13,7 +13,7 @@ SMC keeps moving by design: it sweeps the demand rather than parking on it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -41,7 +41,7 @@ class ErgodicState:
 class ErgodicLaw:
     ergodic_coefficients: int = 10
     ergodic_speed: float = 1.0  # u_max, m/s
-    name: str = "ergodic"
+    name: ClassVar[str] = "ergodic"
 
     def __post_init__(self) -> None:
         if int(self.ergodic_coefficients) != self.ergodic_coefficients or not (

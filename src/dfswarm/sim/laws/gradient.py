@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -20,7 +20,7 @@ class GradientLaw:
 
     alpha: float = 1.0
     alpha_heading: float | None = None
-    name: str = "gradient"
+    name: ClassVar[str] = "gradient"
 
     def __post_init__(self) -> None:
         check_gain("alpha", self.alpha)

@@ -12,7 +12,7 @@ found on the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`), O(G) pe
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 class LloydLaw:
     lloyd_gain: float = 1.0  # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
     lloyd_density: str = "desired"
-    name: str = "lloyd"
+    name: ClassVar[str] = "lloyd"
 
     def __post_init__(self) -> None:
         check_gain("lloyd_gain", self.lloyd_gain)

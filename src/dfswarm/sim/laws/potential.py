@@ -14,7 +14,7 @@ the cost to 0, β = 20 leaves it at ≈ 0.1 and β = 40 at ≈ 1.8 (measured, 80
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -32,7 +32,7 @@ class PotentialLaw:
     gamma_pf: float = 1.0
     gamma_d: float = 1e-6
     turn_gain: float = 2.0
-    name: str = "potential"
+    name: ClassVar[str] = "potential"
 
     def __post_init__(self) -> None:
         check_gain("beta", self.beta)

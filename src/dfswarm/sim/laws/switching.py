@@ -25,7 +25,7 @@ the paper's magnitude.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -46,7 +46,7 @@ class SwitchingLaw:
     cruise_speed: float = DEFAULT_CRUISE_SPEED
     gradient: GradientLaw = field(default_factory=GradientLaw)
     potential: PotentialLaw = field(default_factory=PotentialLaw)
-    name: str = "switching"
+    name: ClassVar[str] = "switching"
 
     def __post_init__(self) -> None:
         check_gain("gamma", self.gamma, strict=False)
