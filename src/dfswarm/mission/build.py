@@ -8,14 +8,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel
 
 from ..core.footprints import (
     DiskFootprint,
     Footprint,
     GaussianFootprint,
     RasterFootprint,
-    load_raster,
 )
 from ..core.grid import Grid
 from ..core.tasks import (
@@ -27,20 +25,17 @@ from ..core.tasks import (
     Target,
     Task,
 )
-from ..core.zones import DiskZone, PolygonZone
-from ..sim.dynamics import Vehicle, make_vehicle
 from ..sim.information import Communication
 from ..sim.laws import Law, make_law
-from ..sim.safety import SafetyConfig
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
+from .build_files import FileInputs
+from .build_safety import SafetyInputs
 from .spec import (
     _FOOTPRINT_KEYS,
     _FOOTPRINT_REQUIRED,
     _REGION_COMMON,
     _REGION_KEYS,
-    _VEHICLE_KEYS,
-    _VEHICLE_REQUIRED,
     MAX_CELLS,
     AgentSpec,
     ControllerSpec,
@@ -51,21 +46,14 @@ from .spec import (
     ScenarioSpec,
     TargetSpec,
     TaskSettings,
-    VehicleSpec,
     _show,
+    given,
 )
 
 MAX_EXTENT = 1e12  # |coordinate| limit: keeps widths, cell areas and costs finite
-MIN_RASTER_LIMIT = 4096 * 4096  # pixels always allowed in a raster image
-RASTER_CELLS_FACTOR = 16  # else at most this many pixels per grid cell
 
 
-def _given(model: BaseModel) -> list[str]:
-    """Keys the file set on ``model``, in schema order."""
-    return [k for k in type(model).model_fields if k in model.model_fields_set]
-
-
-class Builder:
+class Builder(FileInputs, SafetyInputs):
     """Builds the Scenario objects from a validated spec, checking what types cannot."""
 
     def __init__(self, spec: ScenarioSpec, source: str, base: Path) -> None:
@@ -172,71 +160,11 @@ class Builder:
             )
         return p
 
-    def _path(self, name: str, loc: Loc) -> Path:
-        p = Path(name).expanduser()
-        p = p if p.is_absolute() else self.base / p
-        if not p.is_file():
-            raise Invalid(loc, f"file not found: {p}")
-        return p
-
-    def _raster(self, path: Path, loc: Loc) -> np.ndarray:
-        """Read a raster after checking, from its header, its size and type."""
-        limit = max(MIN_RASTER_LIMIT, RASTER_CELLS_FACTOR * self.grid.size)
-        if path.suffix.lower() == ".npy":
-            try:
-                arr = np.load(path, mmap_mode="r", allow_pickle=False)
-                shape, kind = arr.shape, arr.dtype.kind
-            except (OSError, ValueError) as exc:
-                raise Invalid(loc, f"cannot read raster {path}: {exc}") from None
-            if kind not in "biuf":
-                raise Invalid(
-                    loc, f"raster {path} must hold real numbers (its dtype is {arr.dtype})"
-                )
-        else:
-            import warnings
-
-            from PIL import Image, UnidentifiedImageError
-
-            try:
-                with warnings.catch_warnings():  # the size is checked just below
-                    warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-                    with Image.open(path) as img:  # reads the header only
-                        shape = img.size
-            except Image.DecompressionBombError:
-                raise Invalid(
-                    loc,
-                    f"raster {path} is too large: over {2 * Image.MAX_IMAGE_PIXELS:,} pixels "
-                    f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
-                ) from None
-            except (OSError, UnidentifiedImageError) as exc:
-                raise Invalid(loc, f"cannot read raster {path}: {exc}") from None
-        if math.prod(shape) > limit:
-            raise Invalid(
-                loc,
-                f"raster {path} is too large: {' x '.join(map(str, shape))} pixels "
-                f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
-            )
-        try:
-            return load_raster(path)
-        except Exception as exc:  # PIL's DecompressionBombError and friends: still one line
-            raise Invalid(loc, str(exc) or type(exc).__name__) from None
-
-    def _image(self, name: str, loc: Loc) -> np.ndarray:
-        """A raster for a region or σ: 2-D, finite, >= 0."""
-        path = self._path(name, loc)
-        try:
-            img = self._raster(path, loc)
-        except ValueError as exc:
-            raise Invalid(loc, str(exc)) from None
-        if img.size == 0 or not np.isfinite(img).all() or (img < 0).any():
-            raise Invalid(loc, f"raster {path} must be non-empty with finite values >= 0")
-        return img
-
     # ---------------------------------------------------------------- footprints
     def _footprint(self, name: str, f: FootprintSpec) -> Footprint:
         loc: Loc = ("footprints", name)
         allowed = _FOOTPRINT_KEYS[f.shape]
-        for key in _given(f):
+        for key in given(f):
             if key != "shape" and key not in allowed:
                 raise Invalid(
                     (*loc, key),
@@ -374,7 +302,7 @@ class Builder:
 
     def _region(self, r: RegionSpec, loc: Loc):
         allowed = _REGION_KEYS[r.shape]
-        for key in _given(r):
+        for key in given(r):
             if key != "shape" and key not in allowed and key not in _REGION_COMMON:
                 keys = ", ".join((*allowed, *_REGION_COMMON))
                 raise Invalid((*loc, key), f"unknown key for a {r.shape!r} region (keys: {keys})")
@@ -577,90 +505,3 @@ class Builder:
             raise Invalid(loc, f"agent {a} is already lost at t = {specs[j].time:g} (events[{j}])")
 
     # ---------------------------------------------------------------- vehicles and safety
-    def _vehicle(self, v: VehicleSpec, group_speed: float | None, loc: Loc) -> Vehicle:
-        allowed = _VEHICLE_KEYS[v.model]
-        for key in _given(v):
-            if key != "model" and key not in allowed:
-                raise Invalid(
-                    (*loc, key),
-                    f"unknown key for a {v.model!r} vehicle (keys: {', '.join(allowed)})",
-                )
-        if group_speed is not None and v.max_speed is not None:
-            raise Invalid((*loc, "max_speed"), "give max_speed here or in the group, not both")
-        limits = {k: getattr(v, k) for k in allowed}
-        if limits.get("max_speed") is None:
-            limits["max_speed"] = group_speed
-        for key in _VEHICLE_REQUIRED[v.model]:
-            if limits.get(key) is None:
-                raise Invalid((*loc, key), f"missing required key (for a {v.model!r} vehicle)")
-        try:
-            return make_vehicle(v.model, **limits)
-        except ValueError as exc:
-            raise Invalid(loc, str(exc)) from None
-
-    def _safety(self, groups: Sequence[AgentGroup], events: Sequence[Event]) -> SafetyConfig | None:
-        s = self.spec
-        if s.safety is None and not s.obstacles:
-            return None
-        zones = [self._zone(o, ("obstacles", i)) for i, o in enumerate(s.obstacles)]
-        cfg = s.safety
-        d = cfg.min_separation if cfg is not None else None
-        # every agent must start safe: the filter keeps a safe state safe
-        starts = [(("agents", i, "positions"), g) for i, g in enumerate(groups)]
-        order = sorted(range(len(s.events)), key=lambda i: s.events[i].time)
-        added = [k for k in order if s.events[k].add is not None]
-        starts += [(("events", k, "add", "positions"), e.add) for k, e in
-                   zip(added, (e for e in events if e.add is not None), strict=True)]  # fmt: skip
-        for loc, g in starts:
-            for z, zone in enumerate(zones):
-                inside = np.flatnonzero(zone.contains(g.positions))
-                if inside.size:
-                    a = int(inside[0])
-                    raise Invalid(
-                        (*loc, a),
-                        f"starts inside obstacles[{z}] (got {_show(list(g.positions[a]))})",
-                    )
-        if d is not None:
-            from scipy.spatial import cKDTree
-
-            where = [(loc, a) for loc, g in starts[: len(groups)] for a in range(len(g))]
-            p = np.concatenate([g.positions for g in groups])
-            pairs = cKDTree(p).query_pairs(d * (1 - 1e-12), output_type="ndarray")
-            if len(pairs):
-                i, j = sorted(pairs[np.lexsort(pairs.T[::-1])][0])
-                (li, ai), (lj, aj) = where[i], where[j]
-                dist = float(np.hypot(*(p[i] - p[j])))
-                raise Invalid(
-                    (*lj, aj),
-                    f"closer than safety.min_separation = {d:g} to {_key(li, ai)} "
-                    f"(distance {dist:.4g})",
-                )
-        try:
-            extra = {} if cfg is None else {"decay": cfg.decay, "hold_time": cfg.hold_time}
-            return SafetyConfig(d, tuple(zones), **extra)
-        except ValueError as exc:
-            raise Invalid(("safety",), str(exc)) from None
-
-    def _zone(self, o, loc: Loc):
-        keys = {"disk": ("center", "radius"), "polygon": ("vertices",)}[o.shape]
-        for key in _given(o):
-            if key != "shape" and key not in keys:
-                raise Invalid(
-                    (*loc, key), f"unknown key for a {o.shape!r} obstacle (keys: {', '.join(keys)})"
-                )
-        for key in keys:
-            if getattr(o, key) is None:
-                raise Invalid((*loc, key), f"missing required key (for a {o.shape!r} obstacle)")
-        try:
-            if o.shape == "disk":
-                return DiskZone((o.center[0], o.center[1]), o.radius)
-            return PolygonZone(np.asarray(o.vertices, dtype=float))
-        except ValueError as exc:
-            key = "vertices" if o.shape == "polygon" else "radius"
-            raise Invalid((*loc, key), str(exc)) from None
-
-
-def _key(loc: Loc, i: int) -> str:
-    from .spec import key_path
-
-    return key_path((*loc, i))

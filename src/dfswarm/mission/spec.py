@@ -339,3 +339,13 @@ def _problem(err: Mapping[str, Any]) -> str:
         return f"expected {ctx['what']}{got}"
     msg = str(err.get("msg", kind))
     return msg[:1].lower() + msg[1:] + got
+
+
+def given(model: BaseModel) -> list[str]:
+    """Keys the file set on ``model``, in schema order."""
+    return [k for k in type(model).model_fields if k in model.model_fields_set]
+
+
+def key_at(loc: Loc, i: int) -> str:
+    """The dotted key of item ``i`` under ``loc``."""
+    return key_path((*loc, i))

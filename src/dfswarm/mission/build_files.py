@@ -1,0 +1,83 @@
+"""Files a scenario names (rasters for footprints, regions and σ): found relative to the
+scenario file, their size and type checked from the header before they are read."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.footprints import load_raster
+from .spec import Invalid, Loc
+
+MIN_RASTER_LIMIT = 4096 * 4096  # pixels always allowed in a raster image
+RASTER_CELLS_FACTOR = 16  # else at most this many pixels per grid cell
+
+
+class FileInputs:
+    """Mixed into :class:`dfswarm.mission.build.Builder` (needs ``base`` and ``grid``)."""
+
+    base: Path
+    grid: Any
+
+    def _path(self, name: str, loc: Loc) -> Path:
+        p = Path(name).expanduser()
+        p = p if p.is_absolute() else self.base / p
+        if not p.is_file():
+            raise Invalid(loc, f"file not found: {p}")
+        return p
+
+    def _raster(self, path: Path, loc: Loc) -> np.ndarray:
+        """Read a raster after checking, from its header, its size and type."""
+        limit = max(MIN_RASTER_LIMIT, RASTER_CELLS_FACTOR * self.grid.size)
+        if path.suffix.lower() == ".npy":
+            try:
+                arr = np.load(path, mmap_mode="r", allow_pickle=False)
+                shape, kind = arr.shape, arr.dtype.kind
+            except (OSError, ValueError) as exc:
+                raise Invalid(loc, f"cannot read raster {path}: {exc}") from None
+            if kind not in "biuf":
+                raise Invalid(
+                    loc, f"raster {path} must hold real numbers (its dtype is {arr.dtype})"
+                )
+        else:
+            import warnings
+
+            from PIL import Image, UnidentifiedImageError
+
+            try:
+                with warnings.catch_warnings():  # the size is checked just below
+                    warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                    with Image.open(path) as img:  # reads the header only
+                        shape = img.size
+            except Image.DecompressionBombError:
+                raise Invalid(
+                    loc,
+                    f"raster {path} is too large: over {2 * Image.MAX_IMAGE_PIXELS:,} pixels "
+                    f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
+                ) from None
+            except (OSError, UnidentifiedImageError) as exc:
+                raise Invalid(loc, f"cannot read raster {path}: {exc}") from None
+        if math.prod(shape) > limit:
+            raise Invalid(
+                loc,
+                f"raster {path} is too large: {' x '.join(map(str, shape))} pixels "
+                f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
+            )
+        try:
+            return load_raster(path)
+        except Exception as exc:  # PIL's DecompressionBombError and friends: still one line
+            raise Invalid(loc, str(exc) or type(exc).__name__) from None
+
+    def _image(self, name: str, loc: Loc) -> np.ndarray:
+        """A raster for a region or σ: 2-D, finite, >= 0."""
+        path = self._path(name, loc)
+        try:
+            img = self._raster(path, loc)
+        except ValueError as exc:
+            raise Invalid(loc, str(exc)) from None
+        if img.size == 0 or not np.isfinite(img).all() or (img < 0).any():
+            raise Invalid(loc, f"raster {path} must be non-empty with finite values >= 0")
+        return img
