@@ -25,6 +25,8 @@ from .binding import Local, Slot
 from .fieldpass import error_fields
 from .footprints import Footprint
 from .grid import Grid
+from .jit import resolve_threads, use_threads
+from .pfkernel import pf_weight_masked
 from .potential_fft import PotentialFFT, direct_is_cheaper
 from .tasks import Task
 
@@ -52,6 +54,7 @@ class Engine:
         backend: str = "fast",
         pf_method: str = "auto",
         reuse_buffers: bool = False,
+        threads: int | None = None,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r} (choose one of {BACKENDS})")
@@ -60,6 +63,8 @@ class Engine:
         self.grid = grid
         self.tasks = tuple(tasks)
         self.backend = backend
+        # threads of the compiled kernels and FFTs (None: every core); results do not depend on it
+        self.threads = resolve_threads(threads)
         self.pf_method = pf_method
         self.sigma = [task.weighting(grid) for task in self.tasks]
         self._regions: dict[int, tuple[object, np.ndarray]] = {}
@@ -143,6 +148,7 @@ class Engine:
                 out += fp.evaluate(X - p[0], Y - p[1], a)[0]
             return out
         g = self.grid
+        use_threads(self.threads, len(pos) * _window_cells(prm[3], g))
         kernels.splat(fp.kind, prm, ras, pos, th, *g.origin, g.dx, g.dy, out)
         return out
 
@@ -212,6 +218,7 @@ class Engine:
         key = (float(gamma_pf), float(gamma_d))
         if key not in self._fft:
             self._fft[key] = PotentialFFT(self.grid, *key)
+        self._fft[key].workers = self.threads
         return self._fft[key]
 
     def potential(
@@ -235,11 +242,7 @@ class Engine:
             X, Y = self.mesh()
             for a, p in enumerate(pos):
                 ox, oy = X - p[0], Y - p[1]
-                d2 = ox * ox + oy * oy
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    k = np.where(
-                        d2 > 0, gamma_pf * rho / (np.sqrt(d2) * (gamma_d + gamma_pf**2 * d2)), 0.0
-                    )
+                k = pf_weight_masked(rho, ox * ox + oy * oy, gamma_pf, gamma_d)
                 out[a] = (np.sum(k * ox), np.sum(k * oy))
             self.last_pf_method = "dense"
             return out
@@ -255,6 +258,7 @@ class Engine:
         if idx.size == 0:
             return out
         if method == "direct":
+            use_threads(self.threads, n * idx.size)
             X, Y = self.mesh()
             kernels.pf_direct(
                 np.ascontiguousarray(pos),
@@ -266,6 +270,7 @@ class Engine:
                 out,
             )
             return out
+        use_threads(self.threads, self.grid.size)
         return self._fft_for(gamma_pf, gamma_d)(rho, pos)
 
 
@@ -284,6 +289,7 @@ class FieldState:
         self._rho: dict[int, np.ndarray] = {}
         self.need: list[np.ndarray] = []  # per task: flat cells where D* > 0 (fast backend)
         if engine.backend == "fast":
+            use_threads(engine.threads, engine.grid.size)
             self.error, costs = [], []
             for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):
                 self.need.append(engine.need_cells(k, d))
@@ -351,6 +357,7 @@ class FieldState:
             else:
                 out = np.zeros((len(ids), 5))
                 g = eng.grid
+                use_threads(eng.threads, len(ids) * _window_cells(max(grp.prm[3], radius), g))
                 kernels.local(
                     grp.footprint.kind, grp.prm, grp.ras,
                     np.ascontiguousarray(self.positions[ids]),
@@ -379,6 +386,11 @@ class FieldState:
             )
             np.add.at(acc, rows, wts[:, None] * u[inv])
         return acc
+
+
+def _window_cells(reach: float, g: Grid) -> float:
+    """Cells of one agent's square window of half-width ``reach``."""
+    return (2.0 * reach / g.dx + 1.0) * (2.0 * reach / g.dy + 1.0)
 
 
 def _weighted_sum(values: np.ndarray, sigma: np.ndarray | None) -> float:

@@ -4,23 +4,45 @@ E = D* − D can only be positive where D* > 0 (every DF is ≥ 0), so the penal
 and the potential-field density are computed on the *need cells* {D* > 0} alone, in one
 compiled loop; only E itself is a full-grid (vectorised) subtraction. With few agents these
 passes, not the local kernels, are most of a step's cost.
+
+Both passes run in parallel (:mod:`.jit`). J is summed in fixed chunks of :data:`CHUNK` need
+cells, added in order, so it does not depend on the number of threads (and with at most
+CHUNK need cells it is the plain serial sum).
 """
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
+from .jit import nb
 
-@nb.njit(cache=True, nogil=True)
+CHUNK = 1 << 16
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
 def need_pass(idx, E, sigma, power, area, W, rho):
     """Over flat cells ``idx``: W = f′(E)σΔA, ρ = max(0, E)σΔA; returns J = Σ f(E)σΔA.
 
     f(t) = max(0, t)^power; ``sigma`` of size 0 means σ = 1. Arrays are flat views.
     """
+    n = idx.shape[0]
+    nch = max(1, (n + CHUNK - 1) // CHUNK)
+    part = np.zeros(nch)
+    for ch in nb.prange(nch):
+        part[ch] = _need_chunk(idx, ch * CHUNK, min(n, (ch + 1) * CHUNK), E, sigma, power,
+                               area, W, rho)  # fmt: skip
+    J = 0.0
+    for ch in range(nch):
+        J += part[ch]
+    return J
+
+
+@nb.njit(cache=True, nogil=True)
+def _need_chunk(idx, c0, c1, E, sigma, power, area, W, rho):
     weighted = sigma.size > 0
     J = 0.0
-    for c in idx:
+    for t in range(c0, c1):
+        c = idx[t]
         e = E[c]
         if e > 0.0:
             s = sigma[c] * area if weighted else area
@@ -36,6 +58,14 @@ def need_pass(idx, E, sigma, power, area, W, rho):
             W[c] = 0.0
             rho[c] = 0.0
     return J
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def subtract(a, b, out):
+    """out = a − b for 2-D arrays, in parallel over rows."""
+    for i in nb.prange(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[i, j] = a[i, j] - b[i, j]
 
 
 def error_fields(
@@ -58,7 +88,7 @@ def error_fields(
         E, W, rho = np.subtract(dstar, current), np.zeros_like(dstar), np.zeros_like(dstar)
     else:
         E, W, rho = out
-        np.subtract(dstar, current, out=E)
+        subtract(dstar, current, E)
         if stale is not None:
             W.ravel()[stale] = 0.0
             rho.ravel()[stale] = 0.0

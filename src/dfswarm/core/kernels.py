@@ -29,16 +29,22 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from .jit import nb
+from .pfkernel import pf_weight
+
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+# Parallel kernels: prange over blocks of agents (or bands of grid rows), see :mod:`.jit`.
+_PAR = dict(_JIT, parallel=True)
 # Only for loops that add up terms: reassociation (SIMD) and fused multiply-adds, nothing
 # that changes a comparison or a NaN.
 _SUM = dict(_JIT, fastmath={"reassoc", "nsz", "contract"})
 # Inner loops index with unsigned integers: a signed index makes Numba emit the negative-index
 # wrap-around, which keeps LLVM from vectorising the loop (≈3–5× slower). Indices are ≥ 0 here.
 _U = nb.uint64
+# The Eq. 15 kernel (one definition, :mod:`dfswarm.core.pfkernel`), inlined where it is used.
+_pf_weight = nb.njit(inline="always", **_JIT)(pf_weight)
 
 
 @nb.njit(**_JIT)
@@ -255,44 +261,110 @@ def _rsum(F, i, j0, ja, jb):
 
 
 @nb.njit(**_JIT)
+def _blocks(n, per):
+    """Split n items into ≥ 1 contiguous blocks of about ``per`` items: (count, bounds)."""
+    nblk = max(1, min(n, (n + per - 1) // per))
+    return nblk, np.array([(b * n) // nblk for b in range(nblk + 1)], dtype=np.int64)
+
+
+@nb.njit(**_JIT)
+def _bands(nx, mx):
+    """Bands of grid rows for parallel splatting, about half a window tall (≤ 32 bands): enough
+    to share the work between threads while a window's set-up, repeated in every band it
+    meets, stays small beside its cells."""
+    return _blocks(nx, max(1, mx // 2, (nx + 31) // 32))
+
+
+@nb.njit(**_PAR)
 def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
-    """out += Σ_agents D_i on the grid (Eq. 4)."""
+    """out += Σ_agents D_i on the grid (Eq. 4).
+
+    In parallel over bands of grid rows: each band visits every agent whose window reaches it,
+    in the same (spatial) order, and writes only its own rows, so each cell receives the same
+    additions in the same order whatever the number of threads (and no two threads write one
+    cell). A window's 1-D factors are computed over the whole window in every band it meets,
+    exactly as a single pass would.
+    """
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
-    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
-    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     ivy = 1.0 / dy
-    for a in _order(pos, x0, y0, dx, dy, max(mx, 16)):
-        px, py = pos[a, 0], pos[a, 1]
-        i0, i1 = _span(px, supp, x0, dx, nx)
-        j0, j1 = _span(py, supp, y0, dy, ny)
-        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
-        sq = oy2[: j1 - j0]
-        if kind == 0:
-            _gauss_1d(oy, j1 - j0, dy, inv, Qy, ey, csum)
-            for i in range(i0, i1):
-                ox_[i - i0] = x0 + i * dx - px
-            _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
-                if jb > ja:
-                    _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
-        else:
-            c, s = _turn(kind, prm, th[a])
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
-                for j in range(ja, jb):
-                    v, _, _, _ = _cell(kind, prm, ras, ox, oy[j], c, s)
-                    out[i, j0 + j] += v
+    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
+    nband, rows = _bands(nx, mx)
+    for band in nb.prange(nband):
+        r0, r1 = rows[band], rows[band + 1]
+        oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+        ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        for t in range(order.shape[0]):
+            a = order[t]
+            px, py = pos[a, 0], pos[a, 1]
+            i0, i1 = _span(px, supp, x0, dx, nx)
+            b0, b1 = max(i0, r0), min(i1, r1)
+            if b1 <= b0:
+                continue
+            j0, j1 = _span(py, supp, y0, dy, ny)
+            jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+            sq = oy2[: j1 - j0]
+            if kind == 0:
+                _gauss_1d(oy, j1 - j0, dy, inv, Qy, ey, csum)
+                for i in range(i0, i1):
+                    ox_[i - i0] = x0 + i * dx - px
+                _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
+                for i in range(b0, b1):
+                    ox = x0 + i * dx - px
+                    ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
+                    if jb > ja:
+                        _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
+            elif kind == 1:
+                _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
+            else:
+                c, s = _turn(kind, prm, th[a])
+                for i in range(b0, b1):
+                    ox = x0 + i * dx - px
+                    ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
+                    for j in range(ja, jb):
+                        v, _, _, _ = _cell(kind, prm, ras, ox, oy[j], c, s)
+                        out[i, j0 + j] += v
 
 
 @nb.njit(**_JIT)
+def _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy):
+    """Add a disk DF to rows b0 … b1−1 of its window: inside the ramp (d ≤ r − w/2) the value
+    is exactly a, so only the two short stretches of the ramp evaluate :func:`_cell`; the
+    cells and values are the cell-by-cell loop's."""
+    a, r, w = prm[0], prm[1], prm[2]
+    supp = prm[3]
+    inner = (r - 0.5 * w) * (1.0 - 1e-9)  # margin: rounding never puts a ramp cell inside
+    lim_in = inner * inner if inner > 0.0 else -1.0
+    for i in range(b0, b1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, supp * supp, False, jc, ivy)
+        if jb <= ja:
+            continue
+        ka, kb = _chord(ox2, sq, lim_in, True, jc, ivy) if lim_in > 0.0 else (ja, ja)
+        ka, kb = max(ka, ja), min(kb, jb)
+        if kb <= ka:
+            ka = kb = ja
+        for j in range(ja, ka):
+            v, _, _, _ = _cell(1, prm, out, ox, oy[j], 1.0, 0.0)
+            out[i, j0 + j] += v
+        _add_const(out, i, j0, ka, kb, a)
+        for j in range(kb, jb):
+            v, _, _, _ = _cell(1, prm, out, ox, oy[j], 1.0, 0.0)
+            out[i, j0 + j] += v
+
+
+@nb.njit(**_JIT)
+def _add_const(out, i, j0, ja, jb, a):
+    for j in range(ja, jb):
+        out[i, _U(j0 + j)] += a
+
+
+@nb.njit(**_PAR)
 def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     """Per-agent integrals over its own window, in one pass (area factors applied by caller).
 
@@ -304,141 +376,169 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     A Gaussian's value is e_i·e_j on the window (e_i = a·e^(−o_i²/σ²), e_j = e^(−o_j²/σ²)), so
     each row needs only Σ_j W_ij e_j and Σ_j W_ij e_j o_j over its chord (two SIMD dot
     products), Σ_j E_ij over the neighbourhood's chord and, from running sums of e_j, Σ_j e_j.
+
+    In parallel over blocks of agents (each agent's sums are its own: results do not depend
+    on the number of threads).
     """
+    reach = max(prm[3], R)
+    m = _width(reach, dy)
+    mx = _width(reach, dx)
+    lim, inv = _gauss_lim(prm)
+    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
+    same = R * R == lim  # the neighbourhood is the DF's disk (≤ instead of <)
+    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
+    nblk, bounds = _blocks(order.shape[0], 64)
+    for blk in nb.prange(nblk):
+        oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+        ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        eyo = np.empty(m)
+        for t in range(bounds[blk], bounds[blk + 1]):
+            a = order[t]
+            _local_agent(
+                kind, prm, ras, pos[a, 0], pos[a, 1], th[a], x0, y0, dx, dy, W, E, R,
+                lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, out[a],
+            )  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _local_agent(
+    kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
+    lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, res,
+):  # fmt: skip
+    """The integrals of :func:`local` for one agent at (px, py), written to ``res`` (5,)."""
     nx, ny = W.shape
     supp = prm[3]
     reach = max(supp, R)
     R2 = R * R
     s2 = supp * supp
-    m = _width(reach, dy)
-    mx = _width(reach, dx)
-    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
-    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
-    eyo = np.empty(m)
-    lim, inv = _gauss_lim(prm)
-    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
-    same = R2 == lim  # the neighbourhood is the DF's disk (≤ instead of <)
     ivy = 1.0 / dy
-    for a in _order(pos, x0, y0, dx, dy, max(mx, 16)):
-        px, py = pos[a, 0], pos[a, 1]
-        i0, i1 = _span(px, reach, x0, dx, nx)
-        j0, j1 = _span(py, reach, y0, dy, ny)
-        n = j1 - j0
-        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
-        sq = oy2[:n]
-        gx = gy = gt = cap = con = 0.0
-        if kind == 0:
-            _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
-            for i in range(i0, i1):
-                ox_[i - i0] = x0 + i * dx - px
-            _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
-            for j in range(n):
-                eyo[j] = ey[j] * oy[j]
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ox2 = ox * ox
-                ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
-                if same and jb > ja:
-                    ka, kb = _widen(ox2, sq, R2, ja, jb)
-                else:
-                    ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
-                if jb > ja:
-                    e = prm[0] * ex[i - i0]
-                    s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
-                    gx += e * ox * s0
-                    gy += e * s1
-                    cap += e * (csum[jb] - csum[ja])
-                    la, lb = max(ja, ka), min(jb, kb)
-                    if lb > la:
-                        con += e * (csum[lb] - csum[la])
-                if kb > ka:
-                    con += _rsum(E, i, j0, ka, kb)
-            k = 2.0 * inv
-            gx *= k
-            gy *= k
-        else:
-            c, s = _turn(kind, prm, th[a])
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ox2 = ox * ox
-                ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+    i0, i1 = _span(px, reach, x0, dx, nx)
+    j0, j1 = _span(py, reach, y0, dy, ny)
+    n = j1 - j0
+    jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+    sq = oy2[:n]
+    gx = gy = gt = cap = con = 0.0
+    if kind == 0:
+        _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
+        for i in range(i0, i1):
+            ox_[i - i0] = x0 + i * dx - px
+        _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
+        for j in range(n):
+            eyo[j] = ey[j] * oy[j]
+        for i in range(i0, i1):
+            ox = x0 + i * dx - px
+            ox2 = ox * ox
+            ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+            if same and jb > ja:
+                ka, kb = _widen(ox2, sq, R2, ja, jb)
+            else:
                 ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
-                for j in range(ja, jb):
-                    v, vx, vy, vt = _cell(kind, prm, ras, ox, oy[j], c, s)
-                    w = W[i, j0 + j]
-                    gx += vx * w
-                    gy += vy * w
-                    gt += vt * w
-                    cap += v
-                    if ka <= j < kb:
-                        con += v
-                if kb > ka:
-                    con += _rsum(E, i, j0, ka, kb)
-        out[a, 0] = gx
-        out[a, 1] = gy
-        out[a, 2] = gt
-        out[a, 3] = cap
-        out[a, 4] = con
+            if jb > ja:
+                e = prm[0] * ex[i - i0]
+                s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
+                gx += e * ox * s0
+                gy += e * s1
+                cap += e * (csum[jb] - csum[ja])
+                la, lb = max(ja, ka), min(jb, kb)
+                if lb > la:
+                    con += e * (csum[lb] - csum[la])
+            if kb > ka:
+                con += _rsum(E, i, j0, ka, kb)
+        k = 2.0 * inv
+        gx *= k
+        gy *= k
+    else:
+        c, s = _turn(kind, prm, tha)
+        for i in range(i0, i1):
+            ox = x0 + i * dx - px
+            ox2 = ox * ox
+            ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+            ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+            for j in range(ja, jb):
+                v, vx, vy, vt = _cell(kind, prm, ras, ox, oy[j], c, s)
+                w = W[i, j0 + j]
+                gx += vx * w
+                gy += vy * w
+                gt += vt * w
+                cap += v
+                if ka <= j < kb:
+                    con += v
+            if kb > ka:
+                con += _rsum(E, i, j0, ka, kb)
+    res[0] = gx
+    res[1] = gy
+    res[2] = gt
+    res[3] = cap
+    res[4] = con
 
 
 @nb.njit(**_SUM)
 def _pf_sum(px, py, qx, qy, rho, gpf, gd):
     """Σ_q K(q − p) ρ_q over a list of cells; a cell at the point itself adds nothing."""
     ux = uy = 0.0
-    g2 = gpf * gpf
     for c in range(qx.shape[0]):
         ox = qx[c] - px
         oy = qy[c] - py
         d2 = ox * ox + oy * oy
-        k = gpf * rho[c] / (math.sqrt(d2) * (gd + g2 * d2)) if d2 > 0.0 else 0.0
+        k = _pf_weight(rho[c], d2, gpf, gd) if d2 > 0.0 else 0.0
         ux += k * ox
         uy += k * oy
     return ux, uy
 
 
-@nb.njit(**_JIT)
+@nb.njit(**_PAR)
 def pf_direct(pos, qx, qy, rho, gpf, gd, out):
-    """Eq. 15 summed directly: out_i = Σ_q γ_PF (q − p_i)/d · ρ_q / (γ_D + γ_PF² d²)."""
-    for a in range(pos.shape[0]):
+    """Eq. 15 summed directly: out_i = Σ_q γ_PF (q − p_i)/d · ρ_q / (γ_D + γ_PF² d²).
+    In parallel over agents (each sum is one agent's: independent of the thread count)."""
+    for a in nb.prange(pos.shape[0]):
         out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
 
 
-@nb.njit(**_JIT)
+@nb.njit(**_PAR)
 def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
 
     w = 1 for d ≤ r1, a cosine taper to 0 at r2. The far part K·(1 − w) is smooth and is
-    evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`).
+    evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`). In parallel
+    over blocks of agents.
     """
+    m = _width(r2, dy)
+    order = _order(pos, x0, y0, dx, dy, max(m, 16))
+    nblk, bounds = _blocks(order.shape[0], 32)
+    for blk in nb.prange(nblk):
+        oy, oy2 = np.empty(m), np.empty(m)
+        for t in range(bounds[blk], bounds[blk + 1]):
+            a = order[t]
+            out[a, 0], out[a, 1] = _near_agent(
+                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2
+            )
+
+
+@nb.njit(**_JIT)
+def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2):
     nx, ny = rho.shape
     lim = r2 * r2
-    m = _width(r2, dy)
-    oy, oy2 = np.empty(m), np.empty(m)
     ivy = 1.0 / dy
-    for a in _order(pos, x0, y0, dx, dy, max(m, 16)):
-        px, py = pos[a, 0], pos[a, 1]
-        i0, i1 = _span(px, r2, x0, dx, nx)
-        j0, j1 = _span(py, r2, y0, dy, ny)
-        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
-        sq = oy2[: j1 - j0]
-        ja = jb = 0
-        ux = uy = 0.0
-        for i in range(i0, i1):
-            ox = x0 + i * dx - px
-            ox2 = ox * ox
-            ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
-            for j in range(ja, jb):
-                q = rho[i, j0 + j]
-                d2 = ox2 + oy2[j]
-                if q <= 0.0 or d2 <= 0.0:
-                    continue
-                d = math.sqrt(d2)
-                w = 1.0 if d <= r1 else 0.5 * (1.0 + math.cos(math.pi * (d - r1) / (r2 - r1)))
-                k = w * gpf * q / (d * (gd + gpf * gpf * d2))
-                ux += k * ox
-                uy += k * oy[j]
-        out[a, 0] = ux
-        out[a, 1] = uy
+    i0, i1 = _span(px, r2, x0, dx, nx)
+    j0, j1 = _span(py, r2, y0, dy, ny)
+    jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+    sq = oy2[: j1 - j0]
+    ux = uy = 0.0
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+        for j in range(ja, jb):
+            q = rho[i, j0 + j]
+            d2 = ox2 + oy2[j]
+            if q <= 0.0 or d2 <= 0.0:
+                continue
+            d = math.sqrt(d2)
+            w = 1.0 if d <= r1 else 0.5 * (1.0 + math.cos(math.pi * (d - r1) / (r2 - r1)))
+            k = w * _pf_weight(q, d2, gpf, gd)
+            ux += k * ox
+            uy += k * oy[j]
+    return ux, uy
 
 
 @nb.njit(**_JIT)
@@ -501,7 +601,7 @@ def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
         out[a, 1] = uy
 
 
-@nb.njit(**_JIT)
+@nb.njit(**_PAR)
 def anterpolate_cubic(rho, c, f0x, f0y, out):
     """Spread a cell field onto the nodes of a grid ``c`` times coarser: fine cell (i, j), at
     fractional node index (f0x + i/c, f0y + j/c), gives its value to the 4×4 nearest nodes
@@ -524,16 +624,25 @@ def anterpolate_cubic(rho, c, f0x, f0y, out):
         sy[j] = s
         for b in range(ky):
             wy[j, b] = w[b]
-    tmp = np.zeros((mx, ny))
+    sx = np.empty(nx, np.int64)
+    wx = np.zeros((nx, 4))
     for i in range(nx):
-        s, m = _lagrange(f0x + i / c, mx, w)
-        for a in range(m):
-            wa = w[a]
-            for j in range(ny):
-                tmp[s + a, j] += wa * rho[i, j]
-    for i in range(mx):
+        s, _ = _lagrange(f0x + i / c, mx, w)
+        sx[i] = s
+        for a in range(min(4, mx)):
+            wx[i, a] = w[a]
+    # parallel over coarse rows: row I gathers the fine rows whose stencil holds it, in
+    # ascending order (the additions of a serial scatter, so thread-count independent)
+    tmp = np.zeros((mx, ny))
+    for ci in nb.prange(mx):
+        for i in range(nx):
+            a = ci - sx[i]
+            if 0 <= a < min(4, mx):
+                wa = wx[i, a]
+                for j in range(ny):
+                    tmp[ci, j] += wa * rho[i, j]
         for j in range(ny):
-            v = tmp[i, j]
+            v = tmp[ci, j]
             if v != 0.0:
                 for b in range(ky):
-                    out[i, sy[j] + b] += wy[j, b] * v
+                    out[ci, sy[j] + b] += wy[j, b] * v

@@ -40,6 +40,7 @@ import scipy.fft as sfft
 
 from . import kernels
 from .grid import Grid
+from .pfkernel import pf_weight_masked
 
 COARSEN = 2  # default coarsening of the far field's grid
 NEAR_CELLS = (3.0, 8.0)  # r1, r2 in cells, single level
@@ -146,13 +147,12 @@ class PotentialFFT:
             grid.origin[1] - self._f0y * self.spacing[1],
         )
         self.shape = padded_shape(grid, c)
+        self.workers = 1  # threads of the FFTs (the engine sets its own)
         ox = np.arange(-(mx - 1), mx)[:, None] * self.spacing[0]
         oy = np.arange(-(my - 1), my)[None, :] * self.spacing[1]
         d2 = ox * ox + oy * oy
-        d = np.sqrt(d2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mag = np.where(d > 0, self.gamma_pf / (d * (self.gamma_d + self.gamma_pf**2 * d2)), 0.0)
-        mag *= 1.0 - taper(d, self.r1, self.r2)
+        mag = pf_weight_masked(1.0, d2, self.gamma_pf, self.gamma_d)
+        mag *= 1.0 - taper(np.sqrt(d2), self.r1, self.r2)
         # the field at node m is Σ_c ρ_c K(c − m) = −(ρ ∗ K)(m) since K is odd
         kern = np.stack([-mag * ox, -mag * oy]).astype(np.float32)
         self._spec = sfft.rfft2(kern, s=self.shape, axes=(1, 2), workers=1)
@@ -175,13 +175,14 @@ class PotentialFFT:
         """
         mx, my = self.nodes
         ly = self.shape[1]
-        r = sfft.rfft2(self.node_masses(rho), s=self.shape, workers=1)
+        w = self.workers
+        r = sfft.rfft2(self.node_masses(rho), s=self.shape, workers=w)
         out = []
         prod = np.empty_like(r)
         for c in range(2):
             np.multiply(self._spec[c], r, out=prod)
-            cols = sfft.ifft(prod, axis=0, workers=1, overwrite_x=True)
-            rows = sfft.irfft(cols[mx - 1 : 2 * mx - 1], n=ly, axis=1, workers=1)
+            cols = sfft.ifft(prod, axis=0, workers=w, overwrite_x=True)
+            rows = sfft.irfft(cols[mx - 1 : 2 * mx - 1], n=ly, axis=1, workers=w)
             out.append(rows[:, my - 1 : 2 * my - 1])
         return out[0], out[1]
 

@@ -31,17 +31,20 @@ def simulate(
     record_every: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     simulator: Simulator | None = None,
+    threads: int | None = None,
 ) -> Result:
     """Run a scenario and return its :class:`Result`.
 
     ``law`` overrides every group's law (a name keeps the group's gains); ``backend`` and
     ``pf_method`` choose the numerical path (see :class:`dfswarm.core.engine.Engine`);
     ``progress(step, steps)`` is called after every step; ``simulator`` runs an already built
-    :class:`Simulator` (with its plug-ins) instead. Deterministic for a given scenario.
+    :class:`Simulator` (with its plug-ins) instead; ``threads``: cores for the kernels (None:
+    all). Deterministic for a given scenario, whatever ``threads``.
     """
     sim = simulator or Simulator(
-        scenario, law, backend=backend, pf_method=pf_method, dt=dt, duration=duration
-    )
+        scenario, law, backend=backend, pf_method=pf_method, dt=dt, duration=duration,
+        threads=threads,
+    )  # fmt: skip
     rec = Recorder(scenario.record_every if record_every is None else record_every)
     state = sim.reset()
     while True:

@@ -91,7 +91,8 @@ class Simulator(MissionEdits):
 
     ``law`` overrides every group's law (a name keeps the group's gains); ``backend`` and
     ``pf_method`` choose the numerical path (see :class:`dfswarm.core.engine.Engine`);
-    ``dt`` and ``duration`` override the scenario's.
+    ``dt`` and ``duration`` override the scenario's; ``threads``: how many cores the kernels
+    use (None: all; the results do not depend on it).
     """
 
     def __init__(
@@ -104,6 +105,7 @@ class Simulator(MissionEdits):
         dt: float | None = None,
         duration: float | None = None,
         safety: SafetyFilter | None = None,
+        threads: int | None = None,
     ) -> None:
         from ..core.engine import Engine
         from .scenario import resolve_law
@@ -132,7 +134,7 @@ class Simulator(MissionEdits):
         # with one row per agent, or a number); they land in Result.extra[name]
         self.probes: dict[str, Callable[[Simulator, SimState, Evaluation], Any]] = {}
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
-                             reuse_buffers=True)  # fmt: skip
+                             reuse_buffers=True, threads=threads)  # fmt: skip
         self.pf_counts: dict[str, int] = {}
         self.version = 0  # bumped by every mission edit
         self._bound: tuple | None = None
