@@ -237,13 +237,16 @@ def reproduce(names: tuple[str, ...], out: Path, quiet: bool) -> None:
     default=None,
     help="Write a scaling plot to this file.",
 )
-@click.option("--quick", is_flag=True, help="A reduced set of cases (about 25 s).")
+@click.option("--quick", is_flag=True, help="A reduced set of cases.")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="Cores for the all-cores column (default: every core).")  # fmt: skip
 @_handled
-def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
+def bench(json_out: bool, plot: Path | None, quick: bool, threads: int | None) -> None:
     """Time dfswarm's control step against a dense NumPy step (every agent over every cell)."""
     from .bench import main as _bench
 
-    _bench(json_out=json_out, plot=plot, quick=quick)
+    extra = {} if threads is None else {"threads": threads}
+    _bench(json_out=json_out, plot=plot, quick=quick, **extra)
 
 
 if __name__ == "__main__":  # pragma: no cover

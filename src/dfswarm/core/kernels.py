@@ -261,6 +261,49 @@ def _rsum(F, i, j0, ja, jb):
 
 
 @nb.njit(**_JIT)
+def _flat_raster(kind, prm):
+    """An unoriented raster: its values along a window row come from one interpolated
+    raster row (:func:`_raster_row`), without the per-cell bilinear set-up."""
+    return kind == 2 and prm[4] == 0.0
+
+
+@nb.njit(**_JIT)
+def _raster_cols(prm, oy, n, colb, colt):
+    """For the window's columns j: index k of the pixel below (into a raster row padded with
+    one zero in front and two behind, so a column beyond the raster reads zeros) and the
+    bilinear weight tb of the pixel after it."""
+    nn = int(prm[1])
+    cell = prm[2]
+    for j in range(n):
+        b = oy[j] / cell + 0.5 * (nn - 1)
+        b0 = math.floor(b)
+        colt[j] = b - b0
+        k = int(b0) + 1
+        colb[j] = k if 0 <= k <= nn else nn + 1
+
+
+@nb.njit(**_JIT)
+def _raster_row(ras, prm, ox, rv, rdu):
+    """The raster interpolated at the window row's offset ``ox`` (rv, padded like
+    :func:`_raster_cols`) and its ∂/∂u (rdu); False when the row misses the raster."""
+    m, nn = ras.shape
+    cell = prm[2]
+    a = ox / cell + 0.5 * (m - 1)
+    a0 = int(math.floor(a))
+    if a0 < -1 or a0 >= m:
+        return False
+    ta = a - a0
+    rv[0] = rdu[0] = 0.0
+    rv[nn + 1] = rdu[nn + 1] = rv[nn + 2] = rdu[nn + 2] = 0.0
+    for k in range(nn):
+        v0 = ras[a0, k] if a0 >= 0 else 0.0
+        v1 = ras[a0 + 1, k] if a0 + 1 < m else 0.0
+        rv[k + 1] = (1 - ta) * v0 + ta * v1
+        rdu[k + 1] = (v1 - v0) / cell
+    return True
+
+
+@nb.njit(**_JIT)
 def _blocks(n, per):
     """Split n items into ≥ 1 contiguous blocks of about ``per`` items: (count, bounds)."""
     nblk = max(1, min(n, (n + per - 1) // per))
@@ -298,6 +341,8 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
         ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        colb, colt = np.empty(m, np.int64), np.empty(m)
+        rv, rdu = np.empty(ras.shape[1] + 3), np.empty(ras.shape[1] + 3)
         for t in range(order.shape[0]):
             a = order[t]
             px, py = pos[a, 0], pos[a, 1]
@@ -320,6 +365,15 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
                         _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
             elif kind == 1:
                 _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
+            elif _flat_raster(kind, prm):
+                _raster_cols(prm, oy, j1 - j0, colb, colt)
+                for i in range(b0, b1):
+                    ox = x0 + i * dx - px
+                    ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
+                    if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
+                        for j in range(ja, jb):
+                            k, tb = colb[j], colt[j]
+                            out[i, j0 + j] += (1 - tb) * rv[k] + tb * rv[k + 1]
             else:
                 c, s = _turn(kind, prm, th[a])
                 for i in range(b0, b1):
@@ -364,6 +418,41 @@ def _add_const(out, i, j0, ja, jb, a):
         out[i, _U(j0 + j)] += a
 
 
+@nb.njit(**_JIT)
+def _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2):
+    """(Σ ∂D/∂p·W, Σ D, C^R) of a disk DF over its window: the flat inside (value a, no
+    gradient) is counted, not visited; only the ramp's cells are evaluated."""
+    a, r, w = prm[0], prm[1], prm[2]
+    supp = prm[3]
+    inner = (r - 0.5 * w) * (1.0 - 1e-9)
+    lim_in = inner * inner if inner > 0.0 else -1.0
+    gx = gy = cap = con = 0.0
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, supp * supp, False, jc, ivy)
+        ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+        if jb > ja:
+            fa, fb = _chord(ox2, sq, lim_in, True, jc, ivy) if lim_in > 0.0 else (ja, ja)
+            fa, fb = max(fa, ja), min(fb, jb)
+            if fb <= fa:
+                fa = fb = ja
+            cap += a * (fb - fa)
+            con += a * max(0, min(fb, kb) - max(fa, ka))
+            for lo, hi in ((ja, fa), (fb, jb)):  # the two stretches of the ramp
+                for j in range(lo, hi):
+                    v, vx, vy, _ = _cell(1, prm, W, ox, oy[j], 1.0, 0.0)
+                    wt = W[i, j0 + j]
+                    gx += vx * wt
+                    gy += vy * wt
+                    cap += v
+                    if ka <= j < kb:
+                        con += v
+        if kb > ka:
+            con += _rsum(E, i, j0, ka, kb)
+    return gx, gy, cap, con
+
+
 @nb.njit(**_PAR)
 def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     """Per-agent integrals over its own window, in one pass (area factors applied by caller).
@@ -392,11 +481,14 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
         ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
         eyo = np.empty(m)
+        colb, colt = np.empty(m, np.int64), np.empty(m)
+        rv, rdu = np.empty(ras.shape[1] + 3), np.empty(ras.shape[1] + 3)
         for t in range(bounds[blk], bounds[blk + 1]):
             a = order[t]
             _local_agent(
                 kind, prm, ras, pos[a, 0], pos[a, 1], th[a], x0, y0, dx, dy, W, E, R,
                 lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, out[a],
+                colb, colt, rv, rdu,
             )  # fmt: skip
 
 
@@ -404,6 +496,7 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
 def _local_agent(
     kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
     lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, res,
+    colb, colt, rv, rdu,
 ):  # fmt: skip
     """The integrals of :func:`local` for one agent at (px, py), written to ``res`` (5,)."""
     nx, ny = W.shape
@@ -447,6 +540,28 @@ def _local_agent(
         k = 2.0 * inv
         gx *= k
         gy *= k
+    elif kind == 1:
+        gx, gy, cap, con = _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2)
+    elif _flat_raster(kind, prm):
+        _raster_cols(prm, oy, n, colb, colt)
+        cell = prm[2]
+        for i in range(i0, i1):
+            ox = x0 + i * dx - px
+            ox2 = ox * ox
+            ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+            ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+            if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
+                for j in range(ja, jb):
+                    k, tb = colb[j], colt[j]
+                    v = (1 - tb) * rv[k] + tb * rv[k + 1]
+                    w = W[i, j0 + j]
+                    gx -= ((1 - tb) * rdu[k] + tb * rdu[k + 1]) * w
+                    gy -= (rv[k + 1] - rv[k]) / cell * w
+                    cap += v
+                    if ka <= j < kb:
+                        con += v
+            if kb > ka:
+                con += _rsum(E, i, j0, ka, kb)
     else:
         c, s = _turn(kind, prm, tha)
         for i in range(i0, i1):
