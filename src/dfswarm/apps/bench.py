@@ -116,7 +116,7 @@ def full_demand_case(
     dense: bool = True, origin: float = 0.0,
 ) -> Case:  # fmt: skip
     """Demand over the left 65 % of Q at a level 3× what all the agents together could supply
-    there (a large area to survey); the agents arrive from the right 35 %, away from any
+    there (a large area to survey); the agents arrive from the right, more than R from any
     error, so every agent starts in potential-field mode and E > 0 over 65 % of the cells."""
     rng = np.random.default_rng(seed)
     h = extent / cells
@@ -128,8 +128,9 @@ def full_demand_case(
     x1 = origin + 0.65 * extent
     region = RasterRegion(np.ones((4, 4)), level, ((origin, x1), (origin, origin + extent)))
     task = Task("survey", [], [region])
+    lo = max(0.7, 0.65 + 1.05 * R / extent)  # the neighbourhood R sees no demand at first
     pos = origin + np.column_stack(
-        [rng.uniform(0.7, 1.0, n) * extent, rng.uniform(0.0, 1.0, n) * extent]
+        [rng.uniform(lo, 1.0, n) * extent, rng.uniform(0.0, 1.0, n) * extent]
     )
     return _gaussian_case(name, law, grid, R, pos, task, dense, "full demand")
 

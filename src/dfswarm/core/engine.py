@@ -27,7 +27,7 @@ from .footprints import Footprint
 from .grid import Grid
 from .jit import resolve_threads, use_threads
 from .pfkernel import pf_weight_masked
-from .potential_fft import PotentialFFT, direct_is_cheaper
+from .potential_fft import PotentialFFT, best_coarsening, direct_is_cheaper
 from .tasks import Task
 
 BACKENDS = ("fast", "reference")
@@ -70,7 +70,7 @@ class Engine:
         self._regions: dict[int, tuple[object, np.ndarray]] = {}
         self._static: dict[int, np.ndarray] = {}
         self._need: dict[int, np.ndarray] = {}
-        self._fft: dict[tuple[float, float], PotentialFFT] = {}
+        self._fft: dict[tuple[float, float, int], PotentialFFT] = {}
         self._mesh: tuple[np.ndarray, np.ndarray] | None = None
         self.groups: list[_Group] = []
         self.slots: tuple[Slot, ...] = ()
@@ -214,8 +214,8 @@ class Engine:
         )
 
     # ----------------------------------------------------------------- potential field
-    def _fft_for(self, gamma_pf: float, gamma_d: float) -> PotentialFFT:
-        key = (float(gamma_pf), float(gamma_d))
+    def _fft_for(self, gamma_pf: float, gamma_d: float, n_agents: int) -> PotentialFFT:
+        key = (float(gamma_pf), float(gamma_d), best_coarsening(self.grid, n_agents))
         if key not in self._fft:
             self._fft[key] = PotentialFFT(self.grid, *key)
         self._fft[key].workers = self.threads
@@ -271,7 +271,7 @@ class Engine:
             )
             return out
         use_threads(self.threads, self.grid.size)
-        return self._fft_for(gamma_pf, gamma_d)(rho, pos)
+        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos)
 
 
 class FieldState:

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import nb
+from .jit import nb, njit_dual
 
 CHUNK = 1 << 16
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
+@njit_dual(cache=True, nogil=True)
 def need_pass(idx, E, sigma, power, area, W, rho):
     """Over flat cells ``idx``: W = f′(E)σΔA, ρ = max(0, E)σΔA; returns J = Σ f(E)σΔA.
 
@@ -60,7 +60,7 @@ def _need_chunk(idx, c0, c1, E, sigma, power, area, W, rho):
     return J
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
+@njit_dual(cache=True, nogil=True)
 def subtract(a, b, out):
     """out = a − b for 2-D arrays, in parallel over rows."""
     for i in nb.prange(a.shape[0]):

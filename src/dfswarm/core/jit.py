@@ -17,9 +17,11 @@ not depend on the number of threads (bit-identical; tests check it).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
+import types
 from pathlib import Path
 
 
@@ -51,6 +53,29 @@ import numba as nb  # noqa: E402  (after the cache directory is chosen)
 MAX_THREADS: int = nb.config.NUMBA_NUM_THREADS
 
 
+def njit_dual(**flags):
+    """Compile a kernel twice: serially (used on one thread, and the only variant a small run
+    ever compiles: parallel compilation takes several times longer) and with ``parallel=True``
+    (``prange`` loops on every thread). The Python-level function picks by the current thread
+    count (:func:`use_threads`); both run the same code, so they give the same bits."""
+
+    def wrap(fn):
+        serial = nb.njit(**flags)(fn)
+        clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                                   fn.__closure__)  # fmt: skip
+        clone.__qualname__ = fn.__qualname__ + "_parallel"  # its own cache entry
+        parallel = nb.njit(parallel=True, **flags)(clone)
+
+        @functools.wraps(fn)
+        def call(*args):
+            return (parallel if nb.get_num_threads() > 1 else serial)(*args)
+
+        call.serial, call.parallel = serial, parallel
+        return call
+
+    return wrap
+
+
 def resolve_threads(threads: int | None) -> int:
     """``None``: every core Numba may use; otherwise an integer in 1 … :data:`MAX_THREADS`."""
     if threads is None:
@@ -73,4 +98,12 @@ def use_threads(threads: int, work: float = math.inf) -> None:
         nb.set_num_threads(n)
 
 
-__all__ = ["MAX_THREADS", "PARALLEL_WORK", "nb", "resolve_threads", "use_threads", "user_cache_dir"]
+__all__ = [
+    "MAX_THREADS",
+    "PARALLEL_WORK",
+    "nb",
+    "njit_dual",
+    "resolve_threads",
+    "use_threads",
+    "user_cache_dir",
+]

@@ -31,12 +31,13 @@ import math
 
 import numpy as np
 
-from .jit import nb
+from .jit import nb, njit_dual
 from .pfkernel import pf_weight
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
-# Parallel kernels: prange over blocks of agents (or bands of grid rows), see :mod:`.jit`.
-_PAR = dict(_JIT, parallel=True)
+# Parallel kernels: prange over blocks of agents (or bands of grid rows), compiled serially
+# and in parallel (see :func:`.jit.njit_dual`).
+_PAR = njit_dual(**_JIT)
 # Only for loops that add up terms: reassociation (SIMD) and fused multiply-adds, nothing
 # that changes a comparison or a NaN.
 _SUM = dict(_JIT, fastmath={"reassoc", "nsz", "contract"})
@@ -318,7 +319,6 @@ def _bands(nx, mx):
     return _blocks(nx, max(1, mx // 2, (nx + 31) // 32))
 
 
-@nb.njit(**_PAR)
 def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     """out += Σ_agents D_i on the grid (Eq. 4).
 
@@ -326,8 +326,15 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     in the same (spatial) order, and writes only its own rows, so each cell receives the same
     additions in the same order whatever the number of threads (and no two threads write one
     cell). A window's 1-D factors are computed over the whole window in every band it meets,
-    exactly as a single pass would.
+    exactly as a single pass would. Gaussians and the other shapes are separate kernels, so a
+    run compiles only the shapes it uses.
     """
+    fn = _splat_gauss if kind == 0 else _splat_shape
+    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, out)
+
+
+@_PAR
+def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
@@ -341,6 +348,40 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
         ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        for t in range(order.shape[0]):
+            a = order[t]
+            px, py = pos[a, 0], pos[a, 1]
+            i0, i1 = _span(px, supp, x0, dx, nx)
+            b0, b1 = max(i0, r0), min(i1, r1)
+            if b1 <= b0:
+                continue
+            j0, j1 = _span(py, supp, y0, dy, ny)
+            jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+            sq = oy2[: j1 - j0]
+            _gauss_1d(oy, j1 - j0, dy, inv, Qy, ey, csum)
+            for i in range(i0, i1):
+                ox_[i - i0] = x0 + i * dx - px
+            _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
+            for i in range(b0, b1):
+                ox = x0 + i * dx - px
+                ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
+                if jb > ja:
+                    _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
+
+
+@_PAR
+def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
+    """:func:`splat` for disks and rasters (the same bands)."""
+    nx, ny = out.shape
+    supp = prm[3]
+    m = _width(supp, dy)
+    mx = _width(supp, dx)
+    ivy = 1.0 / dy
+    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
+    nband, rows = _bands(nx, mx)
+    for band in nb.prange(nband):
+        r0, r1 = rows[band], rows[band + 1]
+        oy, oy2 = np.empty(m), np.empty(m)
         colb, colt = np.empty(m, np.int64), np.empty(m)
         rv, rdu = np.empty(ras.shape[1] + 3), np.empty(ras.shape[1] + 3)
         for t in range(order.shape[0]):
@@ -353,17 +394,7 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
             j0, j1 = _span(py, supp, y0, dy, ny)
             jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
             sq = oy2[: j1 - j0]
-            if kind == 0:
-                _gauss_1d(oy, j1 - j0, dy, inv, Qy, ey, csum)
-                for i in range(i0, i1):
-                    ox_[i - i0] = x0 + i * dx - px
-                _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
-                for i in range(b0, b1):
-                    ox = x0 + i * dx - px
-                    ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
-                    if jb > ja:
-                        _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
-            elif kind == 1:
+            if kind == 1:
                 _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
             elif _flat_raster(kind, prm):
                 _raster_cols(prm, oy, j1 - j0, colb, colt)
@@ -453,7 +484,6 @@ def _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2):
     return gx, gy, cap, con
 
 
-@nb.njit(**_PAR)
 def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     """Per-agent integrals over its own window, in one pass (area factors applied by caller).
 
@@ -467,8 +497,14 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     products), Σ_j E_ij over the neighbourhood's chord and, from running sums of e_j, Σ_j e_j.
 
     In parallel over blocks of agents (each agent's sums are its own: results do not depend
-    on the number of threads).
+    on the number of threads); Gaussians and the other shapes are separate kernels.
     """
+    fn = _local_gauss if kind == 0 else _local_shape
+    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out)
+
+
+@_PAR
+def _local_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     reach = max(prm[3], R)
     m = _width(reach, dy)
     mx = _width(reach, dx)
@@ -481,24 +517,91 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
         ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
         eyo = np.empty(m)
+        for t in range(bounds[blk], bounds[blk + 1]):
+            a = order[t]
+            _local_gauss_agent(
+                kind, prm, ras, pos[a, 0], pos[a, 1], th[a], x0, y0, dx, dy, W, E, R,
+                lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, out[a],
+            )  # fmt: skip
+
+
+@_PAR
+def _local_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
+    reach = max(prm[3], R)
+    m = _width(reach, dy)
+    mx = _width(reach, dx)
+    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
+    nblk, bounds = _blocks(order.shape[0], 64)
+    for blk in nb.prange(nblk):
+        oy, oy2 = np.empty(m), np.empty(m)
         colb, colt = np.empty(m, np.int64), np.empty(m)
         rv, rdu = np.empty(ras.shape[1] + 3), np.empty(ras.shape[1] + 3)
         for t in range(bounds[blk], bounds[blk + 1]):
             a = order[t]
-            _local_agent(
+            _local_shape_agent(
                 kind, prm, ras, pos[a, 0], pos[a, 1], th[a], x0, y0, dx, dy, W, E, R,
-                lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, out[a],
-                colb, colt, rv, rdu,
+                oy, oy2, out[a], colb, colt, rv, rdu,
             )  # fmt: skip
 
 
 @nb.njit(**_JIT)
-def _local_agent(
+def _local_gauss_agent(
     kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
     lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, res,
-    colb, colt, rv, rdu,
 ):  # fmt: skip
-    """The integrals of :func:`local` for one agent at (px, py), written to ``res`` (5,)."""
+    """The integrals of :func:`local` for one agent with a Gaussian DF, into ``res`` (5,)."""
+    nx, ny = W.shape
+    supp = prm[3]
+    reach = max(supp, R)
+    R2 = R * R
+    ivy = 1.0 / dy
+    i0, i1 = _span(px, reach, x0, dx, nx)
+    j0, j1 = _span(py, reach, y0, dy, ny)
+    n = j1 - j0
+    jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+    sq = oy2[:n]
+    gx = gy = gt = cap = con = 0.0
+    _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
+    for i in range(i0, i1):
+        ox_[i - i0] = x0 + i * dx - px
+    _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
+    for j in range(n):
+        eyo[j] = ey[j] * oy[j]
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+        if same and jb > ja:
+            ka, kb = _widen(ox2, sq, R2, ja, jb)
+        else:
+            ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+        if jb > ja:
+            e = prm[0] * ex[i - i0]
+            s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
+            gx += e * ox * s0
+            gy += e * s1
+            cap += e * (csum[jb] - csum[ja])
+            la, lb = max(ja, ka), min(jb, kb)
+            if lb > la:
+                con += e * (csum[lb] - csum[la])
+        if kb > ka:
+            con += _rsum(E, i, j0, ka, kb)
+    k = 2.0 * inv
+    gx *= k
+    gy *= k
+    res[0] = gx
+    res[1] = gy
+    res[2] = gt
+    res[3] = cap
+    res[4] = con
+
+
+@nb.njit(**_JIT)
+def _local_shape_agent(
+    kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
+    oy, oy2, res, colb, colt, rv, rdu,
+):  # fmt: skip
+    """The integrals of :func:`local` for one agent with a disk or raster DF, into ``res``."""
     nx, ny = W.shape
     supp = prm[3]
     reach = max(supp, R)
@@ -511,36 +614,7 @@ def _local_agent(
     jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
     sq = oy2[:n]
     gx = gy = gt = cap = con = 0.0
-    if kind == 0:
-        _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
-        for i in range(i0, i1):
-            ox_[i - i0] = x0 + i * dx - px
-        _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
-        for j in range(n):
-            eyo[j] = ey[j] * oy[j]
-        for i in range(i0, i1):
-            ox = x0 + i * dx - px
-            ox2 = ox * ox
-            ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
-            if same and jb > ja:
-                ka, kb = _widen(ox2, sq, R2, ja, jb)
-            else:
-                ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
-            if jb > ja:
-                e = prm[0] * ex[i - i0]
-                s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
-                gx += e * ox * s0
-                gy += e * s1
-                cap += e * (csum[jb] - csum[ja])
-                la, lb = max(ja, ka), min(jb, kb)
-                if lb > la:
-                    con += e * (csum[lb] - csum[la])
-            if kb > ka:
-                con += _rsum(E, i, j0, ka, kb)
-        k = 2.0 * inv
-        gx *= k
-        gy *= k
-    elif kind == 1:
+    if kind == 1:
         gx, gy, cap, con = _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2)
     elif _flat_raster(kind, prm):
         _raster_cols(prm, oy, n, colb, colt)
@@ -601,7 +675,7 @@ def _pf_sum(px, py, qx, qy, rho, gpf, gd):
     return ux, uy
 
 
-@nb.njit(**_PAR)
+@_PAR
 def pf_direct(pos, qx, qy, rho, gpf, gd, out):
     """Eq. 15 summed directly: out_i = Σ_q γ_PF (q − p_i)/d · ρ_q / (γ_D + γ_PF² d²).
     In parallel over agents (each sum is one agent's: independent of the thread count)."""
@@ -609,7 +683,7 @@ def pf_direct(pos, qx, qy, rho, gpf, gd, out):
         out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
 
 
-@nb.njit(**_PAR)
+@_PAR
 def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
 
@@ -716,7 +790,7 @@ def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
         out[a, 1] = uy
 
 
-@nb.njit(**_PAR)
+@_PAR
 def anterpolate_cubic(rho, c, f0x, f0y, out):
     """Spread a cell field onto the nodes of a grid ``c`` times coarser: fine cell (i, j), at
     fractional node index (f0x + i/c, f0y + j/c), gives its value to the 4×4 nearest nodes

@@ -43,6 +43,8 @@ from .grid import Grid
 from .pfkernel import pf_weight_masked
 
 COARSEN = 2  # default coarsening of the far field's grid
+COARSENINGS = (2, 4, 8)  # what :func:`best_coarsening` chooses from
+MIN_COARSE_NODES = 32  # a coarser far field needs at least this many nodes per axis
 NEAR_CELLS = (3.0, 8.0)  # r1, r2 in cells, single level
 COARSE_NEAR_NODES = (2.0, 9.0)  # r1, r2 in coarse node spacings (c cells), two levels
 # Costs on one core, measured with ``dfswarm bench`` (Xeon, AVX2 code from Numba/pocketfft):
@@ -115,9 +117,29 @@ def fft_seconds(grid: Grid, n_agents: int, coarsen: int | None = None) -> float:
     )
 
 
+def best_coarsening(grid: Grid, n_agents: int) -> int:
+    """The coarsening of the far field's grid that costs least for ``n_agents`` points.
+
+    Few agents on a large grid: the FFTs dominate and a coarser far field (c = 4, 8: 16, 64
+    times fewer nodes) pays for a larger near disk (r2 = 9c cells) around each agent; many
+    agents: the near sums dominate and c = 2 (the default) is cheapest. Each c keeps the
+    kernel split at the same number of coarse nodes, so the accuracy is that of c = 2 on the
+    scale of c cells (checked against the direct sum in the tests and by ``dfswarm bench``).
+    """
+    best, cost = COARSEN, math.inf
+    for c in COARSENINGS:
+        if min(grid.nx, grid.ny) < MIN_COARSE_NODES * c and c != COARSEN:
+            continue
+        t = fft_seconds(grid, n_agents, c)
+        if t < cost * (1.0 - 1e-9):
+            best, cost = c, t
+    return best
+
+
 def direct_is_cheaper(grid: Grid, n_agents: int, n_positive: int) -> bool:
     """Whether the direct sum over ``n_positive`` cells beats the FFT for ``n_agents`` points."""
-    return DIRECT_PAIR_S * n_agents * n_positive <= fft_seconds(grid, n_agents)
+    c = best_coarsening(grid, n_agents)
+    return DIRECT_PAIR_S * n_agents * n_positive <= fft_seconds(grid, n_agents, c)
 
 
 class PotentialFFT:

@@ -1,0 +1,109 @@
+"""The benchmark's new kinds of mission at a small size: fast paths against the reference.
+
+* full demand (issue 12): E > 0 over 65 % of Q, every agent in potential-field mode;
+* CoverageControl-like (issue 14): a map of 32 Gaussian features as a raster region;
+* disk and raster footprints through their flat-inside / row-interpolated kernels;
+* the coarser far fields (c = 4, 8) chosen for few agents on large grids, within 1 % of the
+  direct sum per agent;
+* the Eq. 15 kernel is one function, used by NumPy and the compiled kernels alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dfswarm as dfs
+from dfswarm.apps import bench
+from dfswarm.core import kernels
+from dfswarm.core.engine import Engine, Slot
+from dfswarm.core.pfkernel import pf_weight, pf_weight_masked
+from dfswarm.core.potential_fft import PotentialFFT, best_coarsening
+from dfswarm.sim.laws import POTENTIAL
+from test_fast_paths import _density, _direct, _points
+
+
+def _both(case, pf_method="direct"):
+    out = []
+    for backend in ("fast", "reference"):
+        eng = Engine(case.grid, [case.task], backend=backend, pf_method=pf_method)
+        eng.bind([Slot(a, 0, case.footprint) for a in range(case.n)])
+        fs = eng.evaluate(case.positions, np.zeros(case.n), 0.0)
+        law = case.law()
+        u, _, st = law.step(law.init(case.n), fs, np.arange(case.n))
+        out.append((fs.cost, u, st.mode, fs))
+    return out
+
+
+@pytest.mark.parametrize("law", ["switching", "potential", "gradient"])
+def test_full_demand_case_fast_matches_reference(law):
+    case = bench.full_demand_case("fd", law, 30, 80, 20.0, 8, 8, origin=-10.0)
+    (c, u, mode, fs), (rc, ru, rmode, _) = _both(case)
+    assert np.mean(fs.error[0] > 0) >= 0.6  # demand over ≥ 60 % of Q
+    if law == "switching":
+        assert (mode == POTENTIAL).all()  # every agent in potential-field mode
+    assert c == pytest.approx(rc, rel=1e-10)
+    np.testing.assert_array_equal(mode, rmode)
+    np.testing.assert_allclose(u, ru, rtol=0, atol=1e-9 * np.max(np.abs(ru)))
+
+
+@pytest.mark.parametrize("law", ["switching", "gradient"])
+def test_coverage_like_case_fast_matches_reference(law):
+    case = bench.coverage_case("cc", law, 12, cells=96)
+    for pf_method, tol in (("direct", 1e-9), ("fft", 1e-2)):
+        (c, u, mode, _), (rc, ru, rmode, _) = _both(case, pf_method)
+        assert c == pytest.approx(rc, rel=1e-10)
+        np.testing.assert_array_equal(mode, rmode)
+        err = np.linalg.norm(u - ru, axis=1) / np.maximum(np.linalg.norm(ru, axis=1), 1e-300)
+        assert err.max() < tol
+
+
+def test_coverage_map_is_seeded_and_has_32_features_worth_of_structure():
+    a = bench.gaussian_features(128, 32, 7)
+    b = bench.gaussian_features(128, 32, 7)
+    np.testing.assert_array_equal(a, b)
+    assert a.max() == pytest.approx(1.0) and a.min() > 0.0
+    assert not np.array_equal(a, bench.gaussian_features(128, 32, 8))
+
+
+@pytest.mark.parametrize("shape", ["disk", "raster"])
+def test_disk_and_raster_cases_fast_match_reference(shape):
+    case = bench.footprint_case("fp", shape, 12, 2)
+    (c, u, mode, _), (rc, ru, rmode, _) = _both(case)
+    assert c == pytest.approx(rc, rel=1e-10)
+    np.testing.assert_array_equal(mode, rmode)
+    np.testing.assert_allclose(u, ru, rtol=0, atol=1e-9 * np.max(np.abs(ru)))
+
+
+@pytest.mark.parametrize("coarsen", [4, 8])
+def test_coarser_far_fields_are_within_one_percent_of_the_direct_sum(coarsen):
+    g = dfs.Grid(((-10.0, 10.0), (-10.0, 10.0)), 0.05)  # 400² cells
+    P = PotentialFFT(g, 1.0, 1e-6, coarsen=coarsen)
+    worst = 0.0
+    for seed in (1, 2):
+        rng = np.random.default_rng(seed)
+        rho = _density(g, rng)
+        pos = _points(g, rng, 30)
+        d = _direct(g, rho, pos)
+        err = np.linalg.norm(P(rho, pos) - d, axis=1) / np.linalg.norm(d, axis=1)
+        worst = max(worst, float(err.max()))
+    assert 1e-8 < worst < 1e-2
+
+
+def test_few_agents_on_a_large_grid_get_a_coarser_far_field():
+    g = dfs.Grid(((0.0, 1024.0), (0.0, 1024.0)), 1.0)
+    assert best_coarsening(g, 32) > best_coarsening(g, 10_000) == 2
+
+
+def test_the_eq15_kernel_is_one_function_for_numpy_and_the_compiled_kernels():
+    rng = np.random.default_rng(0)
+    qx, qy, rho = rng.normal(size=50), rng.normal(size=50), rng.random(50)
+    p = np.array([[0.1, -0.2]])
+    out = np.zeros((1, 2))
+    kernels.pf_direct(p, qx, qy, rho, 0.7, 1e-3, out)
+    ox, oy = qx - p[0, 0], qy - p[0, 1]
+    w = pf_weight_masked(rho, ox * ox + oy * oy, 0.7, 1e-3)
+    np.testing.assert_allclose(out[0], [np.sum(w * ox), np.sum(w * oy)], rtol=1e-13)
+    # the formula itself: γ_PF ρ / (d (γ_D + γ_PF² d²)) at d = 2
+    assert pf_weight(1.0, 4.0, 0.5, 0.1) == pytest.approx(0.5 / (2.0 * (0.1 + 0.25 * 4.0)))
+    assert pf_weight_masked(1.0, np.array([0.0]), 1.0, 1e-6)[0] == 0.0
