@@ -102,26 +102,22 @@ def _offsets(p, o, h, j0, j1, off, sq):
     return (p - o) / h - j0
 
 
-@nb.njit(**_JIT)
 def _order(pos, x0, y0, dx, dy, tile):
     """Agents in strips of ``tile`` cells along x, by y within a strip: neighbours in this
     order share most of their windows, which then come from cache (1.6× on a 1024² grid).
-    Only the summation order of overlapping DFs changes (rounding)."""
-    n = pos.shape[0]
-    key = np.empty(n, dtype=np.int64)
-    for a in range(n):
-        fx = (pos[a, 0] - x0) / dx
-        fy = (pos[a, 1] - y0) / dy
-        ix = int(min(max(fx, -1.0), 1e9)) // tile
-        iy = int(min(max(fy, -1.0), 1e9))
-        key[a] = ix * 2_000_000_001 + iy
-    return np.argsort(key, kind="mergesort")
+    Only the summation order of overlapping DFs changes (rounding). A stable sort, in NumPy
+    (compiling one costs seconds on the first run; the order is the same)."""
+    fx = np.clip((pos[:, 0] - x0) / dx, -1.0, 1e9).astype(np.int64) // tile
+    fy = np.clip((pos[:, 1] - y0) / dy, -1.0, 1e9).astype(np.int64)
+    return np.argsort(fx * 2_000_000_001 + fy, kind="stable")
 
 
-@nb.njit(**_JIT)
-def _width(r, h):
+def _width_py(r, h):
     """An upper bound on the number of cells of one window row (see :func:`_span`)."""
     return int(2.0 * r / h) + 3
+
+
+_width = nb.njit(**_JIT)(_width_py)
 
 
 @nb.njit(**_JIT)
@@ -330,11 +326,12 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     run compiles only the shapes it uses.
     """
     fn = _splat_gauss if kind == 0 else _splat_shape
-    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, out)
+    order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
+    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
 
 
 @_PAR
-def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
+def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
@@ -342,7 +339,6 @@ def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     ivy = 1.0 / dy
-    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
     nband, rows = _bands(nx, mx)
     for band in nb.prange(nband):
         r0, r1 = rows[band], rows[band + 1]
@@ -370,14 +366,13 @@ def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
 
 
 @_PAR
-def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
+def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
     """:func:`splat` for disks and rasters (the same bands)."""
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
     ivy = 1.0 / dy
-    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
     nband, rows = _bands(nx, mx)
     for band in nb.prange(nband):
         r0, r1 = rows[band], rows[band + 1]
@@ -500,18 +495,18 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     on the number of threads); Gaussians and the other shapes are separate kernels.
     """
     fn = _local_gauss if kind == 0 else _local_shape
-    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out)
+    order = _order(pos, x0, y0, dx, dy, max(_width_py(max(prm[3], R), dx), 16))
+    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order)
 
 
 @_PAR
-def _local_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
+def _local_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order):
     reach = max(prm[3], R)
     m = _width(reach, dy)
     mx = _width(reach, dx)
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     same = R * R == lim  # the neighbourhood is the DF's disk (≤ instead of <)
-    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
     nblk, bounds = _blocks(order.shape[0], 64)
     for blk in nb.prange(nblk):
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
@@ -526,11 +521,9 @@ def _local_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
 
 
 @_PAR
-def _local_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
+def _local_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order):
     reach = max(prm[3], R)
     m = _width(reach, dy)
-    mx = _width(reach, dx)
-    order = _order(pos, x0, y0, dx, dy, max(mx, 16))
     nblk, bounds = _blocks(order.shape[0], 64)
     for blk in nb.prange(nblk):
         oy, oy2 = np.empty(m), np.empty(m)
@@ -683,7 +676,6 @@ def pf_direct(pos, qx, qy, rho, gpf, gd, out):
         out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
 
 
-@_PAR
 def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
 
@@ -691,8 +683,13 @@ def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`). In parallel
     over blocks of agents.
     """
+    order = _order(pos, x0, y0, dx, dy, max(_width_py(r2, dy), 16))
+    _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order)
+
+
+@_PAR
+def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
     m = _width(r2, dy)
-    order = _order(pos, x0, y0, dx, dy, max(m, 16))
     nblk, bounds = _blocks(order.shape[0], 32)
     for blk in nb.prange(nblk):
         oy, oy2 = np.empty(m), np.empty(m)
