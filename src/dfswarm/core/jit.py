@@ -21,6 +21,7 @@ import functools
 import math
 import os
 import sys
+import threading
 import types
 from pathlib import Path
 
@@ -68,7 +69,7 @@ def njit_dual(**flags):
 
         @functools.wraps(fn)
         def call(*args):
-            return (parallel if nb.get_num_threads() > 1 else serial)(*args)
+            return (parallel if getattr(_state, "threads", 1) > 1 else serial)(*args)
 
         call.serial, call.parallel = serial, parallel
         return call
@@ -85,6 +86,8 @@ def resolve_threads(threads: int | None) -> int:
     return min(int(threads), MAX_THREADS)
 
 
+_state = threading.local()  # the thread count last set by use_threads in this thread
+
 # Below this many cell visits a kernel call runs on one thread: waking the others costs
 # 0.02–0.2 ms on a busy machine, more than such a call takes (a few agents on 400² cells).
 PARALLEL_WORK = 1 << 19
@@ -94,8 +97,9 @@ def use_threads(threads: int, work: float = math.inf) -> None:
     """Run the following kernel calls (in this thread) on ``threads`` threads, or on one when
     their ``work`` (cell visits) is too small to share."""
     n = threads if work >= PARALLEL_WORK else 1
-    if nb.get_num_threads() != n:
-        nb.set_num_threads(n)
+    if getattr(_state, "threads", None) != n:
+        nb.set_num_threads(n)  # Numba's count is per calling thread, and so is ours
+        _state.threads = n
 
 
 __all__ = [

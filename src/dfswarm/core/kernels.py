@@ -107,9 +107,13 @@ def _order(pos, x0, y0, dx, dy, tile):
     order share most of their windows, which then come from cache (1.6× on a 1024² grid).
     Only the summation order of overlapping DFs changes (rounding). A stable sort, in NumPy
     (compiling one costs seconds on the first run; the order is the same)."""
-    fx = np.clip((pos[:, 0] - x0) / dx, -1.0, 1e9).astype(np.int64) // tile
-    fy = np.clip((pos[:, 1] - y0) / dy, -1.0, 1e9).astype(np.int64)
-    return np.argsort(fx * 2_000_000_001 + fy, kind="stable")
+    fx = (pos[:, 0] - x0) / dx
+    fy = (pos[:, 1] - y0) / dy
+    for f in (fx, fy):
+        np.maximum(f, -1.0, out=f)
+        np.minimum(f, 1e9, out=f)
+    key = fx.astype(np.int64) // tile * 2_000_000_001 + fy.astype(np.int64)
+    return np.argsort(key, kind="stable")
 
 
 def _width_py(r, h):

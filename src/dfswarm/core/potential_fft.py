@@ -33,6 +33,7 @@ evaluation costs less.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -126,6 +127,12 @@ def best_coarsening(grid: Grid, n_agents: int) -> int:
     kernel split at the same number of coarse nodes, so the accuracy is that of c = 2 on the
     scale of c cells (checked against the direct sum in the tests and by ``dfswarm bench``).
     """
+    return _plan(grid, int(n_agents))[0]
+
+
+@functools.lru_cache(maxsize=256)
+def _plan(grid: Grid, n_agents: int) -> tuple[int, float]:
+    """(best coarsening, its estimated seconds), cached: asked on every step."""
     best, cost = COARSEN, math.inf
     for c in COARSENINGS:
         if min(grid.nx, grid.ny) < MIN_COARSE_NODES * c and c != COARSEN:
@@ -133,13 +140,12 @@ def best_coarsening(grid: Grid, n_agents: int) -> int:
         t = fft_seconds(grid, n_agents, c)
         if t < cost * (1.0 - 1e-9):
             best, cost = c, t
-    return best
+    return best, cost
 
 
 def direct_is_cheaper(grid: Grid, n_agents: int, n_positive: int) -> bool:
     """Whether the direct sum over ``n_positive`` cells beats the FFT for ``n_agents`` points."""
-    c = best_coarsening(grid, n_agents)
-    return DIRECT_PAIR_S * n_agents * n_positive <= fft_seconds(grid, n_agents, c)
+    return DIRECT_PAIR_S * n_agents * n_positive <= _plan(grid, int(n_agents))[1]
 
 
 class PotentialFFT:
