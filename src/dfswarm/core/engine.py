@@ -25,7 +25,7 @@ from .binding import Local, Slot
 from .fieldpass import error_fields
 from .footprints import Footprint
 from .grid import Grid
-from .jit import resolve_threads, use_threads
+from .jit import PARALLEL_WORK, resolve_threads, use_threads
 from .pfkernel import pf_weight_masked
 from .potential_fft import PotentialFFT, best_coarsening, direct_is_cheaper
 from .tasks import Task
@@ -218,7 +218,8 @@ class Engine:
         key = (float(gamma_pf), float(gamma_d), best_coarsening(self.grid, n_agents))
         if key not in self._fft:
             self._fft[key] = PotentialFFT(self.grid, *key)
-        self._fft[key].workers = self.threads
+        # threaded FFTs pay off on large grids only (thread start-up per transform)
+        self._fft[key].workers = self.threads if self.grid.size >= PARALLEL_WORK else 1
         return self._fft[key]
 
     def potential(

@@ -48,6 +48,11 @@ def _choose_cache_dir() -> None:
 
 
 _choose_cache_dir()
+# OpenMP worker threads that spin after a parallel loop steal the core the next serial step
+# needs (a step alternates parallel kernels and NumPy passes): on this project's shared 2-core
+# machine all cores ran 0.6× one core with spinning workers, 1.0–1.3× with passive ones.
+# Only a default: a value set by the user is kept.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba as nb  # noqa: E402  (after the cache directory is chosen)
 
