@@ -92,3 +92,24 @@ def test_threads_option_is_checked():
     with pytest.raises(ValueError, match="threads"):
         jit.resolve_threads(1.5)
     assert jit.resolve_threads(None) == jit.MAX_THREADS
+
+
+def test_compiled_code_is_cached_in_the_user_cache_dir_on_a_read_only_install(
+    monkeypatch, tmp_path
+):
+    """Package directory not writable: NUMBA_CACHE_DIR → $XDG_CACHE_HOME/dfswarm/numba;
+    writable: left unset (Numba caches beside the source); set by the user: kept."""
+    import os
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(jit.os, "access", lambda path, mode: False)
+    jit._choose_cache_dir()
+    assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "xdg" / "dfswarm" / "numba")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/somewhere/else")
+    jit._choose_cache_dir()
+    assert os.environ["NUMBA_CACHE_DIR"] == "/somewhere/else"
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    monkeypatch.setattr(jit.os, "access", lambda path, mode: True)
+    jit._choose_cache_dir()
+    assert "NUMBA_CACHE_DIR" not in os.environ
