@@ -335,6 +335,7 @@ def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], lo
     ev = one.evaluate0()
     setup_s = time.perf_counter() - t_setup
     u_fast, mode_fast, cost_fast = ev.command.copy(), ev.mode.copy(), ev.cost
+    demand = float(np.mean(ev.fields.error[0] > 0.0))  # now: the next step reuses the arrays
     budget = 10.0
     ft = _time_steps(one, budget)
     mem_fast = _peak_traced(one)
@@ -355,7 +356,7 @@ def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], lo
         "setup_s": setup_s,
         "updates_per_s": case.n * case.k**2 / fast_s,
         "mem_fast_traced_mb": mem_fast,
-        "demand_cells": float(np.mean(ev.fields.error[0] > 0.0)),
+        "demand_cells": demand,
         "modes": {
             "gradient": int(np.sum(mode_fast == GRADIENT)),
             "potential": int(np.sum(mode_fast == POTENTIAL)),
