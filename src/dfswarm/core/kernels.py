@@ -272,15 +272,23 @@ def _flat_raster(kind, prm):
 def _raster_cols(prm, oy, n, colb, colt):
     """For the window's columns j: index k of the pixel below (into a raster row padded with
     one zero in front and two behind, so a column beyond the raster reads zeros) and the
-    bilinear weight tb of the pixel after it."""
+    bilinear weight tb of the pixel after it. Returns the columns [lo, hi) that can be
+    non-zero (the others are not visited: they would add exactly 0)."""
     nn = int(prm[1])
     cell = prm[2]
+    lo, hi = n, 0
     for j in range(n):
         b = oy[j] / cell + 0.5 * (nn - 1)
         b0 = math.floor(b)
         colt[j] = b - b0
         k = int(b0) + 1
-        colb[j] = k if 0 <= k <= nn else nn + 1
+        if 0 <= k <= nn:
+            colb[j] = k
+            lo = min(lo, j)
+            hi = j + 1
+        else:
+            colb[j] = nn + 1
+    return lo, max(lo, hi)
 
 
 @nb.njit(**_JIT)
@@ -396,10 +404,11 @@ def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
             if kind == 1:
                 _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
             elif _flat_raster(kind, prm):
-                _raster_cols(prm, oy, j1 - j0, colb, colt)
+                lo, hi = _raster_cols(prm, oy, j1 - j0, colb, colt)
                 for i in range(b0, b1):
                     ox = x0 + i * dx - px
                     ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
+                    ja, jb = max(ja, lo), min(jb, hi)
                     if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
                         for j in range(ja, jb):
                             k, tb = colb[j], colt[j]
@@ -614,12 +623,13 @@ def _local_shape_agent(
     if kind == 1:
         gx, gy, cap, con = _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2)
     elif _flat_raster(kind, prm):
-        _raster_cols(prm, oy, n, colb, colt)
+        lo, hi = _raster_cols(prm, oy, n, colb, colt)
         cell = prm[2]
         for i in range(i0, i1):
             ox = x0 + i * dx - px
             ox2 = ox * ox
             ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+            ja, jb = max(ja, lo), min(jb, hi)
             ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
             if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
                 for j in range(ja, jb):
