@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import dfswarm as dfs
-from dfswarm.core import kernels
+from dfswarm.core import pf_kernels as kernels
 from dfswarm.core.engine import Engine, Slot
 from dfswarm.core.potential_fft import PotentialFFT
 from dfswarm.sim.laws import GRADIENT, POTENTIAL

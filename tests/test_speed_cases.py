@@ -15,7 +15,7 @@ import pytest
 
 import dfswarm as dfs
 from dfswarm.apps import bench
-from dfswarm.core import kernels
+from dfswarm.core import pf_kernels as kernels
 from dfswarm.core.engine import Engine, Slot
 from dfswarm.core.pfkernel import pf_weight, pf_weight_masked
 from dfswarm.core.potential_fft import PotentialFFT, best_coarsening

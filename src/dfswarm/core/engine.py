@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels
+from . import kernels, pf_kernels
 from .binding import Local, Slot
 from .fieldpass import error_fields
 from .footprints import Footprint
@@ -261,7 +261,7 @@ class Engine:
         if method == "direct":
             use_threads(self.threads, n * idx.size)
             X, Y = self.mesh()
-            kernels.pf_direct(
+            pf_kernels.pf_direct(
                 np.ascontiguousarray(pos),
                 X.ravel()[idx],
                 Y.ravel()[idx],

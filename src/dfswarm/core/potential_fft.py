@@ -10,11 +10,11 @@ split with a smooth partition of unity w(d) (1 inside r1, cosine taper to 0 at r
   (bilinear interpolation would leave errors of ~1e−2 next to sharp error edges on coarse
   grids, cubic ~1e−4);
 * near part K·w: summed directly over the cells within r2 of each agent, at the agent's
-  exact position (:func:`dfswarm.kernels.pf_near`).
+  exact position (:func:`dfswarm.core.pf_kernels.pf_near`).
 
 Two levels (``coarsen = c > 1``, the default c = 2): the far part is computed on nodes c
 cells apart. ρ is spread onto them with the adjoint of cubic interpolation
-(:func:`dfswarm.kernels.anterpolate_cubic`, moments up to order 3 kept; a plain sum over
+(:func:`dfswarm.core.pf_kernels.anterpolate_cubic`, moments up to order 3 kept; a plain sum over
 c × c blocks errs by ~1.5 % next to the sharp edges of truncated DFs), and the taper is moved
 out to (r1, r2) = (2, 9)·c cells, where the far kernel is smoother on the coarse nodes than
 the single-level one, (3, 8) cells, is on the cells. The FFTs get ~c² smaller, the near sum
@@ -39,7 +39,7 @@ import math
 import numpy as np
 import scipy.fft as sfft
 
-from . import kernels
+from . import pf_kernels as kernels
 from .grid import Grid
 from .pfkernel import pf_weight_masked
 

@@ -1,0 +1,198 @@
+"""Compiled kernels of the potential-field integral (Eq. 15): the direct sum, the near part of
+the split kernel, and the far field's cubic interpolation and spreading (see
+:mod:`dfswarm.core.potential_fft`). They share the window geometry of
+:mod:`dfswarm.core.kernels` and the one definition of the kernel, :mod:`dfswarm.core.pfkernel`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .jit import nb
+from .kernels import _JIT, _PAR, _SUM, _blocks, _chord, _offsets, _order, _span, _width, _width_py
+from .pfkernel import pf_weight
+
+# The Eq. 15 kernel (one definition, :mod:`dfswarm.core.pfkernel`), inlined where it is used.
+_pf_weight = nb.njit(inline="always", **_JIT)(pf_weight)
+
+
+@nb.njit(**_SUM)
+def _pf_sum(px, py, qx, qy, rho, gpf, gd):
+    """Σ_q K(q − p) ρ_q over a list of cells; a cell at the point itself adds nothing."""
+    ux = uy = 0.0
+    for c in range(qx.shape[0]):
+        ox = qx[c] - px
+        oy = qy[c] - py
+        d2 = ox * ox + oy * oy
+        k = _pf_weight(rho[c], d2, gpf, gd) if d2 > 0.0 else 0.0
+        ux += k * ox
+        uy += k * oy
+    return ux, uy
+
+
+@_PAR
+def pf_direct(pos, qx, qy, rho, gpf, gd, out):
+    """Eq. 15 summed directly: out_i = Σ_q γ_PF (q − p_i)/d · ρ_q / (γ_D + γ_PF² d²).
+    In parallel over agents (each sum is one agent's: independent of the thread count)."""
+    for a in nb.prange(pos.shape[0]):
+        out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
+
+
+def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
+    """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
+
+    w = 1 for d ≤ r1, a cosine taper to 0 at r2. The far part K·(1 − w) is smooth and is
+    evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`). In parallel
+    over blocks of agents.
+    """
+    order = _order(pos, x0, y0, dx, dy, max(_width_py(r2, dy), 16))
+    _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order)
+
+
+@_PAR
+def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
+    m = _width(r2, dy)
+    nblk, bounds = _blocks(order.shape[0], 32)
+    for blk in nb.prange(nblk):
+        oy, oy2 = np.empty(m), np.empty(m)
+        for t in range(bounds[blk], bounds[blk + 1]):
+            a = order[t]
+            out[a, 0], out[a, 1] = _near_agent(
+                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2
+            )
+
+
+@nb.njit(**_JIT)
+def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2):
+    nx, ny = rho.shape
+    lim = r2 * r2
+    ivy = 1.0 / dy
+    i0, i1 = _span(px, r2, x0, dx, nx)
+    j0, j1 = _span(py, r2, y0, dy, ny)
+    jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+    sq = oy2[: j1 - j0]
+    ux = uy = 0.0
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+        for j in range(ja, jb):
+            q = rho[i, j0 + j]
+            d2 = ox2 + oy2[j]
+            if q <= 0.0 or d2 <= 0.0:
+                continue
+            d = math.sqrt(d2)
+            w = 1.0 if d <= r1 else 0.5 * (1.0 + math.cos(math.pi * (d - r1) / (r2 - r1)))
+            k = w * _pf_weight(q, d2, gpf, gd)
+            ux += k * ox
+            uy += k * oy[j]
+    return ux, uy
+
+
+@nb.njit(**_JIT)
+def bilinear_sample(F, x0, y0, dx, dy, pos, out):
+    """Sample a node field F (nodes −1 … n, i.e. F[i + 1] is cell i) at points, bilinearly."""
+    mx, my = F.shape[0], F.shape[1]
+    for a in range(pos.shape[0]):
+        fx = (pos[a, 0] - x0) / dx + 1.0
+        fy = (pos[a, 1] - y0) / dy + 1.0
+        i = min(max(int(math.floor(fx)), 0), mx - 2)
+        j = min(max(int(math.floor(fy)), 0), my - 2)
+        tx = fx - i
+        ty = fy - j
+        for c in range(F.shape[2]):
+            out[a, c] = (
+                (1 - tx) * (1 - ty) * F[i, j, c]
+                + tx * (1 - ty) * F[i + 1, j, c]
+                + (1 - tx) * ty * F[i, j + 1, c]
+                + tx * ty * F[i + 1, j + 1, c]
+            )
+
+
+@nb.njit(**_JIT)
+def _lagrange(f, n, w):
+    """Start s and weights w[0:m] of the m = min(4, n)-point Lagrange stencil at the
+    fractional index f (cells s … s+m−1, as centred on f as the n cells allow)."""
+    m = min(4, n)
+    s = min(max(int(math.floor(f)) - (m - 1) // 2, 0), n - m)
+    x = f - s
+    for a in range(m):
+        v = 1.0
+        for b in range(m):
+            if b != a:
+                v *= (x - b) / (a - b)
+        w[a] = v
+    return s, m
+
+
+@nb.njit(**_JIT)
+def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
+    """Sample two cell-centre fields (n_x, n_y) at points with 4×4-point Lagrange (cubic)
+    interpolation; in the half cell beyond the outer centres the end stencil extrapolates.
+
+    The far field of Eq. 15 is smooth on the scale of a few cells but not flat on it:
+    bilinear sampling leaves errors of a few 1e−3 next to sharp error edges, cubic ≈ 1e−5.
+    """
+    mx, my = Fx.shape
+    wx = np.empty(4)
+    wy = np.empty(4)
+    for a in range(pos.shape[0]):
+        si, mi = _lagrange((pos[a, 0] - x0) / dx, mx, wx)
+        sj, mj = _lagrange((pos[a, 1] - y0) / dy, my, wy)
+        ux = uy = 0.0
+        for i in range(mi):
+            for j in range(mj):
+                w = wx[i] * wy[j]
+                ux += w * Fx[si + i, sj + j]
+                uy += w * Fy[si + i, sj + j]
+        out[a, 0] = ux
+        out[a, 1] = uy
+
+
+@_PAR
+def anterpolate_cubic(rho, c, f0x, f0y, out):
+    """Spread a cell field onto the nodes of a grid ``c`` times coarser: fine cell (i, j), at
+    fractional node index (f0x + i/c, f0y + j/c), gives its value to the 4×4 nearest nodes
+    with the weights of 4-point Lagrange (cubic) interpolation; ``out`` (m_x, m_y) is added to.
+
+    This is the adjoint of :func:`cubic_sample_cells`: for any cubic f,
+    Σ_IJ out_IJ f(node_IJ) = Σ_ij rho_ij f(cell_ij), so the coarse masses have the fine
+    field's moments up to order 3 and a smooth kernel convolved with them errs only at 4th
+    order in the coarse spacing (a plain block sum keeps only the mass and errs at 1st order
+    next to sharp edges of the field).
+    """
+    nx, ny = rho.shape
+    mx, my = out.shape
+    w = np.empty(4)
+    sy = np.empty(ny, np.int64)
+    wy = np.zeros((ny, 4))
+    ky = min(4, my)
+    for j in range(ny):
+        s, _ = _lagrange(f0y + j / c, my, w)
+        sy[j] = s
+        for b in range(ky):
+            wy[j, b] = w[b]
+    sx = np.empty(nx, np.int64)
+    wx = np.zeros((nx, 4))
+    for i in range(nx):
+        s, _ = _lagrange(f0x + i / c, mx, w)
+        sx[i] = s
+        for a in range(min(4, mx)):
+            wx[i, a] = w[a]
+    # parallel over coarse rows: row I gathers the fine rows whose stencil holds it, in
+    # ascending order (the additions of a serial scatter, so thread-count independent)
+    tmp = np.zeros((mx, ny))
+    for ci in nb.prange(mx):
+        for i in range(nx):
+            a = ci - sx[i]
+            if 0 <= a < min(4, mx):
+                wa = wx[i, a]
+                for j in range(ny):
+                    tmp[ci, j] += wa * rho[i, j]
+        for j in range(ny):
+            v = tmp[ci, j]
+            if v != 0.0:
+                for b in range(ky):
+                    out[ci, sy[j] + b] += wy[j, b] * v
