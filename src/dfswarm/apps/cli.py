@@ -353,9 +353,11 @@ def reproduce(names: tuple[str, ...], out: Path, quiet: bool, overwrite: bool) -
     default=None,
     help="Write a scaling plot to this file (PNG).",
 )
-@click.option("--quick", is_flag=True, help="A reduced set of cases (about 25 s).")
+@click.option("--quick", is_flag=True, help="A reduced set of cases.")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="Cores for the all-cores column (default: every core).")  # fmt: skip
 @_handled
-def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
+def bench(json_out: bool, plot: Path | None, quick: bool, threads: int | None) -> None:
     """Time dfswarm's control step against a dense NumPy step (every agent over every cell)."""
     from ..output.io import check_output_file
     from .bench import main as _bench
@@ -363,7 +365,8 @@ def bench(json_out: bool, plot: Path | None, quick: bool) -> None:
     if plot is not None:
         check_output_file(plot)  # before the bench, not after it
 
-    _bench(json_out=json_out, plot=plot, quick=quick)
+    extra = {} if threads is None else {"threads": threads}
+    _bench(json_out=json_out, plot=plot, quick=quick, **extra)
 
 
 @main.command()

@@ -20,6 +20,9 @@ Why they are fast (measured, see ``dfswarm bench``):
 Results match the dense reference (:mod:`dfswarm.engine` ``backend="reference"``; the tests
 compare the two).
 
+The potential-field kernels (Eq. 15 summed directly, its near part, the far field's
+interpolation and spreading) are in :mod:`dfswarm.core.pf_kernels`.
+
 Parameter vectors (see ``Footprint.params``):
   gaussian ``[a, σ, R, support]``; disk ``[a, r, edge, support]``;
   raster ``[m, n, cell, support, oriented]``.
@@ -29,10 +32,14 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from .jit import nb, njit_dual
+
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+# Parallel kernels: prange over blocks of agents (or bands of grid rows), compiled serially
+# and in parallel (see :func:`.jit.njit_dual`).
+_PAR = njit_dual(**_JIT)
 # Only for loops that add up terms: reassociation (SIMD) and fused multiply-adds, nothing
 # that changes a comparison or a NaN.
 _SUM = dict(_JIT, fastmath={"reassoc", "nsz", "contract"})
@@ -95,26 +102,26 @@ def _offsets(p, o, h, j0, j1, off, sq):
     return (p - o) / h - j0
 
 
-@nb.njit(**_JIT)
 def _order(pos, x0, y0, dx, dy, tile):
     """Agents in strips of ``tile`` cells along x, by y within a strip: neighbours in this
     order share most of their windows, which then come from cache (1.6× on a 1024² grid).
-    Only the summation order of overlapping DFs changes (rounding)."""
-    n = pos.shape[0]
-    key = np.empty(n, dtype=np.int64)
-    for a in range(n):
-        fx = (pos[a, 0] - x0) / dx
-        fy = (pos[a, 1] - y0) / dy
-        ix = int(min(max(fx, -1.0), 1e9)) // tile
-        iy = int(min(max(fy, -1.0), 1e9))
-        key[a] = ix * 2_000_000_001 + iy
-    return np.argsort(key, kind="mergesort")
+    Only the summation order of overlapping DFs changes (rounding). A stable sort, in NumPy
+    (compiling one costs seconds on the first run; the order is the same)."""
+    fx = (pos[:, 0] - x0) / dx
+    fy = (pos[:, 1] - y0) / dy
+    for f in (fx, fy):
+        np.maximum(f, -1.0, out=f)
+        np.minimum(f, 1e9, out=f)
+    key = fx.astype(np.int64) // tile * 2_000_000_001 + fy.astype(np.int64)
+    return np.argsort(key, kind="stable")
 
 
-@nb.njit(**_JIT)
-def _width(r, h):
+def _width_py(r, h):
     """An upper bound on the number of cells of one window row (see :func:`_span`)."""
     return int(2.0 * r / h) + 3
+
+
+_width = nb.njit(**_JIT)(_width_py)
 
 
 @nb.njit(**_JIT)
@@ -255,44 +262,236 @@ def _rsum(F, i, j0, ja, jb):
 
 
 @nb.njit(**_JIT)
+def _flat_raster(kind, prm):
+    """An unoriented raster: its values along a window row come from one interpolated
+    raster row (:func:`_raster_row`), without the per-cell bilinear set-up."""
+    return kind == 2 and prm[4] == 0.0
+
+
+@nb.njit(**_JIT)
+def _raster_cols(prm, oy, n, colb, colt):
+    """For the window's columns j: index k of the pixel below (into a raster row padded with
+    one zero in front and two behind, so a column beyond the raster reads zeros) and the
+    bilinear weight tb of the pixel after it. Returns the columns [lo, hi) that can be
+    non-zero (the others are not visited: they would add exactly 0)."""
+    nn = int(prm[1])
+    cell = prm[2]
+    lo, hi = n, 0
+    for j in range(n):
+        b = oy[j] / cell + 0.5 * (nn - 1)
+        b0 = math.floor(b)
+        colt[j] = b - b0
+        k = int(b0) + 1
+        if 0 <= k <= nn:
+            colb[j] = k
+            lo = min(lo, j)
+            hi = j + 1
+        else:
+            colb[j] = nn + 1
+    return lo, max(lo, hi)
+
+
+@nb.njit(**_JIT)
+def _raster_row(ras, prm, ox, rv, rdu):
+    """The raster interpolated at the window row's offset ``ox`` (rv, padded like
+    :func:`_raster_cols`) and its ∂/∂u (rdu); False when the row misses the raster."""
+    m, nn = ras.shape
+    cell = prm[2]
+    a = ox / cell + 0.5 * (m - 1)
+    a0 = int(math.floor(a))
+    if a0 < -1 or a0 >= m:
+        return False
+    ta = a - a0
+    rv[0] = rdu[0] = 0.0
+    rv[nn + 1] = rdu[nn + 1] = rv[nn + 2] = rdu[nn + 2] = 0.0
+    for k in range(nn):
+        v0 = ras[a0, k] if a0 >= 0 else 0.0
+        v1 = ras[a0 + 1, k] if a0 + 1 < m else 0.0
+        rv[k + 1] = (1 - ta) * v0 + ta * v1
+        rdu[k + 1] = (v1 - v0) / cell
+    return True
+
+
+@nb.njit(**_JIT)
+def _blocks(n, per):
+    """Split n items into ≥ 1 contiguous blocks of about ``per`` items: (count, bounds)."""
+    nblk = max(1, min(n, (n + per - 1) // per))
+    return nblk, np.array([(b * n) // nblk for b in range(nblk + 1)], dtype=np.int64)
+
+
+@nb.njit(**_JIT)
+def _bands(nx, mx):
+    """Bands of grid rows for parallel splatting, about half a window tall (≤ 32 bands): enough
+    to share the work between threads while a window's set-up, repeated in every band it
+    meets, stays small beside its cells."""
+    return _blocks(nx, max(1, mx // 2, (nx + 31) // 32))
+
+
 def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
-    """out += Σ_agents D_i on the grid (Eq. 4)."""
+    """out += Σ_agents D_i on the grid (Eq. 4).
+
+    In parallel over bands of grid rows: each band visits every agent whose window reaches it,
+    in the same (spatial) order, and writes only its own rows, so each cell receives the same
+    additions in the same order whatever the number of threads (and no two threads write one
+    cell). A window's 1-D factors are computed over the whole window in every band it meets,
+    exactly as a single pass would. Gaussians and the other shapes are separate kernels, so a
+    run compiles only the shapes it uses.
+    """
+    fn = _splat_gauss if kind == 0 else _splat_shape
+    order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
+    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
+
+
+@_PAR
+def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
-    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
-    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     ivy = 1.0 / dy
-    for a in _order(pos, x0, y0, dx, dy, max(mx, 16)):
-        px, py = pos[a, 0], pos[a, 1]
-        i0, i1 = _span(px, supp, x0, dx, nx)
-        j0, j1 = _span(py, supp, y0, dy, ny)
-        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
-        sq = oy2[: j1 - j0]
-        if kind == 0:
+    nband, rows = _bands(nx, mx)
+    for band in nb.prange(nband):
+        r0, r1 = rows[band], rows[band + 1]
+        oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+        ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        for t in range(order.shape[0]):
+            a = order[t]
+            px, py = pos[a, 0], pos[a, 1]
+            i0, i1 = _span(px, supp, x0, dx, nx)
+            b0, b1 = max(i0, r0), min(i1, r1)
+            if b1 <= b0:
+                continue
+            j0, j1 = _span(py, supp, y0, dy, ny)
+            jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+            sq = oy2[: j1 - j0]
             _gauss_1d(oy, j1 - j0, dy, inv, Qy, ey, csum)
             for i in range(i0, i1):
                 ox_[i - i0] = x0 + i * dx - px
             _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
-            for i in range(i0, i1):
+            for i in range(b0, b1):
                 ox = x0 + i * dx - px
                 ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
                 if jb > ja:
                     _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
-        else:
-            c, s = _turn(kind, prm, th[a])
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
-                for j in range(ja, jb):
-                    v, _, _, _ = _cell(kind, prm, ras, ox, oy[j], c, s)
-                    out[i, j0 + j] += v
+
+
+@_PAR
+def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
+    """:func:`splat` for disks and rasters (the same bands)."""
+    nx, ny = out.shape
+    supp = prm[3]
+    m = _width(supp, dy)
+    mx = _width(supp, dx)
+    ivy = 1.0 / dy
+    nband, rows = _bands(nx, mx)
+    for band in nb.prange(nband):
+        r0, r1 = rows[band], rows[band + 1]
+        oy, oy2 = np.empty(m), np.empty(m)
+        colb, colt = np.empty(m, np.int64), np.empty(m)
+        rv, rdu = np.empty(ras.shape[1] + 3), np.empty(ras.shape[1] + 3)
+        for t in range(order.shape[0]):
+            a = order[t]
+            px, py = pos[a, 0], pos[a, 1]
+            i0, i1 = _span(px, supp, x0, dx, nx)
+            b0, b1 = max(i0, r0), min(i1, r1)
+            if b1 <= b0:
+                continue
+            j0, j1 = _span(py, supp, y0, dy, ny)
+            jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+            sq = oy2[: j1 - j0]
+            if kind == 1:
+                _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
+            elif _flat_raster(kind, prm):
+                lo, hi = _raster_cols(prm, oy, j1 - j0, colb, colt)
+                for i in range(b0, b1):
+                    ox = x0 + i * dx - px
+                    ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
+                    ja, jb = max(ja, lo), min(jb, hi)
+                    if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
+                        for j in range(ja, jb):
+                            k, tb = colb[j], colt[j]
+                            out[i, j0 + j] += (1 - tb) * rv[k] + tb * rv[k + 1]
+            else:
+                c, s = _turn(kind, prm, th[a])
+                for i in range(b0, b1):
+                    ox = x0 + i * dx - px
+                    ja, jb = _chord(ox * ox, sq, supp * supp, False, jc, ivy)
+                    for j in range(ja, jb):
+                        v, _, _, _ = _cell(kind, prm, ras, ox, oy[j], c, s)
+                        out[i, j0 + j] += v
 
 
 @nb.njit(**_JIT)
+def _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy):
+    """Add a disk DF to rows b0 … b1−1 of its window: inside the ramp (d ≤ r − w/2) the value
+    is exactly a, so only the two short stretches of the ramp evaluate :func:`_cell`; the
+    cells and values are the cell-by-cell loop's."""
+    a, r, w = prm[0], prm[1], prm[2]
+    supp = prm[3]
+    inner = (r - 0.5 * w) * (1.0 - 1e-9)  # margin: rounding never puts a ramp cell inside
+    lim_in = inner * inner if inner > 0.0 else -1.0
+    for i in range(b0, b1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, supp * supp, False, jc, ivy)
+        if jb <= ja:
+            continue
+        ka, kb = _chord(ox2, sq, lim_in, True, jc, ivy) if lim_in > 0.0 else (ja, ja)
+        ka, kb = max(ka, ja), min(kb, jb)
+        if kb <= ka:
+            ka = kb = ja
+        for j in range(ja, ka):
+            v, _, _, _ = _cell(1, prm, out, ox, oy[j], 1.0, 0.0)
+            out[i, j0 + j] += v
+        _add_const(out, i, j0, ka, kb, a)
+        for j in range(kb, jb):
+            v, _, _, _ = _cell(1, prm, out, ox, oy[j], 1.0, 0.0)
+            out[i, j0 + j] += v
+
+
+@nb.njit(**_JIT)
+def _add_const(out, i, j0, ja, jb, a):
+    for j in range(ja, jb):
+        out[i, _U(j0 + j)] += a
+
+
+@nb.njit(**_JIT)
+def _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2):
+    """(Σ ∂D/∂p·W, Σ D, C^R) of a disk DF over its window: the flat inside (value a, no
+    gradient) is counted, not visited; only the ramp's cells are evaluated."""
+    a, r, w = prm[0], prm[1], prm[2]
+    supp = prm[3]
+    inner = (r - 0.5 * w) * (1.0 - 1e-9)
+    lim_in = inner * inner if inner > 0.0 else -1.0
+    gx = gy = cap = con = 0.0
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, supp * supp, False, jc, ivy)
+        ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+        if jb > ja:
+            fa, fb = _chord(ox2, sq, lim_in, True, jc, ivy) if lim_in > 0.0 else (ja, ja)
+            fa, fb = max(fa, ja), min(fb, jb)
+            if fb <= fa:
+                fa = fb = ja
+            cap += a * (fb - fa)
+            con += a * max(0, min(fb, kb) - max(fa, ka))
+            for lo, hi in ((ja, fa), (fb, jb)):  # the two stretches of the ramp
+                for j in range(lo, hi):
+                    v, vx, vy, _ = _cell(1, prm, W, ox, oy[j], 1.0, 0.0)
+                    wt = W[i, j0 + j]
+                    gx += vx * wt
+                    gy += vy * wt
+                    cap += v
+                    if ka <= j < kb:
+                        con += v
+        if kb > ka:
+            con += _rsum(E, i, j0, ka, kb)
+    return gx, gy, cap, con
+
+
 def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     """Per-agent integrals over its own window, in one pass (area factors applied by caller).
 
@@ -304,236 +503,166 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     A Gaussian's value is e_i·e_j on the window (e_i = a·e^(−o_i²/σ²), e_j = e^(−o_j²/σ²)), so
     each row needs only Σ_j W_ij e_j and Σ_j W_ij e_j o_j over its chord (two SIMD dot
     products), Σ_j E_ij over the neighbourhood's chord and, from running sums of e_j, Σ_j e_j.
+
+    In parallel over blocks of agents (each agent's sums are its own: results do not depend
+    on the number of threads); Gaussians and the other shapes are separate kernels.
     """
+    fn = _local_gauss if kind == 0 else _local_shape
+    order = _order(pos, x0, y0, dx, dy, max(_width_py(max(prm[3], R), dx), 16))
+    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order)
+
+
+@_PAR
+def _local_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order):
+    reach = max(prm[3], R)
+    m = _width(reach, dy)
+    mx = _width(reach, dx)
+    lim, inv = _gauss_lim(prm)
+    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
+    same = R * R == lim  # the neighbourhood is the DF's disk (≤ instead of <)
+    nblk, bounds = _blocks(order.shape[0], 64)
+    for blk in nb.prange(nblk):
+        oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+        ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        eyo = np.empty(m)
+        for t in range(bounds[blk], bounds[blk + 1]):
+            a = order[t]
+            _local_gauss_agent(
+                kind, prm, ras, pos[a, 0], pos[a, 1], th[a], x0, y0, dx, dy, W, E, R,
+                lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, out[a],
+            )  # fmt: skip
+
+
+@_PAR
+def _local_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order):
+    reach = max(prm[3], R)
+    m = _width(reach, dy)
+    nblk, bounds = _blocks(order.shape[0], 64)
+    for blk in nb.prange(nblk):
+        oy, oy2 = np.empty(m), np.empty(m)
+        colb, colt = np.empty(m, np.int64), np.empty(m)
+        rv, rdu = np.empty(ras.shape[1] + 3), np.empty(ras.shape[1] + 3)
+        for t in range(bounds[blk], bounds[blk + 1]):
+            a = order[t]
+            _local_shape_agent(
+                kind, prm, ras, pos[a, 0], pos[a, 1], th[a], x0, y0, dx, dy, W, E, R,
+                oy, oy2, out[a], colb, colt, rv, rdu,
+            )  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _local_gauss_agent(
+    kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
+    lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, res,
+):  # fmt: skip
+    """The integrals of :func:`local` for one agent with a Gaussian DF, into ``res`` (5,)."""
+    nx, ny = W.shape
+    supp = prm[3]
+    reach = max(supp, R)
+    R2 = R * R
+    ivy = 1.0 / dy
+    i0, i1 = _span(px, reach, x0, dx, nx)
+    j0, j1 = _span(py, reach, y0, dy, ny)
+    n = j1 - j0
+    jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+    sq = oy2[:n]
+    gx = gy = gt = cap = con = 0.0
+    _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
+    for i in range(i0, i1):
+        ox_[i - i0] = x0 + i * dx - px
+    _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
+    for j in range(n):
+        eyo[j] = ey[j] * oy[j]
+    for i in range(i0, i1):
+        ox = x0 + i * dx - px
+        ox2 = ox * ox
+        ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+        if same and jb > ja:
+            ka, kb = _widen(ox2, sq, R2, ja, jb)
+        else:
+            ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+        if jb > ja:
+            e = prm[0] * ex[i - i0]
+            s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
+            gx += e * ox * s0
+            gy += e * s1
+            cap += e * (csum[jb] - csum[ja])
+            la, lb = max(ja, ka), min(jb, kb)
+            if lb > la:
+                con += e * (csum[lb] - csum[la])
+        if kb > ka:
+            con += _rsum(E, i, j0, ka, kb)
+    k = 2.0 * inv
+    gx *= k
+    gy *= k
+    res[0] = gx
+    res[1] = gy
+    res[2] = gt
+    res[3] = cap
+    res[4] = con
+
+
+@nb.njit(**_JIT)
+def _local_shape_agent(
+    kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
+    oy, oy2, res, colb, colt, rv, rdu,
+):  # fmt: skip
+    """The integrals of :func:`local` for one agent with a disk or raster DF, into ``res``."""
     nx, ny = W.shape
     supp = prm[3]
     reach = max(supp, R)
     R2 = R * R
     s2 = supp * supp
-    m = _width(reach, dy)
-    mx = _width(reach, dx)
-    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
-    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
-    eyo = np.empty(m)
-    lim, inv = _gauss_lim(prm)
-    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
-    same = R2 == lim  # the neighbourhood is the DF's disk (≤ instead of <)
     ivy = 1.0 / dy
-    for a in _order(pos, x0, y0, dx, dy, max(mx, 16)):
-        px, py = pos[a, 0], pos[a, 1]
-        i0, i1 = _span(px, reach, x0, dx, nx)
-        j0, j1 = _span(py, reach, y0, dy, ny)
-        n = j1 - j0
-        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
-        sq = oy2[:n]
-        gx = gy = gt = cap = con = 0.0
-        if kind == 0:
-            _gauss_1d(oy, n, dy, inv, Qy, ey, csum)
-            for i in range(i0, i1):
-                ox_[i - i0] = x0 + i * dx - px
-            _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
-            for j in range(n):
-                eyo[j] = ey[j] * oy[j]
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ox2 = ox * ox
-                ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
-                if same and jb > ja:
-                    ka, kb = _widen(ox2, sq, R2, ja, jb)
-                else:
-                    ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
-                if jb > ja:
-                    e = prm[0] * ex[i - i0]
-                    s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
-                    gx += e * ox * s0
-                    gy += e * s1
-                    cap += e * (csum[jb] - csum[ja])
-                    la, lb = max(ja, ka), min(jb, kb)
-                    if lb > la:
-                        con += e * (csum[lb] - csum[la])
-                if kb > ka:
-                    con += _rsum(E, i, j0, ka, kb)
-            k = 2.0 * inv
-            gx *= k
-            gy *= k
-        else:
-            c, s = _turn(kind, prm, th[a])
-            for i in range(i0, i1):
-                ox = x0 + i * dx - px
-                ox2 = ox * ox
-                ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
-                ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
-                for j in range(ja, jb):
-                    v, vx, vy, vt = _cell(kind, prm, ras, ox, oy[j], c, s)
-                    w = W[i, j0 + j]
-                    gx += vx * w
-                    gy += vy * w
-                    gt += vt * w
-                    cap += v
-                    if ka <= j < kb:
-                        con += v
-                if kb > ka:
-                    con += _rsum(E, i, j0, ka, kb)
-        out[a, 0] = gx
-        out[a, 1] = gy
-        out[a, 2] = gt
-        out[a, 3] = cap
-        out[a, 4] = con
-
-
-@nb.njit(**_SUM)
-def _pf_sum(px, py, qx, qy, rho, gpf, gd):
-    """Σ_q K(q − p) ρ_q over a list of cells; a cell at the point itself adds nothing."""
-    ux = uy = 0.0
-    g2 = gpf * gpf
-    for c in range(qx.shape[0]):
-        ox = qx[c] - px
-        oy = qy[c] - py
-        d2 = ox * ox + oy * oy
-        k = gpf * rho[c] / (math.sqrt(d2) * (gd + g2 * d2)) if d2 > 0.0 else 0.0
-        ux += k * ox
-        uy += k * oy
-    return ux, uy
-
-
-@nb.njit(**_JIT)
-def pf_direct(pos, qx, qy, rho, gpf, gd, out):
-    """Eq. 15 summed directly: out_i = Σ_q γ_PF (q − p_i)/d · ρ_q / (γ_D + γ_PF² d²)."""
-    for a in range(pos.shape[0]):
-        out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
-
-
-@nb.njit(**_JIT)
-def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
-    """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
-
-    w = 1 for d ≤ r1, a cosine taper to 0 at r2. The far part K·(1 − w) is smooth and is
-    evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`).
-    """
-    nx, ny = rho.shape
-    lim = r2 * r2
-    m = _width(r2, dy)
-    oy, oy2 = np.empty(m), np.empty(m)
-    ivy = 1.0 / dy
-    for a in _order(pos, x0, y0, dx, dy, max(m, 16)):
-        px, py = pos[a, 0], pos[a, 1]
-        i0, i1 = _span(px, r2, x0, dx, nx)
-        j0, j1 = _span(py, r2, y0, dy, ny)
-        jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
-        sq = oy2[: j1 - j0]
-        ja = jb = 0
-        ux = uy = 0.0
+    i0, i1 = _span(px, reach, x0, dx, nx)
+    j0, j1 = _span(py, reach, y0, dy, ny)
+    n = j1 - j0
+    jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
+    sq = oy2[:n]
+    gx = gy = gt = cap = con = 0.0
+    if kind == 1:
+        gx, gy, cap, con = _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2)
+    elif _flat_raster(kind, prm):
+        lo, hi = _raster_cols(prm, oy, n, colb, colt)
+        cell = prm[2]
         for i in range(i0, i1):
             ox = x0 + i * dx - px
             ox2 = ox * ox
-            ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+            ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+            ja, jb = max(ja, lo), min(jb, hi)
+            ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
+            if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
+                for j in range(ja, jb):
+                    k, tb = colb[j], colt[j]
+                    v = (1 - tb) * rv[k] + tb * rv[k + 1]
+                    w = W[i, j0 + j]
+                    gx -= ((1 - tb) * rdu[k] + tb * rdu[k + 1]) * w
+                    gy -= (rv[k + 1] - rv[k]) / cell * w
+                    cap += v
+                    if ka <= j < kb:
+                        con += v
+            if kb > ka:
+                con += _rsum(E, i, j0, ka, kb)
+    else:
+        c, s = _turn(kind, prm, tha)
+        for i in range(i0, i1):
+            ox = x0 + i * dx - px
+            ox2 = ox * ox
+            ja, jb = _chord(ox2, sq, s2, False, jc, ivy)
+            ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
             for j in range(ja, jb):
-                q = rho[i, j0 + j]
-                d2 = ox2 + oy2[j]
-                if q <= 0.0 or d2 <= 0.0:
-                    continue
-                d = math.sqrt(d2)
-                w = 1.0 if d <= r1 else 0.5 * (1.0 + math.cos(math.pi * (d - r1) / (r2 - r1)))
-                k = w * gpf * q / (d * (gd + gpf * gpf * d2))
-                ux += k * ox
-                uy += k * oy[j]
-        out[a, 0] = ux
-        out[a, 1] = uy
-
-
-@nb.njit(**_JIT)
-def bilinear_sample(F, x0, y0, dx, dy, pos, out):
-    """Sample a node field F (nodes −1 … n, i.e. F[i + 1] is cell i) at points, bilinearly."""
-    mx, my = F.shape[0], F.shape[1]
-    for a in range(pos.shape[0]):
-        fx = (pos[a, 0] - x0) / dx + 1.0
-        fy = (pos[a, 1] - y0) / dy + 1.0
-        i = min(max(int(math.floor(fx)), 0), mx - 2)
-        j = min(max(int(math.floor(fy)), 0), my - 2)
-        tx = fx - i
-        ty = fy - j
-        for c in range(F.shape[2]):
-            out[a, c] = (
-                (1 - tx) * (1 - ty) * F[i, j, c]
-                + tx * (1 - ty) * F[i + 1, j, c]
-                + (1 - tx) * ty * F[i, j + 1, c]
-                + tx * ty * F[i + 1, j + 1, c]
-            )
-
-
-@nb.njit(**_JIT)
-def _lagrange(f, n, w):
-    """Start s and weights w[0:m] of the m = min(4, n)-point Lagrange stencil at the
-    fractional index f (cells s … s+m−1, as centred on f as the n cells allow)."""
-    m = min(4, n)
-    s = min(max(int(math.floor(f)) - (m - 1) // 2, 0), n - m)
-    x = f - s
-    for a in range(m):
-        v = 1.0
-        for b in range(m):
-            if b != a:
-                v *= (x - b) / (a - b)
-        w[a] = v
-    return s, m
-
-
-@nb.njit(**_JIT)
-def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
-    """Sample two cell-centre fields (n_x, n_y) at points with 4×4-point Lagrange (cubic)
-    interpolation; in the half cell beyond the outer centres the end stencil extrapolates.
-
-    The far field of Eq. 15 is smooth on the scale of a few cells but not flat on it:
-    bilinear sampling leaves errors of a few 1e−3 next to sharp error edges, cubic ≈ 1e−5.
-    """
-    mx, my = Fx.shape
-    wx = np.empty(4)
-    wy = np.empty(4)
-    for a in range(pos.shape[0]):
-        si, mi = _lagrange((pos[a, 0] - x0) / dx, mx, wx)
-        sj, mj = _lagrange((pos[a, 1] - y0) / dy, my, wy)
-        ux = uy = 0.0
-        for i in range(mi):
-            for j in range(mj):
-                w = wx[i] * wy[j]
-                ux += w * Fx[si + i, sj + j]
-                uy += w * Fy[si + i, sj + j]
-        out[a, 0] = ux
-        out[a, 1] = uy
-
-
-@nb.njit(**_JIT)
-def anterpolate_cubic(rho, c, f0x, f0y, out):
-    """Spread a cell field onto the nodes of a grid ``c`` times coarser: fine cell (i, j), at
-    fractional node index (f0x + i/c, f0y + j/c), gives its value to the 4×4 nearest nodes
-    with the weights of 4-point Lagrange (cubic) interpolation; ``out`` (m_x, m_y) is added to.
-
-    This is the adjoint of :func:`cubic_sample_cells`: for any cubic f,
-    Σ_IJ out_IJ f(node_IJ) = Σ_ij rho_ij f(cell_ij), so the coarse masses have the fine
-    field's moments up to order 3 and a smooth kernel convolved with them errs only at 4th
-    order in the coarse spacing (a plain block sum keeps only the mass and errs at 1st order
-    next to sharp edges of the field).
-    """
-    nx, ny = rho.shape
-    mx, my = out.shape
-    w = np.empty(4)
-    sy = np.empty(ny, np.int64)
-    wy = np.zeros((ny, 4))
-    ky = min(4, my)
-    for j in range(ny):
-        s, _ = _lagrange(f0y + j / c, my, w)
-        sy[j] = s
-        for b in range(ky):
-            wy[j, b] = w[b]
-    tmp = np.zeros((mx, ny))
-    for i in range(nx):
-        s, m = _lagrange(f0x + i / c, mx, w)
-        for a in range(m):
-            wa = w[a]
-            for j in range(ny):
-                tmp[s + a, j] += wa * rho[i, j]
-    for i in range(mx):
-        for j in range(ny):
-            v = tmp[i, j]
-            if v != 0.0:
-                for b in range(ky):
-                    out[i, sy[j] + b] += wy[j, b] * v
+                v, vx, vy, vt = _cell(kind, prm, ras, ox, oy[j], c, s)
+                w = W[i, j0 + j]
+                gx += vx * w
+                gy += vy * w
+                gt += vt * w
+                cap += v
+                if ka <= j < kb:
+                    con += v
+            if kb > ka:
+                con += _rsum(E, i, j0, ka, kb)
+    res[0] = gx
+    res[1] = gy
+    res[2] = gt
+    res[3] = cap
+    res[4] = con

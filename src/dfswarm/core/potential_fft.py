@@ -10,11 +10,11 @@ split with a smooth partition of unity w(d) (1 inside r1, cosine taper to 0 at r
   (bilinear interpolation would leave errors of ~1e−2 next to sharp error edges on coarse
   grids, cubic ~1e−4);
 * near part K·w: summed directly over the cells within r2 of each agent, at the agent's
-  exact position (:func:`dfswarm.kernels.pf_near`).
+  exact position (:func:`dfswarm.core.pf_kernels.pf_near`).
 
 Two levels (``coarsen = c > 1``, the default c = 2): the far part is computed on nodes c
 cells apart. ρ is spread onto them with the adjoint of cubic interpolation
-(:func:`dfswarm.kernels.anterpolate_cubic`, moments up to order 3 kept; a plain sum over
+(:func:`dfswarm.core.pf_kernels.anterpolate_cubic`, moments up to order 3 kept; a plain sum over
 c × c blocks errs by ~1.5 % next to the sharp edges of truncated DFs), and the taper is moved
 out to (r1, r2) = (2, 9)·c cells, where the far kernel is smoother on the coarse nodes than
 the single-level one, (3, 8) cells, is on the cells. The FFTs get ~c² smaller, the near sum
@@ -33,15 +33,19 @@ evaluation costs less.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import scipy.fft as sfft
 
-from . import kernels
+from . import pf_kernels as kernels
 from .grid import Grid
+from .pfkernel import pf_weight_masked
 
 COARSEN = 2  # default coarsening of the far field's grid
+COARSENINGS = (2, 4, 8)  # what :func:`best_coarsening` chooses from
+MIN_COARSE_NODES = 32  # a coarser far field needs at least this many nodes per axis
 NEAR_CELLS = (3.0, 8.0)  # r1, r2 in cells, single level
 COARSE_NEAR_NODES = (2.0, 9.0)  # r1, r2 in coarse node spacings (c cells), two levels
 # Costs on one core, measured with ``dfswarm bench`` (Xeon, AVX2 code from Numba/pocketfft):
@@ -114,9 +118,34 @@ def fft_seconds(grid: Grid, n_agents: int, coarsen: int | None = None) -> float:
     )
 
 
+def best_coarsening(grid: Grid, n_agents: int) -> int:
+    """The coarsening of the far field's grid that costs least for ``n_agents`` points.
+
+    Few agents on a large grid: the FFTs dominate and a coarser far field (c = 4, 8: 16, 64
+    times fewer nodes) pays for a larger near disk (r2 = 9c cells) around each agent; many
+    agents: the near sums dominate and c = 2 (the default) is cheapest. Each c keeps the
+    kernel split at the same number of coarse nodes, so the accuracy is that of c = 2 on the
+    scale of c cells (checked against the direct sum in the tests and by ``dfswarm bench``).
+    """
+    return _plan(grid, int(n_agents))[0]
+
+
+@functools.lru_cache(maxsize=256)
+def _plan(grid: Grid, n_agents: int) -> tuple[int, float]:
+    """(best coarsening, its estimated seconds), cached: asked on every step."""
+    best, cost = COARSEN, math.inf
+    for c in COARSENINGS:
+        if min(grid.nx, grid.ny) < MIN_COARSE_NODES * c and c != COARSEN:
+            continue
+        t = fft_seconds(grid, n_agents, c)
+        if t < cost * (1.0 - 1e-9):
+            best, cost = c, t
+    return best, cost
+
+
 def direct_is_cheaper(grid: Grid, n_agents: int, n_positive: int) -> bool:
     """Whether the direct sum over ``n_positive`` cells beats the FFT for ``n_agents`` points."""
-    return DIRECT_PAIR_S * n_agents * n_positive <= fft_seconds(grid, n_agents)
+    return DIRECT_PAIR_S * n_agents * n_positive <= _plan(grid, int(n_agents))[1]
 
 
 class PotentialFFT:
@@ -146,13 +175,12 @@ class PotentialFFT:
             grid.origin[1] - self._f0y * self.spacing[1],
         )
         self.shape = padded_shape(grid, c)
+        self.workers = 1  # threads of the FFTs (the engine sets its own)
         ox = np.arange(-(mx - 1), mx)[:, None] * self.spacing[0]
         oy = np.arange(-(my - 1), my)[None, :] * self.spacing[1]
         d2 = ox * ox + oy * oy
-        d = np.sqrt(d2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mag = np.where(d > 0, self.gamma_pf / (d * (self.gamma_d + self.gamma_pf**2 * d2)), 0.0)
-        mag *= 1.0 - taper(d, self.r1, self.r2)
+        mag = pf_weight_masked(1.0, d2, self.gamma_pf, self.gamma_d)
+        mag *= 1.0 - taper(np.sqrt(d2), self.r1, self.r2)
         # the field at node m is Σ_c ρ_c K(c − m) = −(ρ ∗ K)(m) since K is odd
         kern = np.stack([-mag * ox, -mag * oy]).astype(np.float32)
         self._spec = sfft.rfft2(kern, s=self.shape, axes=(1, 2), workers=1)
@@ -175,13 +203,14 @@ class PotentialFFT:
         """
         mx, my = self.nodes
         ly = self.shape[1]
-        r = sfft.rfft2(self.node_masses(rho), s=self.shape, workers=1)
+        w = self.workers
+        r = sfft.rfft2(self.node_masses(rho), s=self.shape, workers=w)
         out = []
         prod = np.empty_like(r)
         for c in range(2):
             np.multiply(self._spec[c], r, out=prod)
-            cols = sfft.ifft(prod, axis=0, workers=1, overwrite_x=True)
-            rows = sfft.irfft(cols[mx - 1 : 2 * mx - 1], n=ly, axis=1, workers=1)
+            cols = sfft.ifft(prod, axis=0, workers=w, overwrite_x=True)
+            rows = sfft.irfft(cols[mx - 1 : 2 * mx - 1], n=ly, axis=1, workers=w)
             out.append(rows[:, my - 1 : 2 * my - 1])
         return out[0], out[1]
 

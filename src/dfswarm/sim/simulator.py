@@ -100,7 +100,8 @@ class Simulator(MissionEdits):
     ``law`` overrides every group's law (a name keeps the group's gains); ``backend`` and
     ``pf_method`` choose the numerical path (see :class:`dfswarm.core.engine.Engine`);
     ``dt`` and ``duration`` override the scenario's; ``communication`` (a
-    :class:`dfswarm.Communication`) overrides the scenario's information model.
+    :class:`dfswarm.Communication`) overrides the scenario's information model; ``threads``:
+    how many cores the kernels use (None: all; the results do not depend on it).
     """
 
     def __init__(
@@ -114,6 +115,7 @@ class Simulator(MissionEdits):
         duration: float | None = None,
         safety: SafetyFilter | None = None,
         communication: Communication | None = None,
+        threads: int | None = None,
     ) -> None:
         from ..core.engine import Engine
         from .scenario import resolve_law
@@ -153,7 +155,7 @@ class Simulator(MissionEdits):
         if self.communication is not None and not self.communication.is_global:
             self.probes.update(COMM_PROBES)
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
-                             reuse_buffers=True)  # fmt: skip
+                             reuse_buffers=True, threads=threads)  # fmt: skip
         self.pf_counts: dict[str, int] = {}
         self.version = 0  # bumped by every mission edit
         self._bound: tuple | None = None
