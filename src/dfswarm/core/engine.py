@@ -16,7 +16,7 @@ Everything here is pure: arrays in, arrays out.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -191,7 +191,7 @@ class Engine:
             self._splat(grp.footprint, grp.prm, grp.ras, pos[a], th[a], current[grp.task])
         return FieldState(self, pos, th, t, current)
 
-    def _buffer(self, k: int) -> tuple[np.ndarray, ...]:
+    def _buffer(self, k: int) -> tuple[Any, ...]:
         """(D, E, W, ρ) arrays for task k: reused with ``reuse_buffers``, else fresh."""
         if not self.reuse_buffers:
             return (np.zeros(self.grid.shape), np.empty(self.grid.shape), None, None)

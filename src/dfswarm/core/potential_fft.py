@@ -239,14 +239,14 @@ class PotentialFFT:
         F[1:-1, 1:-1, 1] = fy
         for axis in (0, 1):
             if F.shape[axis] > 3:
-                lo = [slice(None)] * 3
+                lo: list[int | slice] = [slice(None)] * 3
                 for node, a, b in ((0, 1, 2), (-1, -2, -3)):
                     lo[axis] = node
                     ia, ib = list(lo), list(lo)
                     ia[axis], ib[axis] = a, b
                     F[tuple(lo)] = 2.0 * F[tuple(ia)] - F[tuple(ib)]
             else:  # a single cell on this axis: the field is constant along it
-                lo = [slice(None)] * 3
+                lo = [slice(None), slice(None), slice(None)]
                 for node in (0, -1):
                     lo[axis] = node
                     ia = list(lo)

@@ -189,7 +189,8 @@ class Task:
             X, Y = grid.mesh()
             s = np.broadcast_to(np.asarray(s(X, Y), float), grid.shape)
         if np.isscalar(s):
-            return None if float(s) == 1.0 else np.full(grid.shape, float(s))
+            v = float(s)  # type: ignore[arg-type]  # a scalar here
+            return None if v == 1.0 else np.full(grid.shape, v)
         s = np.asarray(s, float)
         if s.shape != grid.shape:
             raise ValueError(f"sigma array must have the grid's shape {grid.shape}")
