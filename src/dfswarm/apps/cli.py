@@ -307,14 +307,13 @@ def validate(scenario: str) -> None:
 @_handled
 def list_() -> None:
     """List the bundled scenarios with their one-line description."""
-    from ..mission.load import bundled_scenarios, load_scenario
+    from ..mission.load import bundled_description, bundled_scenarios
 
     names = list(bundled_scenarios())
     width = max((len(n) for n in names), default=0)
     for name in names:
         try:
-            notes = load_scenario(name).notes or ""
-            first = notes.strip().splitlines()[0] if notes.strip() else ""
+            first = bundled_description(name)
         except (ValueError, OSError) as exc:
             first = f"(invalid: {_one_line(exc)})"
         click.echo(f"{name:<{width}}  {first}".rstrip())

@@ -57,6 +57,14 @@ def bundled_path(name: str) -> Path:
     raise ScenarioError("", "", _not_found(name))
 
 
+def bundled_description(name: str) -> str:
+    """The first line of a bundled scenario's ``description`` (read without building it: the
+    tests check that every bundled scenario loads)."""
+    with bundled_path(name).open("rb") as f:
+        text = str(tomllib.load(f).get("description", "")).strip()
+    return text.splitlines()[0] if text else ""
+
+
 def _not_found(source: str) -> str:
     names = bundled_scenarios()
     return (
