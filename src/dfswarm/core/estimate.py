@@ -26,7 +26,22 @@ import math
 import numba as nb
 import numpy as np
 
-from .kernels import _JIT, _add_row, _cell, _chord, _gauss_lim, _span, _turn, local
+from .kernels import (
+    _JIT,
+    _add_row,
+    _cell,
+    _chord,
+    _gauss_lim,
+    _local_gauss,
+    _local_shape,
+    _span,
+    _turn,
+)
+
+# the serial compiled variants: callable from inside another compiled function (the
+# Python-level kernels pick serial or parallel and cannot be called from compiled code)
+_local_gauss_serial = _local_gauss.serial
+_local_shape_serial = _local_shape.serial
 
 
 @nb.njit(**_JIT)
@@ -101,6 +116,7 @@ def local_corrected(
     W = np.zeros((nx, ny))
     weighted = sigma.size > 0
     one = np.empty((1, 5))
+    first = np.zeros(1, dtype=np.int64)  # the one agent of the one-agent calls below
     for a in range(pos.shape[0]):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, reach, x0, dx, nx)
@@ -119,8 +135,12 @@ def local_corrected(
                     W[i, j] = (2.0 * e if power == 2.0 else power * e ** (power - 1.0)) * sw
                 else:
                     W[i, j] = 0.0
-        local(own_kind, own_prm, own_ras, pos[a : a + 1], th[a : a + 1], x0, y0, dx, dy,
-              W, E, R, one)  # fmt: skip
+        if own_kind == 0:
+            _local_gauss_serial(own_kind, own_prm, own_ras, pos[a : a + 1], th[a : a + 1],
+                                x0, y0, dx, dy, W, E, R, one, first)  # fmt: skip
+        else:
+            _local_shape_serial(own_kind, own_prm, own_ras, pos[a : a + 1], th[a : a + 1],
+                                x0, y0, dx, dy, W, E, R, one, first)  # fmt: skip
         for c in range(5):
             out[a, c] = one[0, c]
         for i in range(i0, i1):
