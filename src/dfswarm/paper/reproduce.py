@@ -421,5 +421,5 @@ def reproduce(names: list[str] | None, out: Path, *, quiet: bool = False) -> Pat
     wanted = set(figures)
     claims = [c for c in claims if c.figure in wanted]
     report = write_report(out, figures, results, claims)
-    log(f"{len(results)} runs, {time.perf_counter() - t0:.1f} s; report: {report}")
+    log(f"{len(results)} runs, {time.perf_counter() - t0:.1f} s")  # the caller names the report
     return report
