@@ -64,6 +64,12 @@ def test_summary_reports_safety(crowd, tmp_path):
     assert block["min_separation"] == 0.5 and block["obstacles"] == 2
     assert block["smallest_distance"] >= 0.5 * (1 - 1e-3)
     assert isinstance(block["deadlocked"], list)
+    ds = dfs.load_trajectory(tmp_path / "run" / "trajectory.nc")  # the record, written too
+    np.testing.assert_array_equal(
+        ds["safety_min_distance"].values, res.extra["safety_min_distance"]
+    )
+    np.testing.assert_array_equal(ds["safety_held_s"].values, res.extra["safety_held_s"])
+    assert ds["safety_min_distance"].values.min() == pytest.approx(block["smallest_distance"])
 
 
 def test_the_filter_leaves_safe_commands_alone():

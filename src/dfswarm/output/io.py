@@ -281,6 +281,13 @@ def to_dataset(result: Result) -> xr.Dataset:
         data["components"] = var(("time",), np.asarray(x["components"], float),
                                  "connected components of the communication graph",
                                  "1")  # fmt: skip
+    if "safety_held_s" in result.extra:  # the scenario's safety filter ran
+        held = np.asarray(result.extra["safety_held_s"], float)
+        dmin = np.asarray(result.extra["safety_min_distance"], float)
+        what = "time the safety filter has held the agent still"
+        data["safety_held_s"] = var(("time", "agent"), held, what, "s")
+        what = "smallest distance between two active agents"
+        data["safety_min_distance"] = var(("time",), dmin, what, L)
     if result.target_task.size == 0:  # SciPy cannot read back a zero-length dimension
         for name in ("target_positions", "target_task"):
             del data[name]
