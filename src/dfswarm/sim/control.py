@@ -10,6 +10,8 @@ import numpy as np
 
 from .state import Mode
 
+_INACTIVE = int(Mode.INACTIVE)
+
 if TYPE_CHECKING:
     from ..core.engine import FieldState
     from .laws import Law
@@ -29,7 +31,7 @@ def run_laws(
     n = len(fields.positions)
     u = np.zeros((n, 2))
     turn = np.zeros(n)
-    mode = np.full(n, Mode.INACTIVE, dtype=np.int8)
+    mode = np.full(n, _INACTIVE, dtype=np.int8)
     states = list(law_states)
     methods: list[str] = []
     engine = fields.engine

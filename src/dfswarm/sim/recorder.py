@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .result import Result
-from .state import Mode, SimState, Status
+from .state import PENDING, Mode, SimState, Status
 
 if TYPE_CHECKING:
     from .simulator import Evaluation, Simulator
@@ -45,9 +45,7 @@ class Recorder:
         self.samples.append(
             {
                 "time": t,
-                "positions": np.where(
-                    state.status[:, None] == Status.PENDING, np.nan, state.positions
-                ),
+                "positions": np.where(state.status[:, None] == PENDING, np.nan, state.positions),
                 "headings": np.array(state.headings),
                 "cost": ev.cost,
                 "task_cost": np.array(ev.task_cost),

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -72,6 +72,7 @@ class Evaluation:
     mode: np.ndarray  # (n,) int8 Mode
     membership: np.ndarray  # (n, M) bool: active agent serves task
     law_states: tuple[Any, ...]
+    members: list[np.ndarray] = field(default_factory=list)  # per group: its active agents
     informed: Any = None  # what the laws read when agents act on their own estimates
 
 
@@ -221,6 +222,7 @@ class Simulator(MissionEdits):
             membership=self._serving & state.active[:, None],
             law_states=law_states,
             informed=None if view is fs else view,
+            members=members,
         )
         if not math.isfinite(fs.cost):
             raise SimulationError(state.step, state.time, "the cost J")
@@ -295,7 +297,7 @@ class Simulator(MissionEdits):
         th = np.array(state.headings)
         vel = np.array(state.velocities)
         vel[~act] = 0.0
-        for gi, ag in enumerate(self.members(state)):
+        for gi, ag in enumerate(ev.members):
             if ag.size:
                 self._check_step_length(state, ag, u[ag], self.vehicles[gi])
                 pos[ag], th[ag], vel[ag] = self.vehicles[gi].move(

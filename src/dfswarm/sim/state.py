@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,9 @@ class Mode(IntEnum):
     EXTERNAL = 2  # driven by an outside command (a person, a policy)
     BASELINE = 3  # a classical baseline law (Lloyd, assignment, ergodic)
 
+
+# plain ints for per-step array comparisons (an IntEnum operand costs NumPy attribute look-ups)
+PENDING, ACTIVE, LOST = int(Status.PENDING), int(Status.ACTIVE), int(Status.LOST)
 
 STATUS_NAMES = {int(s): s.name.lower() for s in Status}
 MODE_NAMES = {int(m): m.name.lower() for m in Mode}
@@ -72,9 +76,10 @@ class SimState:
     def n_agents(self) -> int:
         return len(self.status)
 
-    @property
+    @cached_property
     def active(self) -> np.ndarray:
-        return self.status == Status.ACTIVE
+        """(n,) bool: active agents (computed once per state: states are immutable)."""
+        return self.status == ACTIVE
 
     def replace(self, **changes: Any) -> SimState:
         return replace(self, **changes)
