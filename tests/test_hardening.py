@@ -634,3 +634,27 @@ def test_mp4_without_ffmpeg_refused_before_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(sim, "simulate", lambda *a, **k: pytest.fail("simulated"))
     res = _invoke("run", _mission(tmp_path), "--out", tmp_path / "o", "--animate", "mp4")
     _one_error_line(res, 2, "ffmpeg")
+
+
+def test_ctrl_c_inside_a_c_callback_stops_the_run_at_its_next_step(monkeypatch):
+    """Numba's compiler calls back into Python from C; a Ctrl-C landing there is swallowed and
+    would be printed as an 'ignored exception' traceback. The CLI's hook keeps it instead, and
+    the run stops at its next step; anything else is reported as Python would."""
+    import types
+
+    from dfswarm.apps import cli
+
+    printed = []
+    monkeypatch.setattr(sys, "__unraisablehook__", lambda u: printed.append(u))
+    monkeypatch.setattr(cli, "_interrupt_pending", [])
+    steps = []
+    progress = cli._interruptible(lambda k, n: steps.append(k))
+    progress(1, 10)
+    cli._interrupt_in_callback(types.SimpleNamespace(exc_type=KeyboardInterrupt))
+    assert printed == [] and steps == [1]
+    with pytest.raises(KeyboardInterrupt):
+        progress(2, 10)
+    assert steps == [1]
+    other = types.SimpleNamespace(exc_type=ValueError)
+    cli._interrupt_in_callback(other)
+    assert printed == [other]

@@ -62,7 +62,10 @@ def _handled(func: Callable[..., Any]) -> Callable[..., Any]:
 
         old_term = _terminate_like_ctrl_c()
         try:
-            return func(*args, **kwargs)
+            out = func(*args, **kwargs)
+            if _interrupt_pending:  # Ctrl-C came inside a C callback; the work is complete
+                raise KeyboardInterrupt
+            return out
         except (_BadInput, OutputError) as exc:
             click.echo(f"error: {_one_line(exc)}", err=True)
             sys.exit(EXIT_BAD_INPUT)
@@ -186,6 +189,33 @@ class _Progress:
 @click.version_option(package_name="dfswarm", prog_name="dfswarm")
 def main() -> None:
     """Cooperative control of swarms with descriptor functions."""
+    sys.unraisablehook = _interrupt_in_callback
+
+
+_interrupt_pending: list[bool] = []  # a Ctrl-C swallowed by a C callback, still to act on
+
+
+def _interrupt_in_callback(unraisable) -> None:
+    """A Ctrl-C (or SIGTERM) that lands inside a C callback — Numba's compiler and its code
+    cache call back into Python — is swallowed there, and Python would print a traceback as
+    an 'ignored' exception. Remember it instead: the run stops at its next step
+    (:func:`_interruptible`), or the command at its end, like any Ctrl-C (exit 130)."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        _interrupt_pending.append(True)
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+def _interruptible(progress: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
+    """``simulate``'s progress callback that also acts on a swallowed Ctrl-C."""
+
+    def call(step: int, steps: int) -> None:
+        if _interrupt_pending:
+            raise KeyboardInterrupt
+        if progress is not None:
+            progress(step, steps)
+
+    return call
 
 
 @main.command()
@@ -266,7 +296,8 @@ def run(
     with run_directory(out, overwrite=overwrite) as stage:
         progress = _Progress(sc.name) if talk and sys.stderr.isatty() else None
         try:
-            result = simulate(sc, law=law, backend=backend, duration=duration, progress=progress)
+            result = simulate(sc, law=law, backend=backend, duration=duration,
+                              progress=_interruptible(progress))  # fmt: skip
         except SimulationError as exc:
             raise _RunFailed(exc) from None
         except ValueError as exc:  # the file was validated: only --duration can be refused here

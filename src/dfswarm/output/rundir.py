@@ -159,9 +159,9 @@ def _lock(path: Path) -> int:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            text = os.read(fd, 32).decode(errors="replace").strip()
+            pid = _holder(fd)
             os.close(fd)
-            raise OutputBusy(path, int(text) if text.isdigit() else None) from None
+            raise OutputBusy(path, pid) from None
         try:  # the file may have been removed by the holder just before we locked it
             same = os.stat(lock).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
@@ -171,6 +171,19 @@ def _lock(path: Path) -> int:
             os.write(fd, str(os.getpid()).encode())
             return fd
         os.close(fd)
+
+
+def _holder(fd: int) -> int | None:
+    """The pid in a lock file that another process holds. It writes its pid just after
+    taking the lock, so an empty file is read again for a moment before giving up."""
+    import time
+
+    for _ in range(50):
+        text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+        if text.isdigit():
+            return int(text)
+        time.sleep(0.01)
+    return None
 
 
 def _unlock(path: Path, fd: int) -> None:
