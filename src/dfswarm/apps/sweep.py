@@ -19,8 +19,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..output.sweep_table import EXTRA_HINT  # the one wording of the [sweep] extra's hint
+
 SCHEDULER_ENV = "DFSWARM_SCHEDULER"
-EXTRA_HINT = "install the optional extra: pip install 'dfswarm[sweep]'"
 
 
 def _distributed():

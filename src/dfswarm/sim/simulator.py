@@ -5,6 +5,7 @@ One step, in one place, in this order::
 
     bind (who serves which task) → fields (D*, D, E, J) → what each agent knows → laws
     → outside commands → safety filter → vehicle dynamics → time advances → events due
+    → communication round (what each agent hears, for the next step)
 
 ``reset()`` gives the state at t = 0 (events due at 0 applied); ``step(state, command)`` gives
 the next state and an :class:`Evaluation` of the instant it started from (cost, modes and
@@ -152,7 +153,6 @@ class Simulator(MissionEdits):
             from .safety import attach
 
             attach(self)  # the scenario's [safety] / [[obstacles]]: filter and its probes
-
         if self.communication is not None and not self.communication.is_global:
             self.probes.update(COMM_PROBES)
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
