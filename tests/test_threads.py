@@ -65,25 +65,29 @@ def test_parallel_kernels_match_the_dense_reference(fp, always_parallel):
     np.testing.assert_allclose(fast["u"], ref["u"], rtol=0, atol=1e-9 * scale)
 
 
-def test_the_cost_is_summed_in_fixed_chunks_whatever_the_threads(always_parallel):
-    """More need cells than one chunk: J is the same with 1 and with all threads, and equals
-    the plain sum to rounding."""
+def test_the_cost_is_summed_tile_by_tile_whatever_the_threads(always_parallel):
+    """Many tiles (and partial ones at the edges): J is the same with 1 and with all threads,
+    equals the plain sum to rounding, and so do W and ρ, for power 2 (the SIMD stretch) and 3."""
     rng = np.random.default_rng(3)
-    n = 3 * fieldpass.CHUNK + 17
-    dstar = rng.random((n // 100 + 1, 100))
+    dstar = rng.random((301, 187)) * (rng.random((301, 187)) < 0.8)  # some cells without need
     cur = 0.5 * rng.random(dstar.shape)
-    need = np.flatnonzero(dstar > 0.0)
-    out = []
-    for th in (1, jit.MAX_THREADS):
-        jit.use_threads(th)
-        out.append(fieldpass.error_fields(dstar, cur, need, None, 2.0, 0.01))
-    jit.use_threads(jit.MAX_THREADS)
-    (_, W1, r1, J1), (_, W2, r2, J2) = out
-    assert J1 == J2
-    np.testing.assert_array_equal(W1, W2)
-    np.testing.assert_array_equal(r1, r2)
-    e = np.maximum(dstar - cur, 0.0)
-    assert J1 == pytest.approx(float(np.sum(e * e)) * 0.01, rel=1e-13)
+    tiles = fieldpass.tiles_of(dstar.shape)
+    for power in (2.0, 3.0):
+        out = []
+        for th in (1, jit.MAX_THREADS):
+            jit.use_threads(th)
+            out.append(fieldpass.error_fields(dstar, cur, None, power, 0.01, tiles))
+        jit.use_threads(jit.MAX_THREADS)
+        (b1, J1, n1), (b2, J2, n2) = out
+        assert J1 == J2 and n1 == n2
+        np.testing.assert_array_equal(b1.W, b2.W)
+        np.testing.assert_array_equal(b1.rho, b2.rho)
+        e = np.where(dstar > 0.0, np.maximum(dstar - cur, 0.0), 0.0)
+        assert J1 == pytest.approx(float(np.sum(e**power)) * 0.01, rel=1e-13)
+        assert n1 == int(np.count_nonzero(e))
+        np.testing.assert_allclose(b1.W, power * e ** (power - 1) * 0.01, rtol=1e-14, atol=0)
+        np.testing.assert_array_equal(b1.rho, e * 0.01)
+        np.testing.assert_array_equal(b1.E, dstar - cur)
 
 
 def test_threads_option_is_checked():

@@ -16,13 +16,13 @@ Everything here is pure: arrays in, arrays out.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels, pf_kernels
+from . import incremental, kernels, pf_kernels, splat
 from .binding import Local, Slot
-from .fieldpass import error_fields
+from .fieldpass import PassBuffers, error_fields, new_buffers, tiles_of
 from .footprints import Footprint
 from .grid import Grid
 from .jit import PARALLEL_WORK, resolve_threads, use_threads
@@ -75,10 +75,15 @@ class Engine:
         self.groups: list[_Group] = []
         self.slots: tuple[Slot, ...] = ()
         self.last_pf_method = ""
-        # with reuse_buffers, each evaluate() overwrites the arrays of the previous FieldState
+        # with reuse_buffers, each evaluate() overwrites the arrays of the previous FieldState,
+        # and recomputes only the tiles where D changed since then (:mod:`.incremental`)
         self.reuse_buffers = reuse_buffers
-        self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
+        self.incremental = reuse_buffers and backend == "fast"
+        self.tiles = tiles_of(grid.shape)
+        self._buffers: dict[int, tuple[np.ndarray, PassBuffers]] = {}
         self._last_need: dict[int, np.ndarray] = {}
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # poses the buffers hold
+        self.last_dirty: float = 1.0  # share of the tiles the last evaluate() recomputed
 
     def set_tasks(self, tasks: Sequence[Task]) -> None:
         """Replace the tasks (a target moved, a region added, …): every cache that depends on
@@ -92,14 +97,16 @@ class Engine:
         self._static.clear()
         self._need.clear()
         self._last_need.clear()
-        for buf in self._buffers.values():  # W and ρ must be zero off the (new) need cells
-            buf[2].fill(0.0)
-            buf[3].fill(0.0)
+        self._last = None
+        for _, buf in self._buffers.values():  # W and ρ must be zero off the (new) need cells
+            buf.W.fill(0.0)
+            buf.rho.fill(0.0)
 
     # ----------------------------------------------------------------- binding
     def bind(self, slots: Sequence[Slot]) -> None:
         """Set which agent serves which task with which DF (call again after any change)."""
         self.slots = tuple(slots)
+        self._last = None
         by_key: dict[tuple[int, int], list[Slot]] = {}
         fps: dict[int, Footprint] = {}
         for s in self.slots:
@@ -149,7 +156,7 @@ class Engine:
             return out
         g = self.grid
         use_threads(self.threads, len(pos) * _window_cells(prm[3], g))
-        kernels.splat(fp.kind, prm, ras, pos, th, *g.origin, g.dx, g.dy, out)
+        splat.splat(fp.kind, prm, ras, pos, th, *g.origin, g.dx, g.dy, out)
         return out
 
     def desired(self, k: int, t: float) -> np.ndarray:
@@ -183,35 +190,64 @@ class Engine:
         """Fields and costs of every task with the bound agents at the given poses."""
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
         th = np.ascontiguousarray(np.asarray(headings, float).reshape(-1))
+        mask = self._changed_tiles(pos, th)
+        self._last = None  # until this evaluation has filled the buffers
         current = [self._buffer(k)[0] for k in range(len(self.tasks))]
+        g, ts = self.grid, self.tiles.size
         for c in current:
-            c.fill(0.0)
+            c.fill(0.0) if mask is None else incremental.zero_tiles(c, mask, ts)
         for grp in self.groups:
             a = grp.agents
-            self._splat(grp.footprint, grp.prm, grp.ras, pos[a], th[a], current[grp.task])
-        return FieldState(self, pos, th, t, current)
+            if mask is None:
+                self._splat(grp.footprint, grp.prm, grp.ras, pos[a], th[a], current[grp.task])
+            else:
+                splat.splat_tiles(grp.prm, np.ascontiguousarray(pos[a]), *g.origin, g.dx, g.dy,
+                                  current[grp.task], mask, ts)  # fmt: skip
+        self.last_dirty = 1.0 if mask is None else float(mask.mean())
+        fs = FieldState(self, pos, th, t, current, mask)
+        if self.incremental:
+            self._last = (pos.copy(), th.copy())
+        return fs
 
-    def _buffer(self, k: int) -> tuple[Any, ...]:
-        """(D, E, W, ρ) arrays for task k: reused with ``reuse_buffers``, else fresh."""
+    def _changed_tiles(self, pos: np.ndarray, th: np.ndarray) -> np.ndarray | None:
+        """The tiles to recompute since the last evaluation, or None: all of them."""
+        last = self._last
+        if (
+            last is None
+            or last[0].shape != pos.shape
+            or not all(task.is_static for task in self.tasks)
+            or any(grp.footprint.kind != 0 for grp in self.groups)
+        ):
+            return None
+        windows = [(grp.agents, float(grp.prm[3])) for grp in self.groups]
+        return incremental.dirty_tiles(self.grid, self.tiles, windows, last, (pos, th))
+
+    def _buffer(self, k: int) -> tuple[np.ndarray, PassBuffers | None]:
+        """(D, the pass's buffers) for task k: reused with ``reuse_buffers``, else fresh."""
         if not self.reuse_buffers:
-            return (np.zeros(self.grid.shape), np.empty(self.grid.shape), None, None)
+            return np.zeros(self.grid.shape), None
         if k not in self._buffers:
-            self._buffers[k] = tuple(np.zeros(self.grid.shape) for _ in range(4))
+            shape = self.grid.shape
+            self._buffers[k] = (np.zeros(shape), new_buffers(shape, self.tiles))
         return self._buffers[k]
 
-    def error_fields(self, k: int, dstar: np.ndarray, current: np.ndarray, need: np.ndarray):
-        """(E, W, ρ, J) of task k (compiled pass over the need cells ``need``)."""
+    def error_fields(
+        self, k: int, dstar: np.ndarray, current: np.ndarray, need: np.ndarray, todo=None
+    ) -> tuple[PassBuffers, float, int]:
+        """(E, W, ρ and the tiles' shares, J, cells with ρ > 0) of task k; ``need``: its need
+        cells, ``todo``: the only tiles to recompute (None: all)."""
         task = self.tasks[k]
-        area = self.grid.cell_area
-        if not self.reuse_buffers:
-            return error_fields(dstar, current, need, self.sigma[k], task.penalty.power, area)
-        _, E, W, rho = self._buffer(k)
+        power, area = task.penalty.power, self.grid.cell_area
+        _, buf = self._buffer(k)
+        if buf is None:
+            return error_fields(dstar, current, self.sigma[k], power, area, self.tiles)
         last = self._last_need.get(k)
         stale = None if last is None or last is need else last
         self._last_need[k] = need
-        return error_fields(
-            dstar, current, need, self.sigma[k], task.penalty.power, area, (E, W, rho), stale
-        )
+        if stale is not None:
+            todo = None
+        return error_fields(dstar, current, self.sigma[k], power, area, self.tiles, buf,
+                            stale, todo)  # fmt: skip
 
     # ----------------------------------------------------------------- potential field
     def _fft_for(self, gamma_pf: float, gamma_d: float, n_agents: int) -> PotentialFFT:
@@ -229,11 +265,13 @@ class Engine:
         gamma_pf: float,
         gamma_d: float,
         cells: np.ndarray | None = None,
+        n_positive: int | None = None,
     ):
         """Σ_q K(q − p) ρ_q for each point (Eq. 15 without β), ρ = max(0, E)·σ·ΔA.
 
         ``cells``: flat indices of the only cells where ρ may be > 0 (e.g. the need cells of
-        the task); None scans the whole grid.
+        the task); None scans the whole grid. ``n_positive``: the number of cells with ρ > 0,
+        if known (then the cells are listed only for the direct sum).
         """
         n = len(pos)
         out = np.zeros((n, 2))
@@ -249,16 +287,18 @@ class Engine:
             return out
         method = self.pf_method
         flat = rho.ravel()
-        if cells is None:
-            idx = np.flatnonzero(flat > 0.0)
-        else:
-            idx = cells[flat[cells] > 0.0]
+        idx = None
+        if n_positive is None:
+            idx = np.flatnonzero(flat > 0.0) if cells is None else cells[flat[cells] > 0.0]
+            n_positive = idx.size
         if method == "auto":
-            method = "direct" if direct_is_cheaper(self.grid, n, idx.size) else "fft"
+            method = "direct" if direct_is_cheaper(self.grid, n, n_positive) else "fft"
         self.last_pf_method = method
-        if idx.size == 0:
+        if n_positive == 0:
             return out
         if method == "direct":
+            if idx is None:
+                idx = np.flatnonzero(flat > 0.0) if cells is None else cells[flat[cells] > 0.0]
             use_threads(self.threads, n * idx.size)
             X, Y = self.mesh()
             pf_kernels.pf_direct(
@@ -278,7 +318,7 @@ class Engine:
 class FieldState:
     """The fields of one instant and the per-agent questions the laws ask of them."""
 
-    def __init__(self, engine: Engine, pos, th, t, current: list[np.ndarray]):
+    def __init__(self, engine: Engine, pos, th, t, current: list[np.ndarray], todo=None):
         self.engine = engine
         self.positions = pos
         self.headings = th
@@ -289,14 +329,18 @@ class FieldState:
         self._w: dict[int, np.ndarray] = {}
         self._rho: dict[int, np.ndarray] = {}
         self.need: list[np.ndarray] = []  # per task: flat cells where D* > 0 (fast backend)
+        self.positive: list[int] = []  # per task: cells with ρ > 0 (fast backend)
         if engine.backend == "fast":
-            use_threads(engine.threads, engine.grid.size)
+            tiles = engine.tiles
+            n_tiles = tiles.count if todo is None else int(todo.sum())
+            use_threads(engine.threads, tiles.size**2 * n_tiles)
             self.error, costs = [], []
             for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):
                 self.need.append(engine.need_cells(k, d))
-                e, w, rho, j = engine.error_fields(k, d, c, self.need[k])
-                self.error.append(e)
-                self._w[k], self._rho[k] = w, rho
+                buf, j, npos = engine.error_fields(k, d, c, self.need[k], todo)
+                self.error.append(buf.E)
+                self._w[k], self._rho[k] = buf.W, buf.rho
+                self.positive.append(npos)
                 costs.append(j)
             self.task_cost = np.array(costs)
         else:
@@ -382,8 +426,9 @@ class FieldState:
             uniq, inv = np.unique(rows, return_inverse=True)
             eng = self.engine
             cells = self.need[k] if self.need else None
+            npos = self.positive[k] if self.positive else None
             u = eng.potential(
-                self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d, cells
+                self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d, cells, npos
             )
             np.add.at(acc, rows, wts[:, None] * u[inv])
         return acc

@@ -1,97 +1,154 @@
-"""The per-task pass over the grid: E, J, f′(E)σΔA and max(0, E)σΔA.
+"""The per-task pass over the grid: E, J, f′(E)σΔA and max(0, E)σΔA, tile by tile.
 
-E = D* − D can only be positive where D* > 0 (every DF is ≥ 0), so the penalty, its derivative
-and the potential-field density are computed on the *need cells* {D* > 0} alone, in one
-compiled loop; only E itself is a full-grid (vectorised) subtraction. With few agents these
-passes, not the local kernels, are most of a step's cost.
+E = D* − D can only be positive where D* > 0 (every DF is ≥ 0): the penalty, its derivative
+and the potential-field density are those of the *need cells* {D* > 0}, and 0 elsewhere.
 
-Both passes run in parallel (:mod:`.jit`). J is summed in fixed chunks of :data:`CHUNK` need
-cells, added in order, so it does not depend on the number of threads (and with at most
-CHUNK need cells it is the plain serial sum).
+The grid is cut into square tiles of :data:`TILE` cells. Each tile's share of J (and its count
+of cells with ρ > 0) is kept, and J is the sum of the tiles' shares in tile order. So a pass
+over only some tiles — those where D changed since the last pass (:mod:`.incremental`) —
+gives the same bits as a pass over all of them, and neither depends on the number of threads
+(each tile is one thread's).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from .jit import nb, njit_dual
 
-CHUNK = 1 << 16
+_NO_SIGMA = np.zeros((0, 0))
+TILE = 16  # cells per side of a tile: small enough that a moving DF dirties few cells
+
+
+class Tiles(NamedTuple):
+    """The tile layout of a grid of ``shape`` cells: ``nt`` = (tiles along x, along y)."""
+
+    size: int
+    nt: tuple[int, int]
+
+    @property
+    def count(self) -> int:
+        return self.nt[0] * self.nt[1]
+
+
+def tiles_of(shape: tuple[int, int], size: int = TILE) -> Tiles:
+    return Tiles(size, (-(-shape[0] // size), -(-shape[1] // size)))
 
 
 @njit_dual(cache=True, nogil=True)
-def need_pass(idx, E, sigma, power, area, W, rho):
-    """Over flat cells ``idx``: W = f′(E)σΔA, ρ = max(0, E)σΔA; returns J = Σ f(E)σΔA.
+def tile_pass(mask, ts, dstar, D, E, sigma, power, area, W, rho, Jt, Pt):
+    """Over the tiles ``mask`` marks: E = D* − D on every cell; on the need cells (D* > 0)
+    W = f′(E)σΔA and ρ = max(0, E)σΔA (0 elsewhere); Jt[t] = Σ f(E)σΔA, Pt[t] = #{ρ > 0}.
 
-    f(t) = max(0, t)^power; ``sigma`` of size 0 means σ = 1. Arrays are flat views.
+    f(t) = max(0, t)^power; ``sigma`` of shape (0, 0) means σ = 1. In parallel over rows of
+    tiles; a row of tiles is walked one grid row at a time (a tile's rows are far apart in
+    memory), and each tile's share is the sum, in row order, of its rows' stretches.
     """
-    n = idx.shape[0]
-    nch = max(1, (n + CHUNK - 1) // CHUNK)
-    part = np.zeros(nch)
-    for ch in nb.prange(nch):
-        part[ch] = _need_chunk(idx, ch * CHUNK, min(n, (ch + 1) * CHUNK), E, sigma, power,
-                               area, W, rho)  # fmt: skip
-    J = 0.0
-    for ch in range(nch):
-        J += part[ch]
-    return J
+    nx, ny = D.shape
+    ntx, nty = mask.shape
+    weighted = sigma.shape[0] > 0
+    for ti in nb.prange(ntx):
+        acc = np.zeros(nty)
+        cnt = np.zeros(nty, np.int64)
+        for i in range(ti * ts, min(nx, (ti + 1) * ts)):
+            for tj in range(nty):
+                if mask[ti, tj]:
+                    j0, j1 = tj * ts, min(ny, (tj + 1) * ts)
+                    if power == 2.0:
+                        J, n = _stretch2(i, j0, j1, dstar, D, E, sigma, weighted, area, W, rho)
+                    else:
+                        J, n = _stretch(i, j0, j1, dstar, D, E, sigma, weighted, power, area, W,
+                                        rho)  # fmt: skip
+                    acc[tj] += J
+                    cnt[tj] += n
+        for tj in range(nty):
+            if mask[ti, tj]:
+                Jt[ti * nty + tj] = acc[tj]
+                Pt[ti * nty + tj] = cnt[tj]
 
 
-@nb.njit(cache=True, nogil=True)
-def _need_chunk(idx, c0, c1, E, sigma, power, area, W, rho):
-    weighted = sigma.size > 0
+@nb.njit(inline="always", cache=True, nogil=True, fastmath={"reassoc", "nsz", "contract"})
+def _stretch2(i, j0, j1, dstar, D, E, sigma, weighted, area, W, rho):
+    """One row's stretch of a tile, f(t) = max(0, t)²: no branch, so it runs in SIMD lanes (the
+    stretch's sum in lanes: its order is fixed by the tiles, not by what was recomputed)."""
     J = 0.0
-    for t in range(c0, c1):
-        c = idx[t]
-        e = E[c]
-        if e > 0.0:
-            s = sigma[c] * area if weighted else area
-            if power == 2.0:
-                J += e * e * s
-                W[c] = 2.0 * e * s
-            else:
-                p = e ** (power - 1.0)
-                J += p * e * s
-                W[c] = power * p * s
-            rho[c] = e * s
+    n = 0
+    for j in range(j0, j1):
+        e = dstar[i, j] - D[i, j]
+        E[i, j] = e
+        ep = e if (e > 0.0) & (dstar[i, j] > 0.0) else 0.0
+        s = sigma[i, j] * area if weighted else area
+        W[i, j] = 2.0 * ep * s
+        r = ep * s
+        rho[i, j] = r
+        J += ep * ep * s
+        n += r > 0.0
+    return J, n
+
+
+@nb.njit(inline="always", cache=True, nogil=True)
+def _stretch(i, j0, j1, dstar, D, E, sigma, weighted, power, area, W, rho):
+    """:func:`_stretch2` for any power (e^(p−1) per positive cell)."""
+    J = 0.0
+    n = 0
+    for j in range(j0, j1):
+        e = dstar[i, j] - D[i, j]
+        E[i, j] = e
+        if e > 0.0 and dstar[i, j] > 0.0:
+            s = sigma[i, j] * area if weighted else area
+            p = e ** (power - 1.0)
+            J += p * e * s
+            W[i, j] = power * p * s
+            rho[i, j] = e * s
+            n += rho[i, j] > 0.0
         else:
-            W[c] = 0.0
-            rho[c] = 0.0
-    return J
+            W[i, j] = 0.0
+            rho[i, j] = 0.0
+    return J, n
 
 
-@njit_dual(cache=True, nogil=True)
-def subtract(a, b, out):
-    """out = a − b for 2-D arrays, in parallel over rows."""
-    for i in nb.prange(a.shape[0]):
-        for j in range(a.shape[1]):
-            out[i, j] = a[i, j] - b[i, j]
+class PassBuffers(NamedTuple):
+    """One task's outputs: E, W, ρ (grid-shaped) and the tiles' shares of J and of ρ > 0."""
+
+    E: np.ndarray
+    W: np.ndarray
+    rho: np.ndarray
+    Jt: np.ndarray
+    Pt: np.ndarray
+
+
+def new_buffers(shape: tuple[int, int], tiles: Tiles) -> PassBuffers:
+    z = np.zeros
+    return PassBuffers(z(shape), z(shape), z(shape), z(tiles.count), z(tiles.count, np.int64))
 
 
 def error_fields(
     dstar: np.ndarray,
     current: np.ndarray,
-    need: np.ndarray,
     sigma: np.ndarray | None,
     power: float,
     area: float,
-    out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    tiles: Tiles,
+    out: PassBuffers | None = None,
     stale: np.ndarray | None = None,
-):
-    """(E, W, ρ, J) for one task; ``need`` = flat indices of the cells where D* > 0.
+    todo: np.ndarray | None = None,
+) -> tuple[PassBuffers, float, int]:
+    """(buffers, J, cells with ρ > 0) of one task.
 
-    ``out`` reuses three arrays (W and ρ must be zero outside ``need`` and ``stale``, the
-    need cells of their previous use), which avoids allocating and faulting in fresh pages
-    every step.
+        ``out`` reuses buffers (W and ρ must be zero off the need cells, and off ``stale``, the
+        need cells of their previous use), which avoids allocating and faulting in fresh pages
+        every step. ``todo``: the only tiles whose D changed since ``out`` was filled (booleans of
+    shape ``tiles.nt``; None: all).
     """
-    if out is None:
-        E, W, rho = np.subtract(dstar, current), np.zeros_like(dstar), np.zeros_like(dstar)
-    else:
-        E, W, rho = out
-        subtract(dstar, current, E)
-        if stale is not None:
-            W.ravel()[stale] = 0.0
-            rho.ravel()[stale] = 0.0
-    s = np.empty(0) if sigma is None else np.ascontiguousarray(sigma, dtype=float).ravel()
-    J = need_pass(need, E.ravel(), s, float(power), float(area), W.ravel(), rho.ravel())
-    return E, W, rho, J
+    buf = new_buffers(dstar.shape, tiles) if out is None else out
+    if stale is not None:
+        buf.W.ravel()[stale] = 0.0
+        buf.rho.ravel()[stale] = 0.0
+    if todo is None:
+        todo = np.ones(tiles.nt, dtype=np.bool_)
+    s = _NO_SIGMA if sigma is None else np.ascontiguousarray(sigma, dtype=float)
+    tile_pass(todo, tiles.size, dstar, current, buf.E, s, float(power), float(area), buf.W,
+              buf.rho, buf.Jt, buf.Pt)  # fmt: skip
+    return buf, float(np.sum(buf.Jt)), int(np.sum(buf.Pt))

@@ -11,11 +11,25 @@ import math
 import numpy as np
 
 from .jit import nb
-from .kernels import _JIT, _PAR, _SUM, _blocks, _chord, _offsets, _order, _span, _width, _width_py
-from .pfkernel import pf_weight
+from .kernels import (
+    _JIT,
+    _PAR,
+    _SUM,
+    _U,
+    _blocks,
+    _chord,
+    _offsets,
+    _order,
+    _span,
+    _width,
+    _width_py,
+)
+from .pfkernel import pf_weight, taper_weight
 
-# The Eq. 15 kernel (one definition, :mod:`dfswarm.core.pfkernel`), inlined where it is used.
+# The Eq. 15 kernel and the near part's taper (one definition each, :mod:`dfswarm.core.pfkernel`),
+# inlined where they are used.
 _pf_weight = nb.njit(inline="always", **_JIT)(pf_weight)
+_taper_weight = nb.njit(inline="always", **_JIT)(taper_weight)
 
 
 @nb.njit(**_SUM)
@@ -43,7 +57,7 @@ def pf_direct(pos, qx, qy, rho, gpf, gd, out):
 def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
 
-    w = 1 for d ≤ r1, a cosine taper to 0 at r2. The far part K·(1 − w) is smooth and is
+    w = 1 for d ≤ r1, a smoothstep to 0 at r2. The far part K·(1 − w) is smooth and is
     evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`). In parallel
     over blocks of agents.
     """
@@ -78,16 +92,25 @@ def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2):
         ox = x0 + i * dx - px
         ox2 = ox * ox
         ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
-        for j in range(ja, jb):
-            q = rho[i, j0 + j]
-            d2 = ox2 + oy2[j]
-            if q <= 0.0 or d2 <= 0.0:
-                continue
-            d = math.sqrt(d2)
-            w = 1.0 if d <= r1 else 0.5 * (1.0 + math.cos(math.pi * (d - r1) / (r2 - r1)))
-            k = w * _pf_weight(q, d2, gpf, gd)
-            ux += k * ox
-            uy += k * oy[j]
+        a, b = _near_row(rho, i, j0, ja, jb, ox, ox2, oy, oy2, gpf, gd, r1, 1.0 / (r2 - r1))
+        ux += a
+        uy += b
+    return ux, uy
+
+
+@nb.njit(**_SUM)
+def _near_row(rho, i, j0, ja, jb, ox, ox2, oy, oy2, gpf, gd, r1, inv_w):
+    """One row's chord of the near sum, without branches (SIMD): the cell at the agent itself
+    has o = 0 and adds 0 (its d is floored to keep the weight finite)."""
+    ux = uy = 0.0
+    for j in range(ja, jb):
+        q = rho[i, _U(j0 + j)]
+        d2 = ox2 + oy2[_U(j)]
+        d = math.sqrt(max(d2, 1e-300))
+        w = _taper_weight(min(max((d - r1) * inv_w, 0.0), 1.0))
+        k = w * gpf * q / (d * (gd + gpf * gpf * d2))
+        ux += k * ox
+        uy += k * oy[_U(j)]
     return ux, uy
 
 

@@ -19,6 +19,14 @@ def pf_weight(rho, d2, gamma_pf, gamma_d):
     return gamma_pf * rho / (np.sqrt(d2) * (gamma_d + gamma_pf * gamma_pf * d2))
 
 
+def taper_weight(t):
+    """The near part's share w(t) of the kernel, t = (d − r1)/(r2 − r1) clipped to [0, 1]:
+    1 − (10t³ − 15t⁴ + 6t⁵), the C² smoothstep (so the far part K·(1 − w) is smooth enough to
+    sample on coarse nodes). Plain arithmetic, like :func:`pf_weight`: a polynomial, unlike a
+    cosine taper, lets the compiled near sum run in SIMD lanes."""
+    return 1.0 - t * t * t * (10.0 - t * (15.0 - 6.0 * t))
+
+
 def pf_weight_masked(rho, d2, gamma_pf, gamma_d):
     """:func:`pf_weight` on arrays with 0 where d² = 0."""
     d2 = np.asarray(d2, dtype=float)

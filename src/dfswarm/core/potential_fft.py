@@ -3,7 +3,7 @@
 Eq. 15 is a correlation of ρ = max(0, E)·σ·ΔA with the fixed vector kernel
 K(o) = γ_PF o/|o| / (γ_D + γ_PF² |o|²). Its near-singular part (K ~ 1/(γ_PF d) as d → 0, and
 γ_D = 1e−6 barely tames it) cannot be sampled on grid nodes and interpolated, so the kernel is
-split with a smooth partition of unity w(d) (1 inside r1, cosine taper to 0 at r2):
+split with a smooth partition of unity w(d) (1 inside r1, a C² smoothstep to 0 at r2):
 
 * far part K·(1 − w): smooth, so its field is computed on a grid of nodes by one zero-padded
   FFT (no wrap-around) and interpolated at the agents with a 4×4-point cubic stencil
@@ -41,7 +41,7 @@ import scipy.fft as sfft
 
 from . import pf_kernels as kernels
 from .grid import Grid
-from .pfkernel import pf_weight_masked
+from .pfkernel import pf_weight_masked, taper_weight
 
 COARSEN = 2  # default coarsening of the far field's grid
 COARSENINGS = (2, 4, 8)  # what :func:`best_coarsening` chooses from
@@ -72,9 +72,9 @@ def near_radii(grid: Grid, coarsen: int = 1) -> tuple[float, float]:
 
 
 def taper(d: np.ndarray, r1: float, r2: float) -> np.ndarray:
-    """w(d): 1 for d ≤ r1, ½(1 + cos(π (d − r1)/(r2 − r1))) up to r2, 0 beyond."""
-    t = np.clip((d - r1) / (r2 - r1), 0.0, 1.0)
-    return 0.5 * (1.0 + np.cos(np.pi * t))
+    """w(d): 1 for d ≤ r1, :func:`~dfswarm.core.pfkernel.taper_weight` of (d − r1)/(r2 − r1)
+    up to r2, 0 beyond."""
+    return taper_weight(np.clip((d - r1) / (r2 - r1), 0.0, 1.0))
 
 
 def node_layout(n: int, coarsen: int) -> tuple[int, float]:

@@ -1,0 +1,96 @@
+"""Incremental evaluation (only the tiles where D changed) gives the bits of a full one.
+
+An engine with reused buffers recomputes only the tiles that moved DFs reach; a fresh engine
+evaluates everything. On random moves of some agents (few, many, none, leaving and entering
+the domain, two footprints, a weighting σ, a penalty power ≠ 2), every field, J and the count
+of cells with ρ > 0 must be equal, not close — and the incremental path must really be taken.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dfswarm as dfs
+from dfswarm.apps import bench
+from dfswarm.core.engine import Engine, Slot
+from dfswarm.core.tasks import HingePenalty, RasterRegion, Target, Task
+
+
+def _task(grid, rng, power=2.0, sigma=1.0):
+    img = bench.gaussian_features(64, 8, int(rng.integers(1000)))
+    fp = dfs.GaussianFootprint(1.0, 1.5, 3.0)
+    tgt = Target(fp, (float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5))))
+    return Task("t", [tgt], [RasterRegion(0.6 * img, 1.0)], penalty=HingePenalty(power),
+                sigma=sigma)  # fmt: skip
+
+
+def _assert_same(fs, ref):
+    for k in range(len(ref.error)):
+        np.testing.assert_array_equal(fs.current[k], ref.current[k])
+        np.testing.assert_array_equal(fs.error[k], ref.error[k])
+        np.testing.assert_array_equal(fs.descent_weight(k), ref.descent_weight(k))
+        np.testing.assert_array_equal(fs.density(k), ref.density(k))
+    np.testing.assert_array_equal(fs.task_cost, ref.task_cost)
+    assert fs.positive == ref.positive
+
+
+@pytest.mark.parametrize("power,weighted", [(2.0, False), (3.0, True)])
+def test_incremental_evaluation_is_bit_identical_to_a_full_one(power, weighted):
+    rng = np.random.default_rng(int(power) + 10 * weighted)
+    grid = dfs.Grid(((-10.0, 10.0), (-8.0, 8.0)), 0.1)  # 200 × 160 cells, partial edge tiles
+    X, Y = grid.mesh()
+    sigma = 1.0 + 0.5 * np.sin(X) * np.cos(Y) ** 2 if weighted else 1.0
+    tasks = [_task(grid, rng, power, sigma), _task(grid, rng, power, sigma)]
+    small, large = dfs.GaussianFootprint(1.0, 0.6, 1.2), dfs.GaussianFootprint(0.8, 1.0, 2.0)
+    n = 40
+    slots = [Slot(a, a % 2, small if a % 3 else large) for a in range(n)]
+    slots += [Slot(a, 1 - a % 2, large, 0.5) for a in range(0, n, 5)]  # two tasks, one agent
+    inc = Engine(grid, tasks, reuse_buffers=True, threads=1)
+    inc.bind(slots)
+    pos = np.column_stack([rng.uniform(-9, 9, n), rng.uniform(-7, 7, n)])
+    th = np.zeros(n)
+    inc.evaluate(pos, th)
+    taken = 0
+    for step in range(12):
+        if step == 5:
+            moved = np.zeros(n, bool)  # nothing moved
+        else:
+            moved = rng.random(n) < 0.3
+            if step % 2:  # a few agents: the incremental path
+                moved = np.isin(np.arange(n), rng.choice(n, 2, replace=False))
+        pos = pos.copy()
+        pos[moved] += rng.normal(0.0, 0.4, (moved.sum(), 2))
+        pos[moved & (rng.random(n) < 0.2)] += 9.0  # some leave the domain, some come back
+        pos[(pos[:, 0] > 15.0)] -= 9.0
+        fs = inc.evaluate(pos, th)
+        taken += inc.last_dirty < 1.0
+        ref_engine = Engine(grid, tasks, threads=1)
+        ref_engine.bind(slots)
+        _assert_same(fs, ref_engine.evaluate(pos, th))
+    assert taken >= 6  # the incremental path was taken on the steps that move a few agents
+    assert inc.last_dirty < 1.0
+
+
+def test_a_new_binding_or_new_tasks_start_from_a_full_evaluation():
+    rng = np.random.default_rng(5)
+    grid = dfs.Grid(((0.0, 12.8), (0.0, 12.8)), 0.1)
+    tasks = [_task(grid, rng)]
+    fp = dfs.GaussianFootprint(1.0, 0.5, 1.0)
+    pos = rng.uniform(1, 11, (6, 2))
+    eng = Engine(grid, tasks, reuse_buffers=True, threads=1)
+    eng.bind([Slot(a, 0, fp) for a in range(6)])
+    eng.evaluate(pos, np.zeros(6))
+    eng.bind([Slot(a, 0, fp) for a in range(5)])  # agent 5 lost
+    fs = eng.evaluate(pos, np.zeros(6))
+    assert eng.last_dirty == 1.0
+    ref = Engine(grid, tasks, threads=1)
+    ref.bind([Slot(a, 0, fp) for a in range(5)])
+    _assert_same(fs, ref.evaluate(pos, np.zeros(6)))
+    new = [_task(grid, rng)]
+    eng.set_tasks(new)
+    fs = eng.evaluate(pos, np.zeros(6))
+    assert eng.last_dirty == 1.0
+    ref = Engine(grid, new, threads=1)
+    ref.bind([Slot(a, 0, fp) for a in range(5)])
+    _assert_same(fs, ref.evaluate(pos, np.zeros(6)))
