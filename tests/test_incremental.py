@@ -94,3 +94,51 @@ def test_a_new_binding_or_new_tasks_start_from_a_full_evaluation():
     ref = Engine(grid, new, threads=1)
     ref.bind([Slot(a, 0, fp) for a in range(5)])
     _assert_same(fs, ref.evaluate(pos, np.zeros(6)))
+
+
+@pytest.mark.parametrize("c", [2, 3, 4, 8])
+def test_spreading_updated_on_changed_tiles_is_bit_identical_to_a_full_one(c):
+    """The far field's coarse masses, brought up to date where ρ changed (marked tiles, edge
+    tiles included), equal a spreading of the new ρ from scratch."""
+    from dfswarm.core import pf_kernels
+    from dfswarm.core.fieldpass import tiles_of
+    from dfswarm.core.potential_fft import PotentialFFT
+
+    rng = np.random.default_rng(c)
+    grid = dfs.Grid(((0.0, 25.3), (0.0, 19.7)), 0.1)  # 253 × 197 cells
+    P = PotentialFFT(grid, 1.0, 1e-6, coarsen=c)
+    tiles = tiles_of(grid.shape)
+    rho = rng.random(grid.shape) * (rng.random(grid.shape) < 0.7)
+    tmp, out = np.zeros((P.nodes[0], grid.ny)), np.zeros(P.nodes)
+    pf_kernels.anterpolate_cubic(rho, c, P._f0x, P._f0y, out, tmp)
+    for _ in range(4):
+        mask = rng.random(tiles.nt) < 0.15
+        mask[-1, -1] = True
+        cells = np.kron(mask, np.ones((tiles.size, tiles.size), bool))[: grid.nx, : grid.ny]
+        rho = np.where(cells, rng.random(grid.shape), rho)
+        pf_kernels.anterpolate_tiles(rho, c, P._f0x, P._f0y, mask, tiles.size, tmp, out)
+        want = np.zeros(P.nodes)
+        pf_kernels.anterpolate_cubic(rho, c, P._f0x, P._f0y, want)
+        np.testing.assert_array_equal(out, want)
+
+
+def test_potential_field_of_an_incremental_step_is_that_of_a_fresh_engine():
+    """A CoverageControl-like world: the FFT path's commands after a few incremental steps
+    (spreading kept between steps) equal a fresh engine's, bit for bit."""
+    case = bench.coverage_case("cc", "switching", 6, cells=256)
+    fp = case.footprint
+    inc = Engine(case.grid, [case.task], pf_method="fft", reuse_buffers=True, threads=1)
+    inc.bind([Slot(a, 0, fp) for a in range(case.n)])
+    rng = np.random.default_rng(1)
+    pos = case.positions.copy()
+    agents = np.arange(case.n)
+    inc.evaluate(pos, np.zeros(case.n)).potential(agents, 1.0, 1e-6)
+    for _ in range(4):
+        pos[rng.integers(case.n)] += rng.normal(0.0, 1.5, 2)
+        fs = inc.evaluate(pos, np.zeros(case.n))
+        assert inc.last_dirty < 0.5
+        got = fs.potential(agents, 1.0, 1e-6)
+        fresh = Engine(case.grid, [case.task], pf_method="fft", threads=1)
+        fresh.bind([Slot(a, 0, fp) for a in range(case.n)])
+        want = fresh.evaluate(pos, np.zeros(case.n)).potential(agents, 1.0, 1e-6)
+        np.testing.assert_array_equal(got, want)

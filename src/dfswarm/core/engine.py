@@ -84,6 +84,7 @@ class Engine:
         self._last_need: dict[int, np.ndarray] = {}
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # poses the buffers hold
         self.last_dirty: float = 1.0  # share of the tiles the last evaluate() recomputed
+        self.stamp = 0  # evaluations so far (what a reused ρ is "as of", for the FFT's spreading)
 
     def set_tasks(self, tasks: Sequence[Task]) -> None:
         """Replace the tasks (a target moved, a region added, …): every cache that depends on
@@ -192,6 +193,7 @@ class Engine:
         th = np.ascontiguousarray(np.asarray(headings, float).reshape(-1))
         mask = self._changed_tiles(pos, th)
         self._last = None  # until this evaluation has filled the buffers
+        self.stamp += 1
         current = [self._buffer(k)[0] for k in range(len(self.tasks))]
         g, ts = self.grid, self.tiles.size
         for c in current:
@@ -233,21 +235,22 @@ class Engine:
 
     def error_fields(
         self, k: int, dstar: np.ndarray, current: np.ndarray, need: np.ndarray, todo=None
-    ) -> tuple[PassBuffers, float, int]:
-        """(E, W, ρ and the tiles' shares, J, cells with ρ > 0) of task k; ``need``: its need
-        cells, ``todo``: the only tiles to recompute (None: all)."""
+    ) -> tuple[PassBuffers, float, int, np.ndarray | None]:
+        """(E, W, ρ and the tiles' shares, J, cells with ρ > 0, the tiles recomputed) of task
+        k; ``need``: its need cells, ``todo``: the only tiles to recompute (None: all)."""
         task = self.tasks[k]
         power, area = task.penalty.power, self.grid.cell_area
         _, buf = self._buffer(k)
         if buf is None:
-            return error_fields(dstar, current, self.sigma[k], power, area, self.tiles)
+            return (*error_fields(dstar, current, self.sigma[k], power, area, self.tiles), None)
         last = self._last_need.get(k)
         stale = None if last is None or last is need else last
         self._last_need[k] = need
         if stale is not None:
             todo = None
-        return error_fields(dstar, current, self.sigma[k], power, area, self.tiles, buf,
-                            stale, todo)  # fmt: skip
+        out = error_fields(dstar, current, self.sigma[k], power, area, self.tiles, buf, stale,
+                           todo)  # fmt: skip
+        return (*out, todo)
 
     # ----------------------------------------------------------------- potential field
     def _fft_for(self, gamma_pf: float, gamma_d: float, n_agents: int) -> PotentialFFT:
@@ -266,12 +269,15 @@ class Engine:
         gamma_d: float,
         cells: np.ndarray | None = None,
         n_positive: int | None = None,
+        changed=None,
     ):
         """Σ_q K(q − p) ρ_q for each point (Eq. 15 without β), ρ = max(0, E)·σ·ΔA.
 
         ``cells``: flat indices of the only cells where ρ may be > 0 (e.g. the need cells of
         the task); None scans the whole grid. ``n_positive``: the number of cells with ρ > 0,
-        if known (then the cells are listed only for the direct sum).
+        if known (then the cells are listed only for the direct sum). ``changed``: where ρ, a
+        buffer of this engine, changed since the previous evaluation (see
+        :meth:`PotentialFFT.node_masses`).
         """
         n = len(pos)
         out = np.zeros((n, 2))
@@ -312,7 +318,7 @@ class Engine:
             )
             return out
         use_threads(self.threads, self.grid.size)
-        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos)
+        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos, changed)
 
 
 class FieldState:
@@ -330,6 +336,8 @@ class FieldState:
         self._rho: dict[int, np.ndarray] = {}
         self.need: list[np.ndarray] = []  # per task: flat cells where D* > 0 (fast backend)
         self.positive: list[int] = []  # per task: cells with ρ > 0 (fast backend)
+        # per task: (stamp, tiles recomputed, tile size) when ρ is a reused buffer, else None
+        self.changed: list[tuple | None] = []
         if engine.backend == "fast":
             tiles = engine.tiles
             n_tiles = tiles.count if todo is None else int(todo.sum())
@@ -337,7 +345,9 @@ class FieldState:
             self.error, costs = [], []
             for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):
                 self.need.append(engine.need_cells(k, d))
-                buf, j, npos = engine.error_fields(k, d, c, self.need[k], todo)
+                buf, j, npos, done = engine.error_fields(k, d, c, self.need[k], todo)
+                reused = engine.reuse_buffers
+                self.changed.append((engine.stamp, done, tiles.size) if reused else None)
                 self.error.append(buf.E)
                 self._w[k], self._rho[k] = buf.W, buf.rho
                 self.positive.append(npos)
@@ -427,9 +437,9 @@ class FieldState:
             eng = self.engine
             cells = self.need[k] if self.need else None
             npos = self.positive[k] if self.positive else None
-            u = eng.potential(
-                self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d, cells, npos
-            )
+            changed = self.changed[k] if self.changed else None
+            u = eng.potential(self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d,
+                              cells, npos, changed)  # fmt: skip
             np.add.at(acc, rows, wts[:, None] * u[inv])
         return acc
 

@@ -174,48 +174,105 @@ def cubic_sample_cells(Fx, Fy, x0, y0, dx, dy, pos, out):
         out[a, 1] = uy
 
 
-@_PAR
-def anterpolate_cubic(rho, c, f0x, f0y, out):
+def anterpolate_cubic(rho, c, f0x, f0y, out, tmp=None):
     """Spread a cell field onto the nodes of a grid ``c`` times coarser: fine cell (i, j), at
     fractional node index (f0x + i/c, f0y + j/c), gives its value to the 4×4 nearest nodes
-    with the weights of 4-point Lagrange (cubic) interpolation; ``out`` (m_x, m_y) is added to.
+    with the weights of 4-point Lagrange (cubic) interpolation; ``out`` (m_x, m_y) is set.
 
     This is the adjoint of :func:`cubic_sample_cells`: for any cubic f,
     Σ_IJ out_IJ f(node_IJ) = Σ_ij rho_ij f(cell_ij), so the coarse masses have the fine
     field's moments up to order 3 and a smooth kernel convolved with them errs only at 4th
     order in the coarse spacing (a plain block sum keeps only the mass and errs at 1st order
-    next to sharp edges of the field).
+    next to sharp edges of the field). ``tmp``: room for the x pass, (m_x, n_y), kept by a
+    caller that updates the spreading later (:func:`anterpolate_tiles`).
+    """
+    tmp = np.zeros((out.shape[0], rho.shape[1])) if tmp is None else tmp
+    every = np.ones((1, 1), dtype=np.bool_)
+    anterpolate_tiles(rho, c, f0x, f0y, every, max(rho.shape), tmp, out)
+
+
+@_PAR
+def anterpolate_tiles(rho, c, f0x, f0y, mask, ts, tmp, out):
+    """:func:`anterpolate_cubic` where ρ changed: on the fine tiles ``mask`` marks (tiles of
+    ``ts`` cells). ``tmp`` (m_x, n_y, the x pass) and ``out`` hold the spreading of the
+    previous ρ and are brought up to date with the same operations in the same order as a
+    full spreading (so with the same bits); an all-marked mask is the full spreading.
+
+    x pass: tmp[I, j] = Σ_i wx[i, I] ρ[i, j] over the fine rows i whose stencil holds node
+    row I, ascending; y pass: out[I, J] = Σ_j wy[j, J] tmp[I, j] likewise (terms tmp = 0 left
+    out), scattered in ascending j (independent additions, unlike a gather's one chain). Node
+    row I needs recomputing on the fine columns of the marked tiles of the tile rows that feed
+    it, and only its own tmp row feeds its out row: in parallel over node rows.
     """
     nx, ny = rho.shape
     mx, my = out.shape
-    w = np.empty(4)
-    sy = np.empty(ny, np.int64)
-    wy = np.zeros((ny, 4))
-    ky = min(4, my)
-    for j in range(ny):
-        s, _ = _lagrange(f0y + j / c, my, w)
-        sy[j] = s
-        for b in range(ky):
-            wy[j, b] = w[b]
-    sx = np.empty(nx, np.int64)
-    wx = np.zeros((nx, 4))
-    for i in range(nx):
-        s, _ = _lagrange(f0x + i / c, mx, w)
-        sx[i] = s
-        for a in range(min(4, mx)):
-            wx[i, a] = w[a]
-    # parallel over coarse rows: row I gathers the fine rows whose stencil holds it, in
-    # ascending order (the additions of a serial scatter, so thread-count independent)
-    tmp = np.zeros((mx, ny))
+    ntx, nty = mask.shape
+    sx, wx, xlo, xhi = _stencil(nx, mx, f0x, c)
+    sy, wy, ylo, yhi = _stencil(ny, my, f0y, c)
+    kx, ky = min(4, mx), min(4, my)
+    rows = np.zeros((mx, nty), dtype=np.bool_)  # node row × tile column to recompute
+    for ti in range(ntx):
+        for ci in range(sx[ti * ts], sx[min(nx, (ti + 1) * ts) - 1] + kx):
+            for tj in range(nty):
+                rows[ci, tj] |= mask[ti, tj]
     for ci in nb.prange(mx):
-        for i in range(nx):
-            a = ci - sx[i]
-            if 0 <= a < min(4, mx):
-                wa = wx[i, a]
-                for j in range(ny):
-                    tmp[ci, j] += wa * rho[i, j]
-        for j in range(ny):
-            v = tmp[ci, j]
-            if v != 0.0:
-                for b in range(ky):
-                    out[ci, sy[j] + b] += wy[j, b] * v
+        row = tmp[ci]
+        tj = 0
+        while tj < nty:  # the x pass on each run of marked tile columns
+            start = tj
+            while tj < nty and rows[ci, tj]:
+                tj += 1
+            if tj > start:
+                j0, j1 = start * ts, min(ny, tj * ts)
+                for j in range(j0, j1):
+                    row[_U(j)] = 0.0
+                for i in range(xlo[ci], xhi[ci]):
+                    _axpy(row, wx[i, ci - sx[i]], rho[i], j0, j1)
+            tj += 1
+        tj = 0
+        while tj < nty:  # then the y pass on the node columns those runs feed
+            start = tj
+            while tj < nty and rows[ci, tj]:
+                tj += 1
+            if tj > start:
+                k0, k1 = sy[start * ts], sy[min(ny, tj * ts) - 1] + ky
+                for cj in range(k0, k1):
+                    out[ci, cj] = 0.0
+                for j in range(ylo[k0], yhi[k1 - 1]):
+                    v = row[j]
+                    if v != 0.0:
+                        for b in range(ky):
+                            cj = sy[j] + b
+                            if k0 <= cj < k1:
+                                out[ci, cj] += wy[j, b] * v
+            tj += 1
+
+
+@nb.njit(**_JIT)
+def _axpy(y, a, x, j0, j1):
+    """y[j] += a·x[j] for j in [j0, j1) (unsigned indices: the loop runs in SIMD lanes)."""
+    for j in range(j0, j1):
+        y[_U(j)] += a * x[_U(j)]
+
+
+@nb.njit(**_JIT)
+def _stencil(n, m, f0, c):
+    """Per fine cell (fractional node index f0 + i/c): the first node s of its stencil and the
+    weights w (n, 4); per node: the fine cells [lo, hi) whose stencil holds it (contiguous:
+    s does not decrease with i)."""
+    s = np.empty(n, np.int64)
+    w = np.zeros((n, 4))
+    buf = np.empty(4)
+    k = min(4, m)
+    for i in range(n):
+        st, _ = _lagrange(f0 + i / c, m, buf)
+        s[i] = st
+        for a in range(k):
+            w[i, a] = buf[a]
+    lo = np.full(m, n, np.int64)
+    hi = np.zeros(m, np.int64)
+    for i in range(n):
+        for a in range(k):
+            lo[s[i] + a] = min(lo[s[i] + a], i)
+            hi[s[i] + a] = max(hi[s[i] + a], i + 1)
+    return s, w, lo, hi

@@ -43,6 +43,9 @@ from . import pf_kernels as kernels
 from .grid import Grid
 from .pfkernel import pf_weight_masked, taper_weight
 
+# what changed in a reused ρ since the engine's previous evaluation: (stamp, tiles, tile size)
+Changed = tuple[int, "np.ndarray | None", int]
+
 COARSEN = 2  # default coarsening of the far field's grid
 COARSENINGS = (2, 4, 8)  # what :func:`best_coarsening` chooses from
 MIN_COARSE_NODES = 32  # a coarser far field needs at least this many nodes per axis
@@ -184,18 +187,43 @@ class PotentialFFT:
         # the field at node m is Σ_c ρ_c K(c − m) = −(ρ ∗ K)(m) since K is odd
         kern = np.stack([-mag * ox, -mag * oy]).astype(np.float32)
         self._spec = sfft.rfft2(kern, s=self.shape, axes=(1, 2), workers=1)
+        # the last spreading of each ρ array the engine reuses: (ρ, stamp, x pass, masses)
+        self._spread: dict[int, tuple[np.ndarray, int, np.ndarray, np.ndarray]] = {}
 
-    def node_masses(self, rho: np.ndarray) -> np.ndarray:
-        """ρ on the far field's nodes: ρ itself (single level) or spread onto the coarse nodes."""
+    def node_masses(self, rho: np.ndarray, changed: Changed | None = None) -> np.ndarray:
+        """ρ on the far field's nodes: ρ itself (single level) or spread onto the coarse nodes.
+
+        ``changed`` = (stamp, tiles, tile size): ``rho`` is an array the engine reuses, as of
+        its evaluation number ``stamp``, and differs from evaluation stamp − 1 only on the
+        marked tiles (None: anywhere). The spreading of that earlier ρ, if kept, is then
+        brought up to date on those tiles only — the same bits as spreading all of it.
+        """
         if self.coarsen == 1:
             return np.asarray(rho, dtype=np.float32)
-        out = np.zeros(self.nodes)
-        kernels.anterpolate_cubic(
-            np.ascontiguousarray(rho, dtype=float), self.coarsen, self._f0x, self._f0y, out
-        )
+        rho = np.ascontiguousarray(rho, dtype=float)
+        args = (self.coarsen, self._f0x, self._f0y)
+        if changed is None:
+            out = np.zeros(self.nodes)
+            kernels.anterpolate_cubic(rho, *args, out)
+            return out.astype(np.float32)
+        stamp, mask, ts = changed
+        kept = self._spread.get(id(rho))
+        if kept is not None and kept[0] is rho and kept[1] == stamp:
+            return kept[3].astype(np.float32)
+        if kept is not None and kept[0] is rho and kept[1] == stamp - 1 and mask is not None:
+            _, _, tmp, out = kept
+            kernels.anterpolate_tiles(rho, *args, mask, ts, tmp, out)
+        else:
+            tmp, out = np.zeros((self.nodes[0], rho.shape[1])), np.zeros(self.nodes)
+            kernels.anterpolate_cubic(rho, *args, out, tmp)
+        if len(self._spread) > 8:  # one ρ per task of the engine; more: not the engine's
+            self._spread.clear()
+        self._spread[id(rho)] = (rho, stamp, tmp, out)
         return out.astype(np.float32)
 
-    def node_fields(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def node_fields(
+        self, rho: np.ndarray, changed: Changed | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The far-part field (x and y components) on the far field's nodes, each
         :attr:`nodes` float32 (the cell centres when ``coarsen=1``).
 
@@ -204,7 +232,7 @@ class PotentialFFT:
         mx, my = self.nodes
         ly = self.shape[1]
         w = self.workers
-        r = sfft.rfft2(self.node_masses(rho), s=self.shape, workers=w)
+        r = sfft.rfft2(self.node_masses(rho, changed), s=self.shape, workers=w)
         out = []
         prod = np.empty_like(r)
         for c in range(2):
@@ -214,11 +242,11 @@ class PotentialFFT:
             out.append(rows[:, my - 1 : 2 * my - 1])
         return out[0], out[1]
 
-    def far(self, rho: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    def far(self, rho: np.ndarray, positions: np.ndarray, changed: Changed | None = None):
         """The far part of Eq. 15 at points, (N, 2): the node fields, cubically interpolated."""
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
         out = np.zeros((len(pos), 2))
-        fx, fy = self.node_fields(rho)
+        fx, fy = self.node_fields(rho, changed)
         kernels.cubic_sample_cells(fx, fy, *self.node_origin, *self.spacing, pos, out)
         return out
 
@@ -254,10 +282,14 @@ class PotentialFFT:
                     F[tuple(lo)] = F[tuple(ia)]
         return F
 
-    def __call__(self, rho: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    def __call__(
+        self, rho: np.ndarray, positions: np.ndarray, changed: Changed | None = None
+    ) -> np.ndarray:
+        """Eq. 15 (without β) at points: far part + near part (see :meth:`node_masses` for
+        ``changed``)."""
         g = self.grid
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
-        far = self.far(rho, pos)
+        far = self.far(rho, pos, changed)
         near = np.zeros((len(pos), 2))
         kernels.pf_near(
             pos, *g.origin, g.dx, g.dy, np.ascontiguousarray(rho, dtype=float),
