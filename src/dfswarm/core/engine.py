@@ -83,6 +83,7 @@ class Engine:
         self._buffers: dict[int, tuple[np.ndarray, PassBuffers]] = {}
         self._last_need: dict[int, np.ndarray] = {}
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # poses the buffers hold
+        self._reach: np.ndarray | None = None
         self.last_dirty: float = 1.0  # share of the tiles the last evaluate() recomputed
         self.stamp = 0  # evaluations so far (what a reused ρ is "as of", for the FFT's spreading)
 
@@ -108,6 +109,7 @@ class Engine:
         """Set which agent serves which task with which DF (call again after any change)."""
         self.slots = tuple(slots)
         self._last = None
+        self._reach: np.ndarray | None = None  # per agent: its DFs' largest support radius
         by_key: dict[tuple[int, int], list[Slot]] = {}
         fps: dict[int, Footprint] = {}
         for s in self.slots:
@@ -221,8 +223,12 @@ class Engine:
             or any(grp.footprint.kind != 0 for grp in self.groups)
         ):
             return None
-        windows = [(grp.agents, float(grp.prm[3])) for grp in self.groups]
-        return incremental.dirty_tiles(self.grid, self.tiles, windows, last, (pos, th))
+        if self._reach is None or len(self._reach) != len(pos):
+            self._reach = np.zeros(len(pos))
+            for grp in self.groups:
+                r = self._reach[grp.agents]
+                self._reach[grp.agents] = np.maximum(r, float(grp.prm[3]))
+        return incremental.dirty_tiles(self.grid, self.tiles, self._reach, last, (pos, th))
 
     def _buffer(self, k: int) -> tuple[np.ndarray, PassBuffers | None]:
         """(D, the pass's buffers) for task k: reused with ``reuse_buffers``, else fresh."""
@@ -293,29 +299,20 @@ class Engine:
             return out
         method = self.pf_method
         flat = rho.ravel()
-        idx = None
         if n_positive is None:
-            idx = np.flatnonzero(flat > 0.0) if cells is None else cells[flat[cells] > 0.0]
-            n_positive = idx.size
+            n_positive = int(np.count_nonzero(flat > 0.0 if cells is None else flat[cells] > 0.0))
         if method == "auto":
             method = "direct" if direct_is_cheaper(self.grid, n, n_positive) else "fft"
         self.last_pf_method = method
         if n_positive == 0:
             return out
         if method == "direct":
-            if idx is None:
-                idx = np.flatnonzero(flat > 0.0) if cells is None else cells[flat[cells] > 0.0]
-            use_threads(self.threads, n * idx.size)
             X, Y = self.mesh()
-            pf_kernels.pf_direct(
-                np.ascontiguousarray(pos),
-                X.ravel()[idx],
-                Y.ravel()[idx],
-                flat[idx],
-                float(gamma_pf),
-                float(gamma_d),
-                out,
-            )
+            every = np.arange(flat.size) if cells is None else cells
+            qx, qy, q = pf_kernels.positive_cells(every, flat, X.ravel(), Y.ravel())
+            use_threads(self.threads, n * q.size)
+            pf_kernels.pf_direct(np.ascontiguousarray(pos), qx, qy, q, float(gamma_pf),
+                                 float(gamma_d), out)  # fmt: skip
             return out
         use_threads(self.threads, self.grid.size)
         return self._fft_for(gamma_pf, gamma_d, n)(rho, pos, changed)

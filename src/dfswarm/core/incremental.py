@@ -14,6 +14,8 @@ Only Gaussian footprints take this path for now (the common case); others use th
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .fieldpass import Tiles
@@ -26,49 +28,48 @@ MAX_DIRTY = 0.7  # share of the tiles above which a full evaluation is cheaper (
 def dirty_tiles(
     grid: Grid,
     tiles: Tiles,
-    windows: list[tuple[np.ndarray, float]],
+    reach: np.ndarray,
     before: tuple[np.ndarray, np.ndarray],
     after: tuple[np.ndarray, np.ndarray],
 ) -> np.ndarray | None:
     """The tiles where D may differ between two poses of the swarm (booleans, ``tiles.nt``),
-    or None when a full evaluation is cheaper. ``windows``: per footprint group, its agents'
-    indices and the support radius of its DF."""
+    or None when a full evaluation is cheaper. ``reach``: per agent, the largest support
+    radius of its DFs (0: it carries none)."""
     (p0, t0), (p1, t1) = before, after
-    moved = np.flatnonzero((p0 != p1).any(axis=1) | (t0 != t1))
     mask = np.zeros(tiles.nt, dtype=np.bool_)
-    if moved.size == 0:
-        return mask
-    is_moved = np.zeros(len(p1), dtype=np.bool_)
-    is_moved[moved] = True
-    (x0, y0), h = grid.origin, (grid.dx, grid.dy)
-    for agents, reach in windows:
-        a = agents[is_moved[agents]]
-        for p in (p0[a], p1[a]):
-            # a margin of one cell on each side: the kernels' own span test decides inside it
-            lo_x = np.floor((p[:, 0] - reach - x0) / h[0]) - 1
-            hi_x = np.ceil((p[:, 0] + reach - x0) / h[0]) + 1
-            lo_y = np.floor((p[:, 1] - reach - y0) / h[1]) - 1
-            hi_y = np.ceil((p[:, 1] + reach - y0) / h[1]) + 1
-            box = np.column_stack([lo_x, hi_x, lo_y, hi_y])
-            if not np.isfinite(box).all():
-                return None
-            _mark(mask, box, grid.nx, grid.ny, tiles.size)
-    if mask.sum() > MAX_DIRTY * tiles.count:
+    (x0, y0), ts = grid.origin, tiles.size
+    ok = _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, grid.dx, grid.dy, ts)
+    if not ok or mask.sum() > MAX_DIRTY * tiles.count:
         return None
     return mask
 
 
 @nb.njit(cache=True, nogil=True)
-def _mark(mask, box, nx, ny, ts):
-    """Mark the tiles that the cell boxes [lo_x, hi_x] × [lo_y, hi_y] (clipped) reach."""
-    for r in range(box.shape[0]):
-        i0 = int(min(max(box[r, 0], 0.0), nx - 1.0)) // ts
-        i1 = int(min(max(box[r, 1], 0.0), nx - 1.0)) // ts
-        j0 = int(min(max(box[r, 2], 0.0), ny - 1.0)) // ts
-        j1 = int(min(max(box[r, 3], 0.0), ny - 1.0)) // ts
-        for a in range(i0, i1 + 1):
-            for b in range(j0, j1 + 1):
-                mask[a, b] = True
+def _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, dx, dy, ts):
+    """Mark the tiles that the windows (old and new) of every moved agent reach, with a margin
+    of one cell on each side (the kernels' own span test decides inside it). False if a pose
+    is not finite."""
+    nx, ny = mask.shape[0] * ts, mask.shape[1] * ts
+    for a in range(reach.shape[0]):
+        r = reach[a]
+        if r <= 0.0 or (p0[a, 0] == p1[a, 0] and p0[a, 1] == p1[a, 1] and t0[a] == t1[a]):
+            continue
+        for p in (p0[a], p1[a]):
+            lo_x = math.floor((p[0] - r - x0) / dx) - 1
+            hi_x = math.ceil((p[0] + r - x0) / dx) + 1
+            lo_y = math.floor((p[1] - r - y0) / dy) - 1
+            hi_y = math.ceil((p[1] + r - y0) / dy) + 1
+            if not (math.isfinite(lo_x) and math.isfinite(hi_x)
+                    and math.isfinite(lo_y) and math.isfinite(hi_y)):  # fmt: skip
+                return False
+            i0 = int(min(max(lo_x, 0.0), nx - 1.0)) // ts
+            i1 = int(min(max(hi_x, 0.0), nx - 1.0)) // ts
+            j0 = int(min(max(lo_y, 0.0), ny - 1.0)) // ts
+            j1 = int(min(max(hi_y, 0.0), ny - 1.0)) // ts
+            for u in range(i0, i1 + 1):
+                for v in range(j0, j1 + 1):
+                    mask[u, v] = True
+    return True
 
 
 @nb.njit(cache=True, nogil=True)

@@ -54,6 +54,23 @@ def pf_direct(pos, qx, qy, rho, gpf, gd, out):
         out[a, 0], out[a, 1] = _pf_sum(pos[a, 0], pos[a, 1], qx, qy, rho, gpf, gd)
 
 
+@nb.njit(**_JIT)
+def positive_cells(cells, rho, X, Y):
+    """(x, y, ρ) of the cells among ``cells`` (flat indices) where ρ > 0, in their order: the
+    direct sum's input, gathered in two passes (count, fill) instead of NumPy's masks."""
+    n = 0
+    for t in range(cells.shape[0]):
+        n += rho[cells[t]] > 0.0
+    qx, qy, q = np.empty(n), np.empty(n), np.empty(n)
+    k = 0
+    for t in range(cells.shape[0]):
+        c = cells[t]
+        if rho[c] > 0.0:
+            qx[k], qy[k], q[k] = X[c], Y[c], rho[c]
+            k += 1
+    return qx, qy, q
+
+
 def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
     """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
 
