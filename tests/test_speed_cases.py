@@ -107,3 +107,15 @@ def test_the_eq15_kernel_is_one_function_for_numpy_and_the_compiled_kernels():
     # the formula itself: γ_PF ρ / (d (γ_D + γ_PF² d²)) at d = 2
     assert pf_weight(1.0, 4.0, 0.5, 0.1) == pytest.approx(0.5 / (2.0 * (0.1 + 0.25 * 4.0)))
     assert pf_weight_masked(1.0, np.array([0.0]), 1.0, 1e-6)[0] == 0.0
+
+
+@pytest.mark.parametrize("law", bench.LAW_NAMES)
+def test_every_benchmarked_law_is_checked_against_the_dense_step(law):
+    """Each law `dfswarm bench` times has a dense reference, and on a small paper-like case
+    the bench's own check columns show that the two steps agree."""
+    case = bench.make_case("tiny", law, 5, 64, 20.0, 8, 1, origin=-10.0)
+    row = bench.run_case(case, 30.0, {}, lambda *a: None, threads=1)
+    assert row["dense_s"] is not None
+    assert row["check_u_rel"] < 1e-9
+    assert row["check_modes_agree"] == 1.0
+    assert row["check_cost_rel"] < 1e-10

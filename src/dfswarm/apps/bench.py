@@ -40,11 +40,11 @@ from ..core.jit import resolve_threads
 from ..core.pfkernel import pf_weight_masked
 from ..core.tasks import RasterRegion, Target, Task
 from ..sim.control import run_laws
-from ..sim.laws import GRADIENT, LAWS, POTENTIAL, make_law
+from ..sim.laws import DF_LAWS, GRADIENT, POTENTIAL, make_law
 from ..sim.scenario import AgentGroup, Scenario
 from ..sim.simulator import Simulator
 
-LAW_NAMES = LAWS
+LAW_NAMES = DF_LAWS  # the laws with a dense reference (the paper's)
 DT = 0.05
 
 
@@ -245,7 +245,8 @@ def dense_step(case: Case, dstar: np.ndarray, mesh, pos: np.ndarray, th: np.ndar
     Same arithmetic as the fast path: D = Σ_i D_i, E = D* − D, J = Σ max(0, E)²ΔA,
     W = 2 max(0, E)ΔA; the gradient law u = α Σ W ∂D_i/∂p; C_i^R and ∫D_i for the switching
     rule; the potential field u = β Σ K(q − p) max(0, E)ΔA where needed (Eq. 15 through the
-    one kernel definition, :func:`dfswarm.core.pfkernel.pf_weight_masked`).
+    one kernel definition, :func:`dfswarm.core.pfkernel.pf_weight_masked`), raised to the
+    switching law's cruise speed where no demand is within R/2.
     """
     X, Y = mesh
     g = case.grid
@@ -282,10 +283,16 @@ def dense_step(case: Case, dstar: np.ndarray, mesh, pos: np.ndarray, th: np.ndar
             else:
                 mode[i] = GRADIENT
     pot = law if case.law_name == "potential" else getattr(law, "potential", None)
+    cruise = getattr(law, "cruise_speed", 0.0) if case.law_name == "switching" else 0.0
     for i in np.flatnonzero(mode == POTENTIAL):
         ox, oy = X - pos[i, 0], Y - pos[i, 1]
         kk = pf_weight_masked(rho, ox * ox + oy * oy, pot.gamma_pf, pot.gamma_d)
         u[i] = pot.beta * np.array([np.sum(kk * ox), np.sum(kk * oy)])
+        speed = float(np.hypot(*u[i]))
+        if 0.0 < speed < cruise:  # the switching law's cruise rule: no demand within R/2
+            r = case.neighborhood / 2 * (1 + 1e-12)
+            if not np.any((dstar > 0.0) & (ox * ox + oy * oy < r * r)):
+                u[i] *= cruise / speed
     return u, mode, cost
 
 
@@ -447,36 +454,57 @@ def pf_accuracy(case: Case, n_check: int = 64) -> dict[str, float]:
 def profile_step(case: Case, threads: int = 1) -> dict[str, Any]:
     """Where a simulated step's time goes (medians, s), with the simulator's own pieces:
     Engine.evaluate (splat + E, J, W, ρ), the local integrals, the potential field, run_laws
-    (every law on the fields), and the whole Simulator.step."""
+    (every law on the fields), and the whole Simulator.step. Every timed call alternates
+    between two consecutive states of the run, so that an incremental evaluation does a real
+    step's work (evaluating one state twice would cost nothing); ``dirty share`` is the share
+    of the grid's tiles such a step recomputes (1: a full evaluation)."""
     fast = FastStep(case, threads=threads)
     sim, eng = fast.sim, fast.engine
-    state = fast.state0
-    pos, th = state.positions, state.headings
     fast()
-    fs = eng.evaluate(pos, th, 0.0)
+    states = (fast.state, sim.step(fast.state)[0])
+    flip = [0]
+
+    def pick():
+        flip[0] ^= 1
+        return states[flip[0]]
+
+    def fields():
+        st = pick()
+        return eng.evaluate(st.positions, st.headings, 0.0)
+
+    state = states[0]
     agents = np.arange(case.n)
     law = case.law()
+    fs = fields()
     loc = fs.local(agents, case.neighborhood)
     pf = agents[np.asarray(law.modes(loc)) == POTENTIAL] if case.law_name == "switching" else agents
     pot = law if case.law_name == "potential" else getattr(law, "potential", law)
     members = sim.members(state)
+
+    def potential():
+        fs = fields()  # the spreading onto coarse nodes is kept between consecutive steps
+        return fs.potential(pf, pot.gamma_pf, pot.gamma_d) if hasattr(pot, "gamma_pf") else None
+
     parts = {
-        "evaluate (splat + E, J, W, ρ)": lambda: eng.evaluate(pos, th, 0.0),
+        "evaluate (splat + E, J, W, ρ)": fields,
         "local integrals (−∂J/∂p, C_i^R, ∫D_i)": lambda: fs.local(agents, case.neighborhood),
-        f"potential field ({len(pf)} agents)": lambda: fs.potential(pf, pot.gamma_pf, pot.gamma_d)
-        if hasattr(pot, "gamma_pf") else None,
+        f"evaluate + potential field ({len(pf)} agents)": potential,
         "run_laws (every law on the fields)": lambda: run_laws(
             sim.laws, sim.law_states_for(state), fs, members
         ),
-        "whole Simulator.step": lambda: sim.step(state.replace()),
+        "whole Simulator.step": lambda: sim.step(pick().replace()),
     }  # fmt: skip
     out: dict[str, Any] = {"threads": threads}
     for name, fn in parts.items():
         eng.last_pf_method = ""
         fn()
+        if name.startswith("local") or name.startswith("run_laws"):
+            fs = fields()  # these read the fields of one state (buffers are reused)
         out[name] = statistics.median(_times(fn, reps=5, min_total=0.2, max_total=5.0))
-        if name.startswith("potential"):
+        if "potential" in name:
             out["potential field method"] = eng.last_pf_method or "-"
+        if name.startswith("evaluate ("):
+            out["dirty share"] = eng.last_dirty
     eng.last_pf_method = ""
     return out
 
@@ -708,7 +736,8 @@ def format_report(res: dict) -> str:
     for name, prof in res["profiles"].items():
         lines.append(f"  {name}:")
         for part, v in prof.items():
-            lines.append(f"    {part:<42} {_fmt_s(v) if isinstance(v, float) else v}")
+            text = f"{v:.2f}" if part == "dirty share" else _fmt_s(v) if isinstance(v, float) else v
+            lines.append(f"    {part:<42} {text}")
     lines += ["", "Machine floors measured in this run (median s, one core):"]
     for size, d in res["limits"].items():
         lines.append(f"  {size}: " + "; ".join(f"{k} {_fmt_s(v)}" for k, v in d.items()))
@@ -807,7 +836,8 @@ def run(quick: bool = False, log=print, threads: int | None = None) -> dict:
         coverage_case("CoverageControl-like 32 agents", "switching", 32),
     ]  # fmt: skip
     if not quick:
-        prof.append(coverage_case("CoverageControl-like 512 agents", "switching", 512))
+        prof += [coverage_case(f"CoverageControl-like {n} agents", "switching", n)
+                 for n in (128, 512)]  # fmt: skip
     res["profiles"] = {}
     for c in prof:
         for t in sorted({1, th}):

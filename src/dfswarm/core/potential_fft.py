@@ -54,7 +54,7 @@ COARSE_NEAR_NODES = (2.0, 9.0)  # r1, r2 in coarse node spacings (c cells), two 
 # Costs on one core, measured with ``dfswarm bench`` (Xeon, AVX2 code from Numba/pocketfft):
 DIRECT_PAIR_S = 1.3e-9  # one (agent, cell) pair of the direct sum (kernels.pf_direct)
 FFT_POINT_S = 1.6e-10  # per point·log2(points) of one float32 transform of the padded size
-NEAR_CELL_S = 4.0e-9  # one cell of the near part (kernels.pf_near)
+NEAR_CELL_S = 2.0e-9  # one cell of the near part (kernels.pf_near, branch-free in SIMD lanes)
 GRID_CELL_S = 1.5e-9  # per grid cell: conversion of ρ, products of spectra
 ANTERP_CELL_S = 2.0e-9  # per fine cell: spreading ρ onto the coarse nodes
 
