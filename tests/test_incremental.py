@@ -142,3 +142,20 @@ def test_potential_field_of_an_incremental_step_is_that_of_a_fresh_engine():
         fresh.bind([Slot(a, 0, fp) for a in range(case.n)])
         want = fresh.evaluate(pos, np.zeros(case.n)).potential(agents, 1.0, 1e-6)
         np.testing.assert_array_equal(got, want)
+
+
+def test_read_only_poses_from_a_simulator_state_take_the_incremental_path():
+    """SimState's arrays are read-only: the engine must accept them as they are (a compiled
+    kernel once refused a mix of read-only and writable poses), and stay bit-identical."""
+    case = bench.coverage_case("cc", "switching", 4, cells=128)
+    sim = dfs.Simulator(case.scenario(), threads=1)
+    s0 = sim.reset()
+    s1, _ = sim.step(s0)
+    assert not s1.positions.flags.writeable
+    eng = sim.engine
+    for st in (s0, s1, s0):
+        fs = eng.evaluate(st.positions, st.headings, 0.0)
+        assert eng.last_dirty < 1.0
+        ref = Engine(case.grid, [case.task], threads=1)
+        ref.bind(eng.slots)
+        _assert_same(fs, ref.evaluate(st.positions, st.headings, 0.0))

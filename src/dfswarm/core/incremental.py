@@ -54,11 +54,12 @@ def _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, dx, dy, ts):
         r = reach[a]
         if r <= 0.0 or (p0[a, 0] == p1[a, 0] and p0[a, 1] == p1[a, 1] and t0[a] == t1[a]):
             continue
-        for p in (p0[a], p1[a]):
-            lo_x = math.floor((p[0] - r - x0) / dx) - 1
-            hi_x = math.ceil((p[0] + r - x0) / dx) + 1
-            lo_y = math.floor((p[1] - r - y0) / dy) - 1
-            hi_y = math.ceil((p[1] + r - y0) / dy) + 1
+        for k in range(2):
+            px, py = (p0[a, 0], p0[a, 1]) if k == 0 else (p1[a, 0], p1[a, 1])
+            lo_x = math.floor((px - r - x0) / dx) - 1
+            hi_x = math.ceil((px + r - x0) / dx) + 1
+            lo_y = math.floor((py - r - y0) / dy) - 1
+            hi_y = math.ceil((py + r - y0) / dy) + 1
             if not (math.isfinite(lo_x) and math.isfinite(hi_x)
                     and math.isfinite(lo_y) and math.isfinite(hi_y)):  # fmt: skip
                 return False
