@@ -74,12 +74,17 @@ def njit_dual(**flags):
 
         @functools.wraps(fn)
         def call(*args):
-            return (parallel if getattr(_state, "threads", 1) > 1 else serial)(*args)
+            return (parallel if parallel_now() else serial)(*args)
 
         call.serial, call.parallel = serial, parallel
         return call
 
     return wrap
+
+
+def parallel_now() -> bool:
+    """Whether :func:`njit_dual` kernels called now (in this thread) run their parallel variant."""
+    return getattr(_state, "threads", 1) > 1
 
 
 def resolve_threads(threads: int | None) -> int:
@@ -112,6 +117,7 @@ __all__ = [
     "PARALLEL_WORK",
     "nb",
     "njit_dual",
+    "parallel_now",
     "resolve_threads",
     "use_threads",
     "user_cache_dir",

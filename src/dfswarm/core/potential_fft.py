@@ -57,6 +57,10 @@ FFT_POINT_S = 1.6e-10  # per point·log2(points) of one float32 transform of the
 NEAR_CELL_S = 2.0e-9  # one cell of the near part (kernels.pf_near, branch-free in SIMD lanes)
 GRID_CELL_S = 1.5e-9  # per grid cell: conversion of ρ, products of spectra
 ANTERP_CELL_S = 2.0e-9  # per fine cell: spreading ρ onto the coarse nodes
+# The exact direct sum is kept up to this many times the FFT's estimated cost. 2: when the
+# near sum became twice as fast (its cost estimate halved), no mission that was computed
+# exactly before went over to the FFT (the bundled scenarios' results stay as they were).
+EXACT_PREFERENCE = 2.0
 
 
 def _coarsen(coarsen: int | None) -> int:
@@ -147,8 +151,11 @@ def _plan(grid: Grid, n_agents: int) -> tuple[int, float]:
 
 
 def direct_is_cheaper(grid: Grid, n_agents: int, n_positive: int) -> bool:
-    """Whether the direct sum over ``n_positive`` cells beats the FFT for ``n_agents`` points."""
-    return DIRECT_PAIR_S * n_agents * n_positive <= _plan(grid, int(n_agents))[1]
+    """Whether the direct sum over ``n_positive`` cells is worth it for ``n_agents`` points:
+    it is exact, so it is kept unless the FFT (within 1e−2) costs less than 1/
+    :data:`EXACT_PREFERENCE` of it."""
+    fft = _plan(grid, int(n_agents))[1]
+    return DIRECT_PAIR_S * n_agents * n_positive <= EXACT_PREFERENCE * fft
 
 
 class PotentialFFT:

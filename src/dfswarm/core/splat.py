@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import nb
+from .jit import nb, parallel_now
 from .kernels import (
     _JIT,
     _PAR,
@@ -34,8 +34,6 @@ from .kernels import (
     _width_py,
 )
 
-_NO_MASK = np.zeros((0, 0), dtype=np.bool_)
-
 
 @nb.njit(**_JIT)
 def _bands(nx, mx):
@@ -55,9 +53,13 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     exactly as a single pass would. Gaussians and the other shapes are separate kernels, so a
     run compiles only the shapes it uses.
     """
-    fn = _splat_gauss if kind == 0 else _splat_shape
     order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
-    fn(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
+    if kind != 0:
+        _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
+    elif parallel_now():
+        _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
+    else:  # on one thread the bands are only overhead: one window after the other, unmasked
+        _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, np.zeros((0, 0), np.bool_), 1)
 
 
 @_PAR
@@ -69,6 +71,9 @@ def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     nband, rows = _bands(nx, mx)
+    # no mask: a local (writable) empty array, the type of splat_tiles' masks, so that
+    # _gauss_agent compiles once for both (a global would be a read-only constant)
+    every = np.zeros((0, 0), dtype=np.bool_)
     for band in nb.prange(nband):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
@@ -81,7 +86,7 @@ def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
             if b1 <= b0:
                 continue
             _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, out,
-                         oy, oy2, ey, csum, ox_, ex, xsum, _NO_MASK, 1)  # fmt: skip
+                         oy, oy2, ey, csum, ox_, ex, xsum, every, np.int64(1))  # fmt: skip
 
 
 @nb.njit(**_JIT)
@@ -218,8 +223,10 @@ def _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, supp, x0, dx, nx)
         j0, j1 = _span(py, supp, y0, dy, ny)
-        if i1 <= i0 or j1 <= j0 or not _any(mask, i0 // ts, (i1 - 1) // ts, j0 // ts,
-                                              (j1 - 1) // ts):  # fmt: skip
+        if i1 <= i0 or j1 <= j0:
+            continue
+        if mask.shape[0] > 0 and not _any(mask, i0 // ts, (i1 - 1) // ts, j0 // ts,
+                                          (j1 - 1) // ts):  # fmt: skip
             continue
         _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, i0, i1, out,
                      oy, oy2, ey, csum, ox_, ex, xsum, mask, ts)  # fmt: skip
