@@ -228,7 +228,9 @@ class Engine:
             for grp in self.groups:
                 r = self._reach[grp.agents]
                 self._reach[grp.agents] = np.maximum(r, float(grp.prm[3]))
-        return incremental.dirty_tiles(self.grid, self.tiles, self._reach, last, (pos, th))
+        g = self.grid
+        cells = sum(len(grp.agents) * _window_cells(grp.prm[3], g) for grp in self.groups)
+        return incremental.dirty_tiles(g, self.tiles, self._reach, last, (pos, th), cells)
 
     def _buffer(self, k: int) -> tuple[np.ndarray, PassBuffers | None]:
         """(D, the pass's buffers) for task k: reused with ``reuse_buffers``, else fresh."""

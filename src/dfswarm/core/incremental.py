@@ -7,7 +7,7 @@ reach (:mod:`.fieldpass`) are recomputed: zeroed, every agent reaching them spla
 E, W, ρ and the tiles' shares of J. A cell's value is a fixed sum in a fixed order, so the
 result is bit-identical to a full evaluation (a test checks it on random moves). Few agents on
 a large map (CoverageControl's worlds: 32 agents, 1024² cells) touch a small part of the grid
-per step; when the marked tiles exceed :data:`MAX_DIRTY` of them the full pass is cheaper.
+per step; when the marked tiles are too many (a cost model below) the full pass is cheaper.
 
 Only Gaussian footprints take this path for now (the common case); others use the full pass.
 """
@@ -22,7 +22,14 @@ from .fieldpass import Tiles
 from .grid import Grid
 from .jit import nb
 
-MAX_DIRTY = 0.7  # share of the tiles above which a full evaluation is cheaper (measured)
+MAX_DIRTY = 0.9  # share of the tiles above which a full evaluation is always cheaper
+# Costs on one core (measured with ``dfswarm bench``, Xeon): a splat's write of one agent·cell,
+# the pass (zero, E, W, ρ, J) over one cell, and how much dearer a window's write is when it
+# keeps to the marked tiles. With d the share of tiles marked, a step recomputes d of the
+# pass and re-splats about d of the windows: worth it while d < (S + P) / (k S + P).
+SPLAT_CELL_S = 0.45e-9
+PASS_CELL_S = 3.0e-9
+MASKED_SPLAT = 1.8
 
 
 def dirty_tiles(
@@ -31,15 +38,18 @@ def dirty_tiles(
     reach: np.ndarray,
     before: tuple[np.ndarray, np.ndarray],
     after: tuple[np.ndarray, np.ndarray],
+    splat_cells: float,
 ) -> np.ndarray | None:
     """The tiles where D may differ between two poses of the swarm (booleans, ``tiles.nt``),
     or None when a full evaluation is cheaper. ``reach``: per agent, the largest support
-    radius of its DFs (0: it carries none)."""
+    radius of its DFs (0: it carries none); ``splat_cells``: agent·cells of a full splat."""
     (p0, t0), (p1, t1) = before, after
     mask = np.zeros(tiles.nt, dtype=np.bool_)
     (x0, y0), ts = grid.origin, tiles.size
     ok = _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, grid.dx, grid.dy, ts)
-    if not ok or mask.sum() > MAX_DIRTY * tiles.count:
+    S, P = SPLAT_CELL_S * splat_cells, PASS_CELL_S * grid.size
+    worth = min(MAX_DIRTY, (S + P) / (MASKED_SPLAT * S + P))
+    if not ok or mask.sum() > worth * tiles.count:
         return None
     return mask
 

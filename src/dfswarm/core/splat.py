@@ -112,11 +112,14 @@ def _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, 
             _add_row(out, i, j0, ja, jb, prm[0] * ex[i - i0], ey)
             continue
         ti, j = i // ts, ja
-        while j < jb:  # the row's stretches tile by tile: only the marked ones are written
-            tj = (j0 + j) // ts
-            end = min(jb, (tj + 1) * ts - j0)
-            if mask[ti, tj]:
-                _add_row(out, i, j0, j, end, prm[0] * ex[i - i0], ey)
+        while j < jb:  # the row's runs of marked tiles, each written in one stretch
+            end = min(jb, ((j0 + j) // ts + 1) * ts - j0)
+            if not mask[ti, (j0 + j) // ts]:
+                j = end
+                continue
+            while end < jb and mask[ti, (j0 + end) // ts]:
+                end = min(jb, end + ts)
+            _add_row(out, i, j0, j, end, prm[0] * ex[i - i0], ey)
             j = end
 
 
