@@ -159,3 +159,34 @@ def test_read_only_poses_from_a_simulator_state_take_the_incremental_path():
         ref = Engine(case.grid, [case.task], threads=1)
         ref.bind(eng.slots)
         _assert_same(fs, ref.evaluate(st.positions, st.headings, 0.0))
+
+
+def test_incremental_steps_on_every_thread_give_the_bits_of_one_thread(monkeypatch):
+    """The masked splat in bands of rows (several threads) and window by window (one) and the
+    tile pass in parallel: the same bits, step after step."""
+    from dfswarm.core import jit
+
+    monkeypatch.setattr(jit, "PARALLEL_WORK", 0)  # every kernel call in parallel
+    case = bench.coverage_case("cc", "switching", 8, cells=192)
+    rng = np.random.default_rng(8)
+    moves = [rng.normal(0.0, 2.0, (case.n, 2)) * (rng.random((case.n, 1)) < 0.3)
+             for _ in range(4)]  # fmt: skip
+    runs = []
+    for threads in (1, jit.MAX_THREADS):
+        eng = Engine(case.grid, [case.task], pf_method="fft", reuse_buffers=True,
+                     threads=threads)  # fmt: skip
+        eng.bind([Slot(a, 0, case.footprint) for a in range(case.n)])
+        pos, out = case.positions.copy(), []
+        for mv in [np.zeros_like(pos), *moves]:
+            pos = pos + mv
+            fs = eng.evaluate(pos, np.zeros(case.n))
+            u = fs.potential(np.arange(case.n), 1.0, 1e-6)
+            out.append((fs.current[0].copy(), fs.density(0).copy(), fs.cost, u, eng.last_dirty))
+        runs.append(out)
+    jit.use_threads(jit.MAX_THREADS)
+    assert any(step[4] < 1.0 for step in runs[0])
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert a[2] == b[2]
+        np.testing.assert_array_equal(a[3], b[3])

@@ -205,6 +205,7 @@ class Engine:
             if mask is None:
                 self._splat(grp.footprint, grp.prm, grp.ras, pos[a], th[a], current[grp.task])
             else:
+                use_threads(self.threads, len(a) * _window_cells(grp.prm[3], g) * mask.mean())
                 splat.splat_tiles(grp.prm, np.ascontiguousarray(pos[a]), *g.origin, g.dx, g.dy,
                                   current[grp.task], mask, ts)  # fmt: skip
         self.last_dirty = 1.0 if mask is None else float(mask.mean())

@@ -56,24 +56,28 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
     if kind != 0:
         _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
-    elif parallel_now():
-        _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
-    else:  # on one thread the bands are only overhead: one window after the other, unmasked
-        _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, np.zeros((0, 0), np.bool_), 1)
+    else:
+        _gauss(prm, pos, x0, y0, dx, dy, out, order, np.zeros((0, 0), np.bool_), 1)
+
+
+def _gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
+    """Several threads: bands of rows; one: the bands are only overhead, so window by window
+    (each cell gets the same additions in the same order either way)."""
+    if parallel_now():
+        _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
+    else:
+        _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
 
 
 @_PAR
-def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
-    nx = out.shape[0]
+def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
+    nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     nband, rows = _bands(nx, mx)
-    # no mask: a local (writable) empty array, the type of splat_tiles' masks, so that
-    # _gauss_agent compiles once for both (a global would be a read-only constant)
-    every = np.zeros((0, 0), dtype=np.bool_)
     for band in nb.prange(nband):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
@@ -85,8 +89,13 @@ def _splat_gauss(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
             b0, b1 = max(i0, r0), min(i1, r1)
             if b1 <= b0:
                 continue
+            if mask.shape[0] > 0:
+                j0, j1 = _span(pos[a, 1], supp, y0, dy, ny)
+                if j1 <= j0 or not _any(mask, b0 // ts, (b1 - 1) // ts, j0 // ts,
+                                        (j1 - 1) // ts):  # fmt: skip
+                    continue
             _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, out,
-                         oy, oy2, ey, csum, ox_, ex, xsum, every, np.int64(1))  # fmt: skip
+                         oy, oy2, ey, csum, ox_, ex, xsum, mask, ts)  # fmt: skip
 
 
 @nb.njit(**_JIT)
@@ -205,10 +214,10 @@ def _add_const(out, i, j0, ja, jb, a):
 
 def splat_tiles(prm, pos, x0, y0, dx, dy, out, mask, ts):
     """out += Σ_agents D_i (a Gaussian footprint) on the cells of the tiles ``mask`` marks
-    ((tiles along x, along y) booleans, tiles of ``ts`` cells), nowhere else. Serial: it
-    recomputes a few tiles, and each cell gets its additions in :func:`splat`'s order."""
+    ((tiles along x, along y) booleans, tiles of ``ts`` cells), nowhere else; each cell gets
+    its additions in :func:`splat`'s order."""
     order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
-    _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
+    _gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
 
 
 @nb.njit(**_JIT)
