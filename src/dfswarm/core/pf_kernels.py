@@ -216,10 +216,10 @@ def anterpolate_tiles(rho, c, f0x, f0y, mask, ts, tmp, out):
     full spreading (so with the same bits); an all-marked mask is the full spreading.
 
     x pass: tmp[I, j] = Σ_i wx[i, I] ρ[i, j] over the fine rows i whose stencil holds node
-    row I, ascending; y pass: out[I, J] = Σ_j wy[j, J] tmp[I, j] likewise (terms tmp = 0 left
-    out), scattered in ascending j (independent additions, unlike a gather's one chain). Node
+    row I, ascending; y pass: out[I, J] = Σ_j wy[j, J] tmp[I, j] likewise, a short dot product
+    per node (independent of its neighbours', unlike a scatter's chain through memory). Node
     row I needs recomputing on the fine columns of the marked tiles of the tile rows that feed
-    it, and only its own tmp row feeds its out row: in parallel over node rows.
+    it, and only its own tmp row feeds its out row: in parallel over blocks of node rows.
     """
     nx, ny = rho.shape
     mx, my = out.shape
@@ -232,37 +232,64 @@ def anterpolate_tiles(rho, c, f0x, f0y, mask, ts, tmp, out):
         for ci in range(sx[ti * ts], sx[min(nx, (ti + 1) * ts) - 1] + kx):
             for tj in range(nty):
                 rows[ci, tj] |= mask[ti, tj]
-    for ci in nb.prange(mx):
-        row = tmp[ci]
+    runs, nruns = _runs(rows, ts, ny)
+    # per node column J: the weights wy[j, J] of its fine columns j = ylo[J] … yhi[J] − 1
+    wcol = np.zeros((my, max(1, np.max(yhi - ylo))))
+    for j in range(ny):
+        for b in range(ky):
+            wcol[sy[j] + b, j - ylo[sy[j] + b]] = wy[j, b]
+    # x pass in blocks of node rows: each fine row is read once per block and added to the
+    # (≤ 4) rows of the block it feeds, in ascending order of fine rows as a gather would
+    nblk, bounds = _blocks(mx, 8)
+    for blk in nb.prange(nblk):
+        c0, c1 = bounds[blk], bounds[blk + 1]
+        i0, i1 = nx, 0
+        for ci in range(c0, c1):
+            for r in range(nruns[ci]):
+                for j in range(runs[ci, r, 0], runs[ci, r, 1]):
+                    tmp[ci, _U(j)] = 0.0
+            if nruns[ci] > 0 and xhi[ci] > xlo[ci]:
+                i0, i1 = min(i0, xlo[ci]), max(i1, xhi[ci])
+        for i in range(i0, i1):
+            for a in range(kx):
+                ci = sx[i] + a
+                if c0 <= ci < c1:
+                    for r in range(nruns[ci]):
+                        _axpy(tmp[ci], wx[i, a], rho[i], runs[ci, r, 0], runs[ci, r, 1])
+        for ci in range(c0, c1):  # then the y pass on the node columns those runs feed
+            row = tmp[ci]
+            for r in range(nruns[ci]):
+                for cj in range(sy[runs[ci, r, 0]], sy[runs[ci, r, 1] - 1] + ky):
+                    out[ci, cj] = _dot(wcol[cj], row, ylo[cj], yhi[cj] - ylo[cj])
+
+
+@nb.njit(**_JIT)
+def _runs(rows, ts, ny):
+    """Per node row: its runs of marked tile columns as fine-column ranges [j0, j1)."""
+    m, nt = rows.shape
+    runs = np.zeros((m, nt // 2 + 1, 2), np.int64)
+    nruns = np.zeros(m, np.int64)
+    for ci in range(m):
         tj = 0
-        while tj < nty:  # the x pass on each run of marked tile columns
+        while tj < nt:
             start = tj
-            while tj < nty and rows[ci, tj]:
+            while tj < nt and rows[ci, tj]:
                 tj += 1
             if tj > start:
-                j0, j1 = start * ts, min(ny, tj * ts)
-                for j in range(j0, j1):
-                    row[_U(j)] = 0.0
-                for i in range(xlo[ci], xhi[ci]):
-                    _axpy(row, wx[i, ci - sx[i]], rho[i], j0, j1)
+                runs[ci, nruns[ci], 0] = start * ts
+                runs[ci, nruns[ci], 1] = min(ny, tj * ts)
+                nruns[ci] += 1
             tj += 1
-        tj = 0
-        while tj < nty:  # then the y pass on the node columns those runs feed
-            start = tj
-            while tj < nty and rows[ci, tj]:
-                tj += 1
-            if tj > start:
-                k0, k1 = sy[start * ts], sy[min(ny, tj * ts) - 1] + ky
-                for cj in range(k0, k1):
-                    out[ci, cj] = 0.0
-                for j in range(ylo[k0], yhi[k1 - 1]):
-                    v = row[j]
-                    if v != 0.0:
-                        for b in range(ky):
-                            cj = sy[j] + b
-                            if k0 <= cj < k1:
-                                out[ci, cj] += wy[j, b] * v
-            tj += 1
+    return runs, nruns
+
+
+@nb.njit(**_JIT)
+def _dot(w, x, j0, n):
+    """Σ_t w[t]·x[j0 + t], in order (a gather: the columns' sums are independent chains)."""
+    v = 0.0
+    for t in range(n):
+        v += w[_U(t)] * x[_U(j0 + t)]
+    return v
 
 
 @nb.njit(**_JIT)
