@@ -57,8 +57,8 @@ def dirty_tiles(
 @nb.njit(cache=True, nogil=True)
 def _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, dx, dy, ts):
     """Mark the tiles that the windows (old and new) of every moved agent reach, with a margin
-    of one cell on each side (the kernels' own span test decides inside it). False if a pose
-    is not finite."""
+    of a cell or two (the kernels' own tests decide inside it): the tiles of the window's box
+    whose nearest cell centre is within the support. False if a pose is not finite."""
     nx, ny = mask.shape[0] * ts, mask.shape[1] * ts
     for a in range(reach.shape[0]):
         r = reach[a]
@@ -77,9 +77,13 @@ def _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, dx, dy, ts):
             i1 = int(min(max(hi_x, 0.0), nx - 1.0)) // ts
             j0 = int(min(max(lo_y, 0.0), ny - 1.0)) // ts
             j1 = int(min(max(hi_y, 0.0), ny - 1.0)) // ts
+            lim = (r + 2.0 * max(dx, dy)) ** 2  # the window is a disc: skip its box's corners
             for u in range(i0, i1 + 1):
+                cx = min(max(px, x0 + u * ts * dx), x0 + ((u + 1) * ts - 1) * dx) - px
                 for v in range(j0, j1 + 1):
-                    mask[u, v] = True
+                    cy = min(max(py, y0 + v * ts * dy), y0 + ((v + 1) * ts - 1) * dy) - py
+                    if cx * cx + cy * cy <= lim:
+                        mask[u, v] = True
     return True
 
 
