@@ -36,11 +36,12 @@ from .kernels import (
 
 
 @nb.njit(**_JIT)
-def _bands(nx, mx):
-    """Bands of grid rows for parallel splatting, about half a window tall (≤ 32 bands): enough
-    to share the work between threads while a window's set-up, repeated in every band it
-    meets, stays small beside its cells."""
-    return _blocks(nx, max(1, mx // 2, (nx + 31) // 32))
+def _bands(nx, mx, threads):
+    """Bands of grid rows for parallel splatting: about three per thread, and at least a
+    window tall (a window's set-up is repeated in every band it meets; half-window bands made
+    the parallel kernel slower on two threads than the serial one on one)."""
+    per = (nx + 3 * threads - 1) // (3 * threads)
+    return _blocks(nx, max(1, mx, per))
 
 
 def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
@@ -55,7 +56,7 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     """
     order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
     if kind != 0:
-        _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order)
+        _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, nb.get_num_threads())
     else:
         _gauss(prm, pos, x0, y0, dx, dy, out, order, np.zeros((0, 0), np.bool_), 1)
 
@@ -64,20 +65,20 @@ def _gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
     """Several threads: bands of rows; one: the bands are only overhead, so window by window
     (each cell gets the same additions in the same order either way)."""
     if parallel_now():
-        _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
+        _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, nb.get_num_threads())
     else:
         _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
 
 
 @_PAR
-def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
+def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, threads):
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
-    nband, rows = _bands(nx, mx)
+    nband, rows = _bands(nx, mx, threads)
     for band in nb.prange(nband):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
@@ -133,14 +134,14 @@ def _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, 
 
 
 @_PAR
-def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order):
+def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, threads):
     """:func:`splat` for disks and rasters (the same bands)."""
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
     ivy = 1.0 / dy
-    nband, rows = _bands(nx, mx)
+    nband, rows = _bands(nx, mx, threads)
     for band in nb.prange(nband):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2 = np.empty(m), np.empty(m)
