@@ -324,6 +324,8 @@ class Engine:
 class FieldState:
     """The fields of one instant and the per-agent questions the laws ask of them."""
 
+    descent_optional = True  # local(descent=False) is cheaper than local()
+
     def __init__(self, engine: Engine, pos, th, t, current: list[np.ndarray], todo=None):
         self.engine = engine
         self.positions = pos
@@ -394,8 +396,12 @@ class FieldState:
             if sel.any():
                 yield grp, rows[sel], sel
 
-    def local(self, agents: np.ndarray, radius: float = 0.0) -> Local:
-        """−∂J/∂p, −∂J/∂θ, ∫D_i and C_i^R (R = ``radius``; 0 skips C) for the agents."""
+    def local(self, agents: np.ndarray, radius: float = 0.0, descent: bool = True) -> Local:
+        """−∂J/∂p, −∂J/∂θ, ∫D_i and C_i^R (R = ``radius``; 0 skips C) for the agents.
+
+        ``descent=False``: only ∫D_i and C_i^R are asked for; −∂J/∂p may then be left out
+        (zeros) where that saves work (Gaussian DFs). The others are the same bits either way.
+        """
         agents = np.asarray(agents, dtype=np.int64)
         n = len(agents)
         acc = np.zeros((n, 5))
@@ -411,6 +417,8 @@ class FieldState:
                 )
             else:
                 out = np.zeros((len(ids), 5))
+                if not descent and grp.footprint.kind == 0:
+                    w = np.zeros((0, 0))  # the kernel skips its dot products with W
                 g = eng.grid
                 use_threads(eng.threads, len(ids) * _window_cells(max(grp.prm[3], radius), g))
                 kernels.local(

@@ -362,6 +362,9 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     out[:, 3]   = Σ D_i              (∫_Q D_i / ΔA, the agent's capacity)
     out[:, 4]   = Σ_{|q−p|≤R} (E + D_i)   (C_i^R / ΔA, Eq. 16; only when R > 0)
 
+    For Gaussians an empty ``W`` (shape (0, 0)) skips the first two (the switching law needs
+    them only for the agents its rule sends to the gradient law).
+
     A Gaussian's value is e_i·e_j on the window (e_i = a·e^(−o_i²/σ²), e_j = e^(−o_j²/σ²)), so
     each row needs only Σ_j W_ij e_j and Σ_j W_ij e_j o_j over its chord (two SIMD dot
     products), Σ_j E_ij over the neighbourhood's chord and, from running sums of e_j, Σ_j e_j.
@@ -417,8 +420,10 @@ def _local_gauss_agent(
     kind, prm, ras, px, py, tha, x0, y0, dx, dy, W, E, R,
     lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum, eyo, res,
 ):  # fmt: skip
-    """The integrals of :func:`local` for one agent with a Gaussian DF, into ``res`` (5,)."""
-    nx, ny = W.shape
+    """The integrals of :func:`local` for one agent with a Gaussian DF, into ``res`` (5,); an
+    empty ``W`` (shape (0, 0)) skips −∂J/∂p (res[0:2] = 0)."""
+    nx, ny = E.shape
+    descent = W.shape[0] > 0
     supp = prm[3]
     reach = max(supp, R)
     R2 = R * R
@@ -445,9 +450,10 @@ def _local_gauss_agent(
             ka, kb = _chord(ox2, sq, R2, False, jc, ivy)
         if jb > ja:
             e = prm[0] * ex[i - i0]
-            s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
-            gx += e * ox * s0
-            gy += e * s1
+            if descent:
+                s0, s1 = _wdot2(W, i, j0, ja, jb, ey, eyo)
+                gx += e * ox * s0
+                gy += e * s1
             cap += e * (csum[jb] - csum[ja])
             la, lb = max(ja, ka), min(jb, kb)
             if lb > la:

@@ -74,10 +74,22 @@ class SwitchingLaw:
         self, state: LawState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
         agents = np.asarray(agents)
-        loc = field.local(agents, self.neighborhood)
-        mode = self.modes(loc)
-        u = self.gradient.command(loc)
-        turn = np.where(mode == GRADIENT, self.gradient.turn(loc), 0.0)
+        if getattr(field, "descent_optional", False):
+            # the rule needs C_i^R and ∫D_i of every agent, −∂J/∂p only of those it sends to
+            # the gradient law (the same bits as computing them all at once)
+            loc = field.local(agents, self.neighborhood, descent=False)
+            mode = self.modes(loc)
+            u, turn = np.zeros((len(agents), 2)), np.zeros(len(agents))
+            grad = mode == GRADIENT
+            if grad.any():
+                near = field.local(agents[grad])
+                u[grad] = self.gradient.command(near)
+                turn[grad] = self.gradient.turn(near)
+        else:
+            loc = field.local(agents, self.neighborhood)
+            mode = self.modes(loc)
+            u = self.gradient.command(loc)
+            turn = np.where(mode == GRADIENT, self.gradient.turn(loc), 0.0)
         pf = mode == POTENTIAL
         if pf.any():
             u[pf] = self.cruise(self.potential.command(field, agents[pf]), field, agents[pf])
