@@ -19,6 +19,9 @@ import numpy as np
 from .jit import nb, njit_dual
 
 _NO_SIGMA = np.zeros((0, 0))
+# unsigned column indices: a signed one makes Numba check for negative indices, which keeps
+# LLVM from running the stretch in SIMD lanes (see :mod:`.kernels`)
+_U = nb.uint64
 TILE = 16  # cells per side of a tile: small enough that a moving DF dirties few cells
 
 
@@ -76,13 +79,13 @@ def _stretch2(i, j0, j1, dstar, D, E, sigma, weighted, area, W, rho):
     J = 0.0
     n = 0
     for j in range(j0, j1):
-        e = dstar[i, j] - D[i, j]
-        E[i, j] = e
-        ep = e if (e > 0.0) & (dstar[i, j] > 0.0) else 0.0
-        s = sigma[i, j] * area if weighted else area
-        W[i, j] = 2.0 * ep * s
+        e = dstar[i, _U(j)] - D[i, _U(j)]
+        E[i, _U(j)] = e
+        ep = e if (e > 0.0) & (dstar[i, _U(j)] > 0.0) else 0.0
+        s = sigma[i, _U(j)] * area if weighted else area
+        W[i, _U(j)] = 2.0 * ep * s
         r = ep * s
-        rho[i, j] = r
+        rho[i, _U(j)] = r
         J += ep * ep * s
         n += r > 0.0
     return J, n

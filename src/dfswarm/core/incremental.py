@@ -96,4 +96,4 @@ def zero_tiles(out, mask, ts):
             if mask[a, b]:
                 for i in range(a * ts, min(nx, (a + 1) * ts)):
                     for j in range(b * ts, min(ny, (b + 1) * ts)):
-                        out[i, j] = 0.0
+                        out[i, nb.uint64(j)] = 0.0
