@@ -503,7 +503,7 @@ def _local_shape_agent(
                 for j in range(ja, jb):
                     k, tb = colb[j], colt[j]
                     v = (1 - tb) * rv[k] + tb * rv[k + 1]
-                    w = W[i, j0 + j]
+                    w = W[i, _U(j0 + j)]
                     gx -= ((1 - tb) * rdu[k] + tb * rdu[k + 1]) * w
                     gy -= (rv[k + 1] - rv[k]) / cell * w
                     cap += v

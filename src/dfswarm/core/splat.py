@@ -168,7 +168,7 @@ def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, threads):
                     if jb > ja and _raster_row(ras, prm, ox, rv, rdu):
                         for j in range(ja, jb):
                             k, tb = colb[j], colt[j]
-                            out[i, j0 + j] += (1 - tb) * rv[k] + tb * rv[k + 1]
+                            out[i, _U(j0 + j)] += (1 - tb) * rv[k] + tb * rv[k + 1]
             else:
                 c, s = _turn(kind, prm, th[a])
                 for i in range(b0, b1):
