@@ -109,7 +109,7 @@ class Engine:
         """Set which agent serves which task with which DF (call again after any change)."""
         self.slots = tuple(slots)
         self._last = None
-        self._reach: np.ndarray | None = None  # per agent: its DFs' largest support radius
+        self._reach = None  # per agent: its DFs' largest support radius (from the binding)
         by_key: dict[tuple[int, int], list[Slot]] = {}
         fps: dict[int, Footprint] = {}
         for s in self.slots:
@@ -342,7 +342,7 @@ class FieldState:
         self.changed: list[tuple | None] = []
         if engine.backend == "fast":
             tiles = engine.tiles
-            n_tiles = tiles.count if todo is None else int(todo.sum())
+            n_tiles = tiles.total if todo is None else int(todo.sum())
             use_threads(engine.threads, tiles.size**2 * n_tiles)
             self.error, costs = [], []
             for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):

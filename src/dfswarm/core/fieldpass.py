@@ -32,7 +32,7 @@ class Tiles(NamedTuple):
     nt: tuple[int, int]
 
     @property
-    def count(self) -> int:
+    def total(self) -> int:
         return self.nt[0] * self.nt[1]
 
 
@@ -124,7 +124,7 @@ class PassBuffers(NamedTuple):
 
 def new_buffers(shape: tuple[int, int], tiles: Tiles) -> PassBuffers:
     z = np.zeros
-    return PassBuffers(z(shape), z(shape), z(shape), z(tiles.count), z(tiles.count, np.int64))
+    return PassBuffers(z(shape), z(shape), z(shape), z(tiles.total), z(tiles.total, np.int64))
 
 
 def error_fields(
