@@ -234,12 +234,14 @@ class PotentialFFT:
         """The far-part field (x and y components) on the far field's nodes, each
         :attr:`nodes` float32 (the cell centres when ``coarsen=1``).
 
-        Only the rows of the correlation that are needed go through the last inverse pass.
+        The forward transform skips the zero padding's rows (they transform to zeros), and
+        only the rows of the correlation that are needed go through the last inverse pass.
         """
         mx, my = self.nodes
-        ly = self.shape[1]
+        lx, ly = self.shape
         w = self.workers
-        r = sfft.rfft2(self.node_masses(rho, changed), s=self.shape, workers=w)
+        half = sfft.rfft(self.node_masses(rho, changed), n=ly, axis=1, workers=w)
+        r = sfft.fft(half, n=lx, axis=0, workers=w, overwrite_x=True)
         out = []
         prod = np.empty_like(r)
         for c in range(2):
