@@ -25,7 +25,7 @@ from dfswarm.sim.information import Communication
 
 def scenario(n: int, comm: Communication | None) -> dfs.Scenario:
     case = paper_case("comm", "switching", n, 2)
-    task = dfs.Task("targets", [dfs.Target(case.footprint, tuple(p)) for p in case.targets])
+    task = case.task
     group = dfs.AgentGroup(case.positions, case.footprint)
     law = dfs.make_law("switching", neighborhood=case.neighborhood)
     return dfs.Scenario(case.grid, [group], [task], law=law, communication=comm)

@@ -316,3 +316,38 @@ def test_agents_added_and_lost_while_running_join_and_leave_the_tables():
     assert not np.isfinite(s.extra[KEY].stamp[0]).any()  # a lost agent keeps no table
     err = sim.evaluate(s).informed.estimate_error()
     assert np.isnan(err[0]) and np.all(err[1:] == 0.0)  # the others still know everyone exactly
+
+
+def _merge_every_pair(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, hd):
+    """The max-consensus merge as its definition: every (link, entry) pair in order."""
+    for r in range(len(ptr) - 1):
+        for j in snd[ptr[r] : ptr[r + 1]]:
+            for m in range(stamp.shape[1]):
+                s, p, h = (t, own_pos[j], own_head[j]) if m == j else (stamp[j, m], pos[j, m],
+                                                                       head[j, m])  # fmt: skip
+                if s > st[r, m]:
+                    st[r, m], ps[r, m], hd[r, m] = s, p, h
+
+
+@pytest.mark.parametrize("t", [3.0, 2.0])  # 2.0: tables already hold entries stamped t
+def test_gossip_merge_equals_comparing_every_pair(t):
+    from dfswarm.core.estimate import merge_freshest
+
+    rng = np.random.default_rng(5)
+    n = 30
+    stamp = rng.choice([-np.inf, 0.0, 1.0, 2.0], size=(n, n))  # many ties
+    pos, head = rng.normal(size=(n, n, 2)), rng.normal(size=(n, n))
+    own_pos, own_head = rng.normal(size=(n, 2)), rng.normal(size=n)
+    live = rng.random((n, n)) < 0.3
+    np.fill_diagonal(live, False)
+    ptr = np.concatenate([[0], np.cumsum(live.sum(1))])
+    _, snd = np.nonzero(live)
+    snd = rng.permutation(snd)  # the sender order matters for ties: not sorted
+    outs = []
+    for merge in (merge_freshest, _merge_every_pair):
+        st = np.where(np.arange(n)[:, None] % 2 == 0, -np.inf, 1.0) * np.ones((1, n))
+        ps, hd = np.zeros((n, n, 2)), np.zeros((n, n))
+        merge(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, hd)
+        outs.append((st, ps, hd))
+    for a, b in zip(*outs, strict=True):
+        np.testing.assert_array_equal(a, b)

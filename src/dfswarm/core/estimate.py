@@ -227,12 +227,37 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
     """Max-consensus: receiver r takes, for every agent m, the freshest entry among the tables
     of its senders senders[ptr[r] … ptr[r+1]] (rows of ``stamp``/``pos``/``head``; a sender's
     entry for itself is its current pose, stamped ``t``) when it is fresher than its own
-    out_stamp[r, m]."""
+    out_stamp[r, m]; of equally fresh entries, the first sender's.
+
+    The result is that of comparing every (link, entry) pair in order, in O(n² + links) when
+    the entries are fresh: an entry stamped with the freshest stamp any table holds for m
+    (``best[m]``) cannot be beaten, so the scan over senders stops there, and a sender's own
+    pose, stamped t, beats every table entry older than t."""
     n = stamp.shape[1]
+    best = np.full(n, -np.inf)  # freshest stamp for m over every table but m's own
+    for j in range(n):
+        for m in range(n):
+            if m != j and stamp[j, m] > best[m]:
+                best[m] = stamp[j, m]
+    direct = np.full(n, -1, dtype=np.int64)  # receiver r hears m directly (r's mark)
     for r in range(ptr.shape[0] - 1):
-        for k in range(ptr[r], ptr[r + 1]):
-            j = senders[k]
-            for m in range(n):
+        a, b = ptr[r], ptr[r + 1]
+        if a == b:
+            continue
+        for k in range(a, b):
+            direct[senders[k]] = r
+        for m in range(n):
+            if direct[m] == r and best[m] < t:  # its own pose, fresher than any table's
+                if t > out_stamp[r, m]:
+                    out_stamp[r, m] = t
+                    out_pos[r, m, 0] = own_pos[m, 0]
+                    out_pos[r, m, 1] = own_pos[m, 1]
+                    out_head[r, m] = own_head[m]
+                continue
+            if best[m] <= out_stamp[r, m] and direct[m] != r:
+                continue  # nothing any sender holds is fresher
+            for k in range(a, b):  # in order, as one comparison per (link, entry)
+                j = senders[k]
                 if m == j:
                     if t > out_stamp[r, m]:
                         out_stamp[r, m] = t
@@ -244,3 +269,5 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
                     out_pos[r, m, 0] = pos[j, m, 0]
                     out_pos[r, m, 1] = pos[j, m, 1]
                     out_head[r, m] = head[j, m]
+                    if stamp[j, m] >= best[m] and direct[m] != r:
+                        break  # the freshest there is: no later sender beats it
