@@ -1,0 +1,296 @@
+"""The laws' view when each agent acts on its own estimate Ê_i (decentralised execution).
+
+Agent i acts on Ê_i = D* − D_i − Σ_j D_j(p̂_j) over the agents it knows (its table).
+:class:`InformedFields` answers the laws' questions (``local``, ``potential``) on Ê_i from the
+shared fields plus per-agent corrections (:mod:`dfswarm.core.estimate`): DF *splats* over the
+agents i knows wrongly or not at all, on the base (E or D*) that needs fewer of them.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .communication import Tables, fit_tables
+
+if TYPE_CHECKING:
+    from ..core.engine import FieldState
+    from .state import SimState
+
+
+class InformedFields:
+    """The laws' view of one instant when each agent acts on its own estimate Ê_i.
+
+    It answers what :class:`dfswarm.core.engine.FieldState` answers (``local``, ``potential``)
+    for the agents asked, each on its own Ê_i; an agent whose estimate equals E where the
+    answer depends on it gets exactly the shared answer.
+    """
+
+    def __init__(self, fs: FieldState, tables: Tables, state: SimState) -> None:
+        from ..core.estimate import footprint_tables
+
+        self.fs = fs
+        self.engine = fs.engine
+        self.desired = fs.desired  # D* is mission knowledge: every agent knows it exactly
+        self.positions = fs.positions
+        self.headings = fs.headings
+        self.time = fs.time
+        self.tables = fit_tables(tables, len(fs.positions))
+        eng = fs.engine
+        self._h = min(eng.grid.dx, eng.grid.dy)
+        fps = [grp.footprint for grp in eng.groups]
+        self._fp_tables: Any = footprint_tables(fps, self._h) if fps else None
+        self._cache: dict[tuple, Any] = {}
+        n = len(fs.positions)
+        st = self.tables.stamp
+        known = np.isfinite(st)
+        np.fill_diagonal(known, False)
+        exact = known & (self.tables.pos[..., 0] == fs.positions[None, :, 0])
+        exact &= self.tables.pos[..., 1] == fs.positions[None, :, 1]
+        exact &= self.tables.head == fs.headings[None, :]
+        self.known, self.exact = known, exact
+        self._n = n
+
+    # -------------------------------------------------------------- splat lists
+    def _slots(self, k: int):
+        """Task k's bound DFs: (agent, footprint-table index, support) per slot."""
+        key = ("slots", k)
+        if key not in self._cache:
+            ag, fi, sp = [], [], []
+            for f, grp in enumerate(self.engine.groups):
+                if grp.task == k:
+                    ag.append(grp.agents)
+                    fi.append(np.full(len(grp.agents), f))
+                    sp.append(np.full(len(grp.agents), grp.prm[3]))
+            cat = (
+                (lambda x, t: np.concatenate(x).astype(t)) if ag else (lambda x, t: np.zeros(0, t))
+            )
+            self._cache[key] = (cat(ag, np.int64), cat(fi, np.int64), cat(sp, float))
+        return self._cache[key]
+
+    def _touches_need(self, k: int, xy: np.ndarray, supp: np.ndarray) -> np.ndarray:
+        """Whether the square around each point (half side = support) holds a cell D*_k > 0."""
+        key = ("sat", k)
+        g = self.engine.grid
+        if key not in self._cache:
+            m = (self.fs.desired[k] > 0).astype(np.int64)
+            sat = np.zeros((m.shape[0] + 1, m.shape[1] + 1), dtype=np.int64)
+            sat[1:, 1:] = m.cumsum(0).cumsum(1)
+            self._cache[key] = sat
+        sat = self._cache[key]
+        nx, ny = g.shape
+        x0, y0 = g.origin
+        i0 = np.clip(np.ceil((xy[:, 0] - supp - x0) / g.dx), 0, nx).astype(np.int64)
+        i1 = np.clip(np.floor((xy[:, 0] + supp - x0) / g.dx) + 1, 0, nx).astype(np.int64)
+        j0 = np.clip(np.ceil((xy[:, 1] - supp - y0) / g.dy), 0, ny).astype(np.int64)
+        j1 = np.clip(np.floor((xy[:, 1] + supp - y0) / g.dy) + 1, 0, ny).astype(np.int64)
+        i1, j1 = np.maximum(i1, i0), np.maximum(j1, j0)
+        return (sat[i1, j1] - sat[i0, j1] - sat[i1, j0] + sat[i0, j0]) > 0
+
+    def splats(self, k: int, agents: np.ndarray, reach: np.ndarray | None):
+        """Per agent of ``agents``: its base (0: E, 1: D*) and its splats, as a CSR list
+        (ptr, rows of (footprint, x, y, θ, sign)), keeping only the splats that matter: those
+        within ``reach`` (+ their support) of the agent, or with ``reach`` None those that
+        touch a cell where D*_k > 0. The base with fewer such splats is taken."""
+        sa, sf, ss = self._slots(k)
+        agents = np.asarray(agents, dtype=np.int64)
+        na = len(agents)
+        me = sa[None, :] == agents[:, None]
+        wrong = ~me & ~self.exact[agents[:, None], sa[None, :]]
+        # only agents that do not know every other DF exactly can need a correction
+        cand = np.flatnonzero(wrong.any(axis=1))
+        base = np.zeros(na, dtype=np.int8)
+        if cand.size == 0:
+            return base, np.zeros(na + 1, dtype=np.int64), np.zeros((0, 5))
+        ag, me, wrong = agents[cand], me[cand], wrong[cand]
+        kn = self.known[ag[:, None], sa[None, :]] & ~me
+        truep, trueh = self.positions[sa], self.headings[sa]
+        kr, kc = np.nonzero(kn)
+        bel_p = self.tables.pos[ag[kr], sa[kc]]  # believed poses of the known pairs
+        bel_h = self.tables.head[ag[kr], sa[kc]]
+        rel_bel = np.zeros(kn.shape, dtype=bool)
+        if reach is None:
+            rel_true = np.broadcast_to(self._touches_need(k, truep, ss)[None, :], kn.shape)
+            rel_bel[kr, kc] = self._touches_need(k, bel_p, ss[kc])
+        else:
+            r = np.asarray(reach, float)[cand]
+            p = self.positions[ag]
+            lim = (r[:, None] + ss[None, :]) ** 2  # cells within both: triangle inequality
+            rel_true = ((truep[None] - p[:, None]) ** 2).sum(-1) <= lim
+            rel_bel[kr, kc] = ((bel_p - p[kr]) ** 2).sum(-1) <= lim[kr, kc]
+        tp = np.zeros((*kn.shape, 2))
+        th = np.zeros(kn.shape)
+        tp[kr, kc], th[kr, kc] = bel_p, bel_h
+        # base E: + true DF of every other slot not known exactly, − believed DF of stale ones
+        e_plus = wrong & rel_true
+        e_minus = wrong & kn & rel_bel
+        # base D*: − own DF (true pose), − believed DF of every known slot
+        d_own = me & rel_true
+        d_minus = kn & rel_bel
+        n_e = e_plus.sum(1) + e_minus.sum(1)
+        n_d = d_own.sum(1) + d_minus.sum(1)
+        sub = (n_d < n_e).astype(np.int8)
+        base[cand] = sub
+        rows = []  # (agent row, footprint, x, y, θ, sign)
+        for mask, xy, hh, sign, b in (
+            (e_plus, None, None, 1.0, 0),
+            (e_minus, tp, th, -1.0, 0),
+            (d_own, None, None, -1.0, 1),
+            (d_minus, tp, th, -1.0, 1),
+        ):
+            m = mask & (sub[:, None] == b)
+            r, c = np.nonzero(m)
+            if r.size == 0:
+                continue
+            x = truep[c] if xy is None else xy[r, c]
+            h = trueh[c] if hh is None else hh[r, c]
+            rows.append(np.column_stack([cand[r], sf[c], x, h, np.full(r.size, sign)]))
+        if rows:
+            allr = np.concatenate(rows)
+            allr = allr[np.argsort(allr[:, 0], kind="stable")]
+        else:
+            allr = np.zeros((0, 6))
+        counts = np.bincount(allr[:, 0].astype(np.int64), minlength=na)
+        ptr = np.zeros(na + 1, dtype=np.int64)
+        np.cumsum(counts, out=ptr[1:])
+        return base, ptr, np.ascontiguousarray(allr[:, 1:])
+
+    # -------------------------------------------------------------- the laws' questions
+    def local(self, agents: np.ndarray, radius: float = 0.0):
+        """As :meth:`FieldState.local`, each agent on its own Ê_i."""
+        from ..core import kernels
+        from ..core.binding import Local
+        from ..core.estimate import local_corrected
+
+        fs, eng = self.fs, self.engine
+        agents = np.asarray(agents, dtype=np.int64)
+        acc = np.zeros((len(agents), 5))
+        g = eng.grid
+        area = g.cell_area
+        for grp, rows, sel in fs._members(agents):
+            ids = grp.agents[sel]
+            k = grp.task
+            w, e = fs.descent_weight(k), fs.error[k]
+            out = np.zeros((len(ids), 5))
+            args = (g.origin[0], g.origin[1], g.dx, g.dy)
+            kernels.local(grp.footprint.kind, grp.prm, grp.ras,
+                          np.ascontiguousarray(fs.positions[ids]),
+                          np.ascontiguousarray(fs.headings[ids]), *args, w, e, float(radius),
+                          out)  # fmt: skip
+            reach = np.full(len(ids), max(grp.prm[3], float(radius)))
+            base, ptr, sp = self.splats(k, ids, reach)
+            sig = _sigma(eng.sigma[k])
+            for b, base_field in ((0, e), (1, fs.desired[k])):
+                pick = np.flatnonzero((base == b) & (np.diff(ptr) > 0))
+                if pick.size == 0:
+                    continue
+                pp, ss = _subset(ptr, sp, pick)
+                o = np.zeros((pick.size, 5))
+                local_corrected(grp.footprint.kind, grp.prm, grp.ras,
+                                np.ascontiguousarray(fs.positions[ids[pick]]),
+                                np.ascontiguousarray(fs.headings[ids[pick]]), pp, ss,
+                                *self._fp_tables, np.ascontiguousarray(base_field), fs.desired[k],
+                                sig, float(eng.tasks[k].penalty.power), area, *args,
+                                float(radius), o)  # fmt: skip
+                out[pick] = o
+            np.add.at(acc, rows, grp.weights[sel, None] * out)
+        return Local(acc[:, 0:2], acc[:, 2], acc[:, 3] * area, acc[:, 4] * area)
+
+    def _corrections(self, k: int, uniq_agents: np.ndarray, gamma_pf: float, gamma_d: float):
+        """(base, out (n, 3)) for these agents of task k: PF and L1 corrections."""
+        from ..core.estimate import pf_correction
+
+        fs, eng = self.fs, self.engine
+        g = eng.grid
+        base, ptr, sp = self.splats(k, uniq_agents, None)
+        out = np.zeros((len(uniq_agents), 3))
+        sig = _sigma(eng.sigma[k])
+        bases = (fs.error[k], fs.desired[k])
+        for b in (0, 1):
+            pick = np.flatnonzero((base == b) & (np.diff(ptr) > 0))
+            if pick.size == 0:
+                continue
+            pp, ss = _subset(ptr, sp, pick)
+            o = np.zeros((pick.size, 3))
+            pf_correction(np.ascontiguousarray(self.positions[uniq_agents[pick]]), pp, ss,
+                          *self._fp_tables, np.ascontiguousarray(bases[b]), fs.error[k],
+                          fs.desired[k], sig, g.cell_area, g.origin[0], g.origin[1], g.dx,
+                          g.dy, float(gamma_pf), float(gamma_d), o)  # fmt: skip
+            out[pick] = o
+        return base, out
+
+    def _dstar_density(self, k: int) -> np.ndarray:
+        key = ("rho*", k)
+        if key not in self._cache:
+            eng = self.engine
+            r = np.maximum(self.fs.desired[k], 0.0)
+            if eng.sigma[k] is not None:
+                r = r * eng.sigma[k]
+            self._cache[key] = np.ascontiguousarray(r * eng.grid.cell_area)
+        return self._cache[key]
+
+    def potential(self, agents: np.ndarray, gamma_pf: float, gamma_d: float) -> np.ndarray:
+        """As :meth:`FieldState.potential`, each agent on its own Ê_i."""
+        fs, eng = self.fs, self.engine
+        agents = np.asarray(agents, dtype=np.int64)
+        acc = np.zeros((len(agents), 2))
+        by_task: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for grp, rows, sel in fs._members(agents):
+            by_task.setdefault(grp.task, []).append((rows, grp.weights[sel]))
+        for k, parts in by_task.items():
+            rows = np.concatenate([r for r, _ in parts])
+            wts = np.concatenate([w for _, w in parts])
+            uniq, inv = np.unique(rows, return_inverse=True)
+            ua = agents[uniq]
+            cells = fs.need[k] if fs.need else None
+            base, corr = self._corrections(k, ua, gamma_pf, gamma_d)
+            u = eng.potential(fs.density(k), self.positions[ua], gamma_pf, gamma_d, cells)
+            onD = np.flatnonzero(base == 1)
+            if onD.size:
+                method = eng.last_pf_method
+                u[onD] = eng.potential(self._dstar_density(k), self.positions[ua[onD]],
+                                       gamma_pf, gamma_d, cells)  # fmt: skip
+                eng.last_pf_method = method
+            u += corr[:, :2]
+            np.add.at(acc, rows, wts[:, None] * u[inv])
+        return acc
+
+    # -------------------------------------------------------------- what it costs
+    def estimate_error(self) -> np.ndarray:
+        """Per agent: Σ_k ‖max(0, Ê_ik) − max(0, E_k)‖₁ / Σ_k ‖max(0, E_k)‖₁ over the tasks
+        it serves (NaN for agents that serve none; 0 where E ≤ 0 everywhere and Ê_i too)."""
+        fs = self.fs
+        n = self._n
+        num = np.zeros(n)
+        den = np.zeros(n)
+        serves = np.zeros(n, dtype=bool)
+        for k in range(len(self.engine.tasks)):
+            sa, _, _ = self._slots(k)
+            ag = np.unique(sa)
+            if ag.size == 0:
+                continue
+            serves[ag] = True
+            ep = np.maximum(fs.error[k], 0.0)
+            tot = float(ep.sum())
+            base, corr = self._corrections(k, ag, 1.0, 1.0)
+            off_d = float(np.abs(np.maximum(fs.desired[k], 0.0) - ep).sum())
+            num[ag] += np.where(base == 1, off_d, 0.0) + corr[:, 2]
+            den[ag] += tot
+        with np.errstate(invalid="ignore", divide="ignore"):
+            err = np.where(den > 0, np.maximum(num, 0.0) / np.where(den > 0, den, 1.0), 0.0)
+        return np.where(serves, err, np.nan)
+
+
+def _sigma(sigma) -> np.ndarray:
+    """σ for the kernels: an empty array means σ = 1."""
+    return np.empty((0, 0)) if sigma is None else np.ascontiguousarray(sigma, dtype=float)
+
+
+def _subset(ptr: np.ndarray, rows: np.ndarray, pick: np.ndarray):
+    """The CSR list (ptr, rows) restricted to the entries ``pick``."""
+    lens = np.diff(ptr)[pick]
+    pp = np.zeros(pick.size + 1, dtype=np.int64)
+    np.cumsum(lens, out=pp[1:])
+    take = np.concatenate([np.arange(ptr[a], ptr[a + 1]) for a in pick])
+    return pp, np.ascontiguousarray(rows[take])
