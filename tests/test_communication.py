@@ -351,3 +351,35 @@ def test_gossip_merge_equals_comparing_every_pair(t):
         outs.append((st, ps, hd))
     for a, b in zip(*outs, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("spread", [0.3, 4.0])  # overlapping splats (one box), far apart
+def test_pf_correction_equals_a_dense_sum(spread):
+    from dfswarm.core.estimate import footprint_tables, pf_correction
+
+    g = dfs.Grid(BOX, 0.1)
+    X, Y = g.mesh()
+    rng = np.random.default_rng(3)
+    dstar = np.maximum(0.0, 1.0 - 0.05 * (X**2 + Y**2))  # zero near the corners
+    base = dstar - 0.8 * FP.evaluate(X - 0.3, Y + 0.2)[0]  # changes sign
+    true_e = base - 0.1
+    sp = np.zeros((6, 5))
+    sp[:, 1:3] = rng.uniform(-spread, spread, (6, 2))
+    sp[:, 4] = rng.choice([-1.0, 1.0], 6)
+    p = np.array([[0.05, -0.4], [3.0, 2.0]])
+    ptr = np.array([0, 6, 6 + 0])  # agent 1: no splats
+    gpf, gd = 0.7, 1e-3
+    out = np.zeros((2, 3))
+    pf_correction(p, ptr, sp, *footprint_tables([FP], 0.1), base, true_e, dstar, np.empty((0, 0)),
+                  g.cell_area, g.origin[0], g.origin[1], g.dx, g.dy, gpf, gd, out)  # fmt: skip
+    delta = sum(s * FP.evaluate(X - x, Y - y)[0] for _, x, y, _, s in sp)
+    cells = (delta != 0) & (dstar > 0)
+    est, b0 = np.maximum(0.0, base + delta), np.maximum(0.0, base)
+    ox, oy = X - p[0, 0], Y - p[0, 1]
+    d2 = ox**2 + oy**2
+    k = np.where(cells & (d2 > 0), gpf * g.cell_area / (np.sqrt(d2) * (gd + gpf**2 * d2)), 0.0)
+    want = [(k * (est - b0) * ox).sum(), (k * (est - b0) * oy).sum()]
+    tru = np.maximum(0.0, true_e)
+    l1 = np.where(cells, np.abs(est - tru) - np.abs(b0 - tru), 0.0).sum()
+    np.testing.assert_allclose(out[0], [*want, l1], rtol=1e-10, atol=1e-13)
+    assert np.all(out[1] == 0.0)

@@ -164,42 +164,63 @@ def pf_correction(
     g2 = gpf * gpf
     for a in range(pos.shape[0]):
         px, py = pos[a, 0], pos[a, 1]
+        # the splats' union, bounded by a box: visited once when it holds fewer cells than
+        # the splats' footprints together (overlapping DFs), else footprint by footprint
+        bi0, bi1, bj0, bj1, cells = nx, 0, ny, 0, 0
         for k in range(ptr[a], ptr[a + 1]):
             sp = splats[k]
             prm = prms[int(sp[0])]
             i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
             j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
             _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, delta)
-        # every cell a splat touched, once: it is reset to 0 on its first visit
+            if i1 > i0 and j1 > j0:
+                bi0, bi1, bj0, bj1 = min(bi0, i0), max(bi1, i1), min(bj0, j0), max(bj1, j1)
+                cells += (i1 - i0) * (j1 - j0)
         ux = uy = l1 = 0.0
-        for k in range(ptr[a], ptr[a + 1]):
-            sp = splats[k]
-            prm = prms[int(sp[0])]
-            i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
-            j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
-            for i in range(i0, i1):
-                for j in range(j0, j1):
-                    dl = delta[i, j]
-                    if dl == 0.0:
-                        continue
-                    delta[i, j] = 0.0
-                    if dstar[i, j] <= 0.0:
-                        continue
-                    b = base[i, j]
-                    est = max(0.0, b + dl)
-                    tru = max(0.0, true_error[i, j])
-                    l1 += abs(est - tru) - abs(max(0.0, b) - tru)
-                    d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
-                    ox = x0 + i * dx - px
-                    oy = y0 + j * dy - py
-                    d2 = ox * ox + oy * oy
-                    if d != 0.0 and d2 > 0.0:
-                        c = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
-                        ux += c * ox
-                        uy += c * oy
+        if bi1 > bi0 and (bi1 - bi0) * (bj1 - bj0) <= cells:
+            ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0,
+                                   y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0, bj1,
+                                   ux, uy, l1)  # fmt: skip
+        else:
+            for k in range(ptr[a], ptr[a + 1]):
+                sp = splats[k]
+                prm = prms[int(sp[0])]
+                i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
+                j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+                ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area,
+                                       x0, y0, dx, dy, px, py, gpf, gd, g2, i0, i1, j0, j1,
+                                       ux, uy, l1)  # fmt: skip
         out[a, 0] += ux
         out[a, 1] += uy
         out[a, 2] += l1
+
+
+@nb.njit(**_JIT)
+def _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0, dx, dy, px, py,
+              gpf, gd, g2, i0, i1, j0, j1, ux, uy, l1):  # fmt: skip
+    """:func:`pf_correction`'s sums over the cells of [i0, i1) × [j0, j1) that the splats
+    touched (delta ≠ 0), each reset to 0 as it is counted (so counted once)."""
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            dl = delta[i, j]
+            if dl == 0.0:
+                continue
+            delta[i, j] = 0.0
+            if dstar[i, j] <= 0.0:
+                continue
+            b = base[i, j]
+            est = max(0.0, b + dl)
+            tru = max(0.0, true_error[i, j])
+            l1 += abs(est - tru) - abs(max(0.0, b) - tru)
+            d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
+            ox = x0 + i * dx - px
+            oy = y0 + j * dy - py
+            d2 = ox * ox + oy * oy
+            if d != 0.0 and d2 > 0.0:
+                c = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
+                ux += c * ox
+                uy += c * oy
+    return ux, uy, l1
 
 
 def footprint_tables(footprints, spacing: float):
