@@ -69,16 +69,20 @@ class InformedFields:
             self._cache[key] = (cat(ag, np.int64), cat(fi, np.int64), cat(sp, float))
         return self._cache[key]
 
-    def _touches_need(self, k: int, xy: np.ndarray, supp: np.ndarray) -> np.ndarray:
-        """Whether the square around each point (half side = support) holds a cell D*_k > 0."""
+    def _sat(self, k: int) -> np.ndarray:
+        """The summed-area table of D*_k > 0, (nx + 1, ny + 1)."""
         key = ("sat", k)
-        g = self.engine.grid
         if key not in self._cache:
             m = (self.fs.desired[k] > 0).astype(np.int64)
             sat = np.zeros((m.shape[0] + 1, m.shape[1] + 1), dtype=np.int64)
             sat[1:, 1:] = m.cumsum(0).cumsum(1)
             self._cache[key] = sat
-        sat = self._cache[key]
+        return self._cache[key]
+
+    def _touches_need(self, k: int, xy: np.ndarray, supp: np.ndarray) -> np.ndarray:
+        """Whether the square around each point (half side = support) holds a cell D*_k > 0."""
+        g = self.engine.grid
+        sat = self._sat(k)
         nx, ny = g.shape
         x0, y0 = g.origin
         i0 = np.clip(np.ceil((xy[:, 0] - supp - x0) / g.dx), 0, nx).astype(np.int64)
@@ -92,69 +96,21 @@ class InformedFields:
         """Per agent of ``agents``: its base (0: E, 1: D*) and its splats, as a CSR list
         (ptr, rows of (footprint, x, y, θ, sign)), keeping only the splats that matter: those
         within ``reach`` (+ their support) of the agent, or with ``reach`` None those that
-        touch a cell where D*_k > 0. The base with fewer such splats is taken."""
+        touch a cell where D*_k > 0. The base with fewer such splats is taken
+        (:func:`dfswarm.core.estimate_lists.splat_lists`)."""
+        from ..core.estimate_lists import splat_lists
+
         sa, sf, ss = self._slots(k)
-        agents = np.asarray(agents, dtype=np.int64)
-        na = len(agents)
-        me = sa[None, :] == agents[:, None]
-        wrong = ~me & ~self.exact[agents[:, None], sa[None, :]]
-        # only agents that do not know every other DF exactly can need a correction
-        cand = np.flatnonzero(wrong.any(axis=1))
-        base = np.zeros(na, dtype=np.int8)
-        if cand.size == 0:
-            return base, np.zeros(na + 1, dtype=np.int64), np.zeros((0, 5))
-        ag, me, wrong = agents[cand], me[cand], wrong[cand]
-        kn = self.known[ag[:, None], sa[None, :]] & ~me
-        truep, trueh = self.positions[sa], self.headings[sa]
-        kr, kc = np.nonzero(kn)
-        bel_p = self.tables.pos[ag[kr], sa[kc]]  # believed poses of the known pairs
-        bel_h = self.tables.head[ag[kr], sa[kc]]
-        rel_bel = np.zeros(kn.shape, dtype=bool)
-        if reach is None:
-            rel_true = np.broadcast_to(self._touches_need(k, truep, ss)[None, :], kn.shape)
-            rel_bel[kr, kc] = self._touches_need(k, bel_p, ss[kc])
-        else:
-            r = np.asarray(reach, float)[cand]
-            p = self.positions[ag]
-            lim = (r[:, None] + ss[None, :]) ** 2  # cells within both: triangle inequality
-            rel_true = ((truep[None] - p[:, None]) ** 2).sum(-1) <= lim
-            rel_bel[kr, kc] = ((bel_p - p[kr]) ** 2).sum(-1) <= lim[kr, kc]
-        tp = np.zeros((*kn.shape, 2))
-        th = np.zeros(kn.shape)
-        tp[kr, kc], th[kr, kc] = bel_p, bel_h
-        # base E: + true DF of every other slot not known exactly, − believed DF of stale ones
-        e_plus = wrong & rel_true
-        e_minus = wrong & kn & rel_bel
-        # base D*: − own DF (true pose), − believed DF of every known slot
-        d_own = me & rel_true
-        d_minus = kn & rel_bel
-        n_e = e_plus.sum(1) + e_minus.sum(1)
-        n_d = d_own.sum(1) + d_minus.sum(1)
-        sub = (n_d < n_e).astype(np.int8)
-        base[cand] = sub
-        rows = []  # (agent row, footprint, x, y, θ, sign)
-        for mask, xy, hh, sign, b in (
-            (e_plus, None, None, 1.0, 0),
-            (e_minus, tp, th, -1.0, 0),
-            (d_own, None, None, -1.0, 1),
-            (d_minus, tp, th, -1.0, 1),
-        ):
-            m = mask & (sub[:, None] == b)
-            r, c = np.nonzero(m)
-            if r.size == 0:
-                continue
-            x = truep[c] if xy is None else xy[r, c]
-            h = trueh[c] if hh is None else hh[r, c]
-            rows.append(np.column_stack([cand[r], sf[c], x, h, np.full(r.size, sign)]))
-        if rows:
-            allr = np.concatenate(rows)
-            allr = allr[np.argsort(allr[:, 0], kind="stable")]
-        else:
-            allr = np.zeros((0, 6))
-        counts = np.bincount(allr[:, 0].astype(np.int64), minlength=na)
-        ptr = np.zeros(na + 1, dtype=np.int64)
-        np.cumsum(counts, out=ptr[1:])
-        return base, ptr, np.ascontiguousarray(allr[:, 1:])
+        g = self.engine.grid
+        r = np.zeros(0) if reach is None else np.ascontiguousarray(reach, dtype=float)
+        t = self.tables
+        key = ("need", k)  # the D* test at each slot's true pose, once
+        if key not in self._cache:
+            self._cache[key] = self._touches_need(k, self.positions[sa], ss)
+        return splat_lists(np.ascontiguousarray(agents, dtype=np.int64), sa, sf, ss,
+                           self.known, self.exact, t.pos, t.head, self.positions,
+                           self.headings, r, self._cache[key], self._sat(k), g.origin[0],
+                           g.origin[1], g.dx, g.dy)  # fmt: skip
 
     # -------------------------------------------------------------- the laws' questions
     def local(self, agents: np.ndarray, radius: float = 0.0):
