@@ -292,3 +292,27 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
                     out_head[r, m] = head[j, m]
                     if stamp[j, m] >= best[m] and direct[m] != r:
                         break  # the freshest there is: no later sender beats it
+
+
+@nb.njit(**_JIT)
+def deliver_own(live, t, own_pos, own_head, stamp, pos, head):
+    """New tables (stamp, pos, head): receiver r's entry for m is m's pose now, stamped t,
+    where live[r, m] (m's broadcast reached r), else the old one: a copy and a one-hop round
+    in one pass."""
+    n = stamp.shape[0]
+    st = np.empty((n, n))
+    ps = np.empty((n, n, 2))
+    hd = np.empty((n, n))
+    for r in range(n):
+        for m in range(n):
+            if live[r, m]:
+                st[r, m] = t
+                ps[r, m, 0] = own_pos[m, 0]
+                ps[r, m, 1] = own_pos[m, 1]
+                hd[r, m] = own_head[m]
+            else:
+                st[r, m] = stamp[r, m]
+                ps[r, m, 0] = pos[r, m, 0]
+                ps[r, m, 1] = pos[r, m, 1]
+                hd[r, m] = head[r, m]
+    return st, ps, hd

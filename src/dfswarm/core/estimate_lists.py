@@ -143,3 +143,20 @@ def splat_lists(agents, sa, sf, ss, known, exact, tpos, thead, positions, headin
             _on_d(r, agents[r], True, rows, ptr[r], sa, sf, ss, known, tpos, thead, positions,
                   headings, reach, true_need, sat, x0, y0, dx, dy)  # fmt: skip
     return base, ptr, rows
+
+
+@nb.njit(**_JIT)
+def known_exact(stamp, tpos, thead, positions, headings):
+    """(known, exact), (n, n): agent a holds an entry for j ≠ a, and that entry is j's pose
+    now (the same position and heading, to the bit)."""
+    n = stamp.shape[0]
+    known = np.zeros((n, n), dtype=np.bool_)
+    exact = np.zeros((n, n), dtype=np.bool_)
+    for a in range(n):
+        for j in range(n):
+            if j != a and stamp[a, j] > -np.inf and stamp[a, j] < np.inf:
+                known[a, j] = True
+                exact[a, j] = (tpos[a, j, 0] == positions[j, 0]
+                               and tpos[a, j, 1] == positions[j, 1]
+                               and thead[a, j] == headings[j])  # fmt: skip
+    return known, exact

@@ -146,7 +146,7 @@ def _components(A: np.ndarray, active: np.ndarray, unlimited: bool) -> int:
 
 def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
     """One round at ``state``: broadcasts, losses, delivery of what is due, forgetting."""
-    from ..core.estimate import merge_freshest
+    from ..core.estimate import deliver_own, merge_freshest
 
     n, t = state.n_agents, state.time
     tables = fit_tables(tables, n)
@@ -157,14 +157,9 @@ def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
     degree = A.sum(axis=1)
     components = _components(A, act, math.isinf(comm.range))
     broadcasting = state.step % comm.period == 0
-    st, ps, hd = np.array(tables.stamp), np.array(tables.pos), np.array(tables.head)
-    # this round's messages go straight into the tables (no delay) or into the queue
-    if comm.delay == 0:
-        inc_s, inc_p, inc_h = st, ps, hd
-    else:
-        inc_s, inc_p, inc_h = np.full((n, n), -np.inf), np.zeros((n, n, 2)), np.zeros((n, n))
     sent = nbytes = delivered = dropped = 0
     rng_state = tables.rng_state
+    live = None  # the links that carry a message this round
     if broadcasting and act.any():
         senders = np.flatnonzero(act)
         sent = int(senders.size)
@@ -178,12 +173,24 @@ def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
             rng_state = rng.bit_generator.state
             dropped = n_links - int(live.sum())
         delivered = int(live.sum())
-        if comm.knowledge == "neighbors":  # t is fresher than anything held
+    if live is not None and comm.knowledge == "neighbors" and comm.delay == 0:
+        # the new tables in one pass: the senders' poses (t is fresher than anything held)
+        st, ps, hd = deliver_own(live, t, pos, head, tables.stamp, tables.pos, tables.head)
+        nbytes = sent * ENTRY_BYTES
+    else:
+        st, ps, hd = np.array(tables.stamp), np.array(tables.pos), np.array(tables.head)
+        # this round's messages go straight into the tables (no delay) or into the queue
+        if comm.delay == 0:
+            inc_s, inc_p, inc_h = st, ps, hd
+        else:
+            inc_s, inc_p = np.full((n, n), -np.inf), np.zeros((n, n, 2))
+            inc_h = np.zeros((n, n))
+        if live is not None and comm.knowledge == "neighbors":
             nbytes = sent * ENTRY_BYTES
             inc_s[live] = t
             np.copyto(inc_p, pos[None, :, :], where=live[:, :, None])
             np.copyto(inc_h, head[None, :], where=live)
-        else:  # gossip: each sender's table (as it was) with its own entry made current
+        elif live is not None:  # gossip: each sender's table (as it was), its own entry now
             known = np.isfinite(tables.stamp[senders])
             known[np.arange(senders.size), senders] = True
             nbytes = int(known.sum()) * ENTRY_BYTES

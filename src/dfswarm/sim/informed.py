@@ -29,6 +29,7 @@ class InformedFields:
 
     def __init__(self, fs: FieldState, tables: Tables, state: SimState) -> None:
         from ..core.estimate import footprint_tables
+        from ..core.estimate_lists import known_exact
 
         self.fs = fs
         self.engine = fs.engine
@@ -43,13 +44,10 @@ class InformedFields:
         self._fp_tables: Any = footprint_tables(fps, self._h) if fps else None
         self._cache: dict[tuple, Any] = {}
         n = len(fs.positions)
-        st = self.tables.stamp
-        known = np.isfinite(st)
-        np.fill_diagonal(known, False)
-        exact = known & (self.tables.pos[..., 0] == fs.positions[None, :, 0])
-        exact &= self.tables.pos[..., 1] == fs.positions[None, :, 1]
-        exact &= self.tables.head == fs.headings[None, :]
-        self.known, self.exact = known, exact
+        t = self.tables
+        now = (np.ascontiguousarray(fs.positions, dtype=float),
+               np.ascontiguousarray(fs.headings, dtype=float))  # fmt: skip
+        self.known, self.exact = known_exact(t.stamp, t.pos, t.head, *now)
         self._n = n
 
     # -------------------------------------------------------------- splat lists
