@@ -330,15 +330,15 @@ def _merge_every_pair(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, 
 
 
 @pytest.mark.parametrize("t", [3.0, 2.0])  # 2.0: tables already hold entries stamped t
-def test_gossip_merge_equals_comparing_every_pair(t):
+@pytest.mark.parametrize("n,links", [(40, 0.15), (90, 0.95)])  # few senders, many (two paths)
+def test_gossip_merge_equals_comparing_every_pair(t, n, links):
     from dfswarm.core.estimate import merge_freshest
 
     rng = np.random.default_rng(5)
-    n = 30
     stamp = rng.choice([-np.inf, 0.0, 1.0, 2.0], size=(n, n))  # many ties
     pos, head = rng.normal(size=(n, n, 2)), rng.normal(size=(n, n))
     own_pos, own_head = rng.normal(size=(n, 2)), rng.normal(size=n)
-    live = rng.random((n, n)) < 0.3
+    live = rng.random((n, n)) < links
     np.fill_diagonal(live, False)
     ptr = np.concatenate([[0], np.cumsum(live.sum(1))])
     _, snd = np.nonzero(live)

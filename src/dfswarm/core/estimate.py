@@ -250,10 +250,12 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
     entry for itself is its current pose, stamped ``t``) when it is fresher than its own
     out_stamp[r, m]; of equally fresh entries, the first sender's.
 
-    The result is that of comparing every (link, entry) pair in order, in O(n² + links) when
-    the entries are fresh: an entry stamped with the freshest stamp any table holds for m
-    (``best[m]``) cannot be beaten, so the scan over senders stops there, and a sender's own
-    pose, stamped t, beats every table entry older than t."""
+    Two ways to the same result as comparing every (link, entry) pair in order: a receiver
+    with few senders (at most n/4) runs over their rows (stamps only, the winners' poses
+    copied once at the end); one with many scans, per entry, its senders only
+    until one holds the freshest stamp any table holds for m (``best[m]``), which nothing
+    beats, and takes a sender's own pose, stamped t, when no table holds anything as fresh.
+    """
     n = stamp.shape[1]
     best = np.full(n, -np.inf)  # freshest stamp for m over every table but m's own
     for j in range(n):
@@ -261,9 +263,42 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
             if m != j and stamp[j, m] > best[m]:
                 best[m] = stamp[j, m]
     direct = np.full(n, -1, dtype=np.int64)  # receiver r hears m directly (r's mark)
+    bs = np.empty(n)  # row path: the freshest stamp so far and whose it is (−1: r's own)
+    src = np.empty(n, dtype=np.int64)
     for r in range(ptr.shape[0] - 1):
         a, b = ptr[r], ptr[r + 1]
         if a == b:
+            continue
+        if 4 * (b - a) <= n:  # few senders (a sparse graph: old entries, few early stops)
+            for m in range(n):
+                bs[m] = out_stamp[r, m]
+                src[m] = -1
+            for k in range(a, b):
+                j = senders[k]
+                for m in range(j):
+                    v = stamp[j, m]
+                    if v > bs[m]:
+                        bs[m] = v
+                        src[m] = j
+                if t > bs[j]:
+                    bs[j] = t
+                    src[j] = j
+                for m in range(j + 1, n):
+                    v = stamp[j, m]
+                    if v > bs[m]:
+                        bs[m] = v
+                        src[m] = j
+            for m in range(n):
+                j = src[m]
+                if j < 0:
+                    continue
+                out_stamp[r, m] = bs[m]
+                if j == m:
+                    out_pos[r, m, 0], out_pos[r, m, 1] = own_pos[m, 0], own_pos[m, 1]
+                    out_head[r, m] = own_head[m]
+                else:
+                    out_pos[r, m, 0], out_pos[r, m, 1] = pos[j, m, 0], pos[j, m, 1]
+                    out_head[r, m] = head[j, m]
             continue
         for k in range(a, b):
             direct[senders[k]] = r

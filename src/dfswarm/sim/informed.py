@@ -246,5 +246,5 @@ def _subset(ptr: np.ndarray, rows: np.ndarray, pick: np.ndarray):
     lens = np.diff(ptr)[pick]
     pp = np.zeros(pick.size + 1, dtype=np.int64)
     np.cumsum(lens, out=pp[1:])
-    take = np.concatenate([np.arange(ptr[a], ptr[a + 1]) for a in pick])
+    take = np.repeat(ptr[pick] - pp[:-1], lens) + np.arange(pp[-1])
     return pp, np.ascontiguousarray(rows[take])
