@@ -2,7 +2,7 @@
 
 The configuration is ``dfswarm bench``'s "1000 agents switching" case: 1,000 agents, the
 paper's DF (a = σ = 1, cut at R = 2) on [−10, 10]² at spacing 0.05 (400² cells), 500 targets
-in the left 40 % of Q, half the agents on a target and half away from any error. One *step* is
+in the left 40 % of Q, half the agents near a target and half in the right half of Q. One *step* is
 ``Simulator.step`` (fields, what each agent knows, laws, motion, the communication round).
 Every case starts from the same state; the first steps compile and fill the tables, then the
 median of ``--reps`` steps is reported, and its ratio to the global step measured in the same
@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import statistics
 import time
 
@@ -51,6 +53,18 @@ def time_steps(sc: dfs.Scenario, reps: int, warm: int = 2) -> dict:
             "pf_splats": splats}  # fmt: skip
 
 
+def machine() -> str:
+    """The CPU model and how many logical CPUs this process may use (Linux: /proc/cpuinfo)."""
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return f"{model}, {cpus} logical CPUs"
+
+
 CASES = [
     ("global", None),
     ("neighbors r=1", Communication("neighbors", range=1.0)),
@@ -85,7 +99,8 @@ def main() -> None:
               flush=True)  # fmt: skip
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"n": a.n, "rows": rows}, f, indent=1)
+            json.dump({"n": a.n, "reps": a.reps, "machine": machine(), "rows": rows}, f,
+                      indent=1)  # fmt: skip
 
 
 if __name__ == "__main__":

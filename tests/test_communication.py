@@ -383,3 +383,64 @@ def test_pf_correction_equals_a_dense_sum(spread):
     l1 = np.where(cells, np.abs(est - tru) - np.abs(b0 - tru), 0.0).sum()
     np.testing.assert_allclose(out[0], [*want, l1], rtol=1e-10, atol=1e-13)
     assert np.all(out[1] == 0.0)
+
+
+def test_correction_kernels_give_the_same_bits_on_one_thread_and_in_parallel():
+    from dfswarm.core.estimate import footprint_tables, local_corrected, pf_correction
+
+    g = dfs.Grid(BOX, 0.1)
+    X, Y = g.mesh()
+    rng = np.random.default_rng(4)
+    dstar = np.maximum(0.0, 1.0 - 0.05 * (X**2 + Y**2))
+    base = dstar - 0.8 * FP.evaluate(X - 0.3, Y + 0.2)[0]
+    n = 300  # several blocks of agents
+    pos, th = rng.uniform(-4.0, 4.0, (n, 2)), np.zeros(n)
+    counts = rng.integers(0, 5, n)
+    ptr = np.concatenate([[0], np.cumsum(counts)])
+    sp = np.zeros((ptr[-1], 5))
+    sp[:, 1:3] = np.repeat(pos, counts, axis=0) + rng.normal(0.0, 1.0, (ptr[-1], 2))
+    sp[:, 4] = rng.choice([-1.0, 1.0], ptr[-1])
+    tabs = footprint_tables([FP], 0.1)
+    geo = (g.origin[0], g.origin[1], g.dx, g.dy)
+    prm = np.asarray(FP.resolve(0.1).params(0.1), dtype=float)
+    ras = np.asarray(FP.resolve(0.1).raster_values(), dtype=float)
+    outs = []
+    for variant in ("serial", "parallel"):
+        pf, loc = np.zeros((n, 3)), np.zeros((n, 5))
+        getattr(pf_correction, variant)(
+            pos,
+            ptr,
+            sp,
+            *tabs,
+            base,
+            base - 0.1,
+            dstar,
+            np.empty((0, 0)),
+            g.cell_area,
+            *geo,
+            0.7,
+            1e-3,
+            pf,
+        )
+        getattr(local_corrected, variant)(
+            0,
+            prm,
+            ras,
+            pos,
+            th,
+            ptr,
+            sp,
+            *tabs,
+            base,
+            dstar,
+            np.empty((0, 0)),
+            2.0,
+            g.cell_area,
+            *geo,
+            1.0,
+            loc,
+        )
+        outs.append((pf, loc))
+    assert np.abs(outs[0][0]).max() > 0 and np.abs(outs[0][1]).max() > 0
+    for a, b in zip(*outs, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -28,7 +28,9 @@ import numpy as np
 
 from .kernels import (
     _JIT,
+    _PAR,
     _add_row,
+    _blocks,
     _cell,
     _chord,
     _gauss_lim,
@@ -37,6 +39,10 @@ from .kernels import (
     _span,
     _turn,
 )
+
+# agents per parallel block: each block zeroes its own scratch grids (nx × ny), so blocks are
+# few and large
+SCRATCH_BLOCKS = 128
 
 # the serial compiled variants: callable from inside another compiled function (the
 # Python-level kernels pick serial or parallel and cannot be called from compiled code)
@@ -102,22 +108,36 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
                 out[i, j] += sign * v
 
 
-@nb.njit(**_JIT)
+@_PAR
 def local_corrected(
     own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras, ras_shape,
     base, dstar, sigma, power, area, x0, y0, dx, dy, R, out,
 ):  # fmt: skip
     """:func:`kernels.local` for each agent a on its own estimate: the window (of reach
     max(support, R)) of ``base`` plus the splats ptr[a] … ptr[a+1]; W = f′(Ê)σΔA where
-    D* > 0 (``sigma`` of size 0: σ = 1). Results go to out[a] (area factors by the caller)."""
+    D* > 0 (``sigma`` of size 0: σ = 1). Results go to out[a] (area factors by the caller).
+    In parallel over blocks of agents, each with its own scratch grids."""
     nx, ny = base.shape
     reach = max(own_prm[3], R)
-    E = np.zeros((nx, ny))
-    W = np.zeros((nx, ny))
     weighted = sigma.size > 0
-    one = np.empty((1, 5))
-    first = np.zeros(1, dtype=np.int64)  # the one agent of the one-agent calls below
-    for a in range(pos.shape[0]):
+    nblk, bounds = _blocks(pos.shape[0], SCRATCH_BLOCKS)
+    for blk in nb.prange(nblk):
+        E = np.zeros((nx, ny))
+        W = np.zeros((nx, ny))
+        one = np.empty((1, 5))
+        first = np.zeros(1, dtype=np.int64)  # the one agent of the one-agent calls below
+        _local_block(own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras,
+                     ras_shape, base, dstar, sigma, weighted, power, area, x0, y0, dx, dy, R,
+                     reach, out, E, W, one, first, bounds[blk], bounds[blk + 1])  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _local_block(own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras, ras_shape,
+                 base, dstar, sigma, weighted, power, area, x0, y0, dx, dy, R, reach, out, E, W,
+                 one, first, a0, a1):  # fmt: skip
+    """:func:`local_corrected` for agents a0 … a1 − 1 (E, W: zero scratch grids, left zero)."""
+    nx, ny = base.shape
+    for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, reach, x0, dx, nx)
         j0, j1 = _span(py, reach, y0, dy, ny)
@@ -149,7 +169,7 @@ def local_corrected(
                 W[i, j] = 0.0
 
 
-@nb.njit(**_JIT)
+@_PAR
 def pf_correction(
     pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma, area,
     x0, y0, dx, dy, gpf, gd, out,
@@ -157,12 +177,24 @@ def pf_correction(
     """out[a, 0:2] += Σ_q K(q − p_a)·(max(0, B + Δ_a) − max(0, B))·σΔA over the cells where
     D* > 0 that the splats of agent a touch (Δ_a: their sum); out[a, 2] += Σ_q over the same
     cells of |max(0, B + Δ_a) − max(0, E)| − |max(0, B) − max(0, E)| (the change of the
-    estimate's L1 error, ``E`` the true error)."""
+    estimate's L1 error, ``E`` the true error). In parallel over blocks of agents."""
     nx, ny = base.shape
-    delta = np.zeros((nx, ny))
     weighted = sigma.size > 0
-    g2 = gpf * gpf
-    for a in range(pos.shape[0]):
+    nblk, bounds = _blocks(pos.shape[0], SCRATCH_BLOCKS)
+    for blk in nb.prange(nblk):
+        delta = np.zeros((nx, ny))
+        _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar,
+                  sigma, weighted, area, x0, y0, dx, dy, gpf, gd, gpf * gpf, out, delta,
+                  bounds[blk], bounds[blk + 1])  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma,
+              weighted, area, x0, y0, dx, dy, gpf, gd, g2, out, delta, a0, a1):  # fmt: skip
+    """:func:`pf_correction` for agents a0 … a1 − 1 (``delta``: a zero scratch grid, left
+    zero)."""
+    nx, ny = base.shape
+    for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
         # the splats' union, bounded by a box: visited once when it holds fewer cells than
         # the splats' footprints together (overlapping DFs), else footprint by footprint

@@ -116,6 +116,7 @@ class InformedFields:
         from ..core import kernels
         from ..core.binding import Local
         from ..core.estimate import local_corrected
+        from ..core.jit import use_threads
 
         fs, eng = self.fs, self.engine
         agents = np.asarray(agents, dtype=np.int64)
@@ -141,6 +142,7 @@ class InformedFields:
                     continue
                 pp, ss = _subset(ptr, sp, pick)
                 o = np.zeros((pick.size, 5))
+                use_threads(eng.threads, self._work(ss))
                 local_corrected(grp.footprint.kind, grp.prm, grp.ras,
                                 np.ascontiguousarray(fs.positions[ids[pick]]),
                                 np.ascontiguousarray(fs.headings[ids[pick]]), pp, ss,
@@ -154,6 +156,7 @@ class InformedFields:
     def _corrections(self, k: int, uniq_agents: np.ndarray, gamma_pf: float, gamma_d: float):
         """(base, out (n, 3)) for these agents of task k: PF and L1 corrections."""
         from ..core.estimate import pf_correction
+        from ..core.jit import use_threads
 
         fs, eng = self.fs, self.engine
         g = eng.grid
@@ -167,12 +170,18 @@ class InformedFields:
                 continue
             pp, ss = _subset(ptr, sp, pick)
             o = np.zeros((pick.size, 3))
+            use_threads(eng.threads, self._work(ss))
             pf_correction(np.ascontiguousarray(self.positions[uniq_agents[pick]]), pp, ss,
                           *self._fp_tables, np.ascontiguousarray(bases[b]), fs.error[k],
                           fs.desired[k], sig, g.cell_area, g.origin[0], g.origin[1], g.dx,
                           g.dy, float(gamma_pf), float(gamma_d), o)  # fmt: skip
             out[pick] = o
         return base, out
+
+    def _work(self, rows: np.ndarray) -> float:
+        """Cell visits of these splats (one footprint's window each): whether to use threads."""
+        prms = self._fp_tables[1]
+        return float(((2.0 * prms[rows[:, 0].astype(np.int64), 3] / self._h) ** 2).sum())
 
     def _dstar_density(self, k: int) -> np.ndarray:
         key = ("rho*", k)
