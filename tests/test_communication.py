@@ -331,7 +331,8 @@ def _merge_every_pair(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, 
 
 @pytest.mark.parametrize("t", [3.0, 2.0])  # 2.0: tables already hold entries stamped t
 @pytest.mark.parametrize("n,links", [(40, 0.15), (90, 0.95)])  # few senders, many (two paths)
-def test_gossip_merge_equals_comparing_every_pair(t, n, links):
+@pytest.mark.parametrize("variant", ["serial", "parallel"])
+def test_gossip_merge_equals_comparing_every_pair(t, n, links, variant):
     from dfswarm.core.estimate import merge_freshest
 
     rng = np.random.default_rng(5)
@@ -344,7 +345,7 @@ def test_gossip_merge_equals_comparing_every_pair(t, n, links):
     _, snd = np.nonzero(live)
     snd = rng.permutation(snd)  # the sender order matters for ties: not sorted
     outs = []
-    for merge in (merge_freshest, _merge_every_pair):
+    for merge in (getattr(merge_freshest, variant), _merge_every_pair):
         st = np.where(np.arange(n)[:, None] % 2 == 0, -np.inf, 1.0) * np.ones((1, n))
         ps, hd = np.zeros((n, n, 2)), np.zeros((n, n))
         merge(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, hd)

@@ -274,7 +274,7 @@ def footprint_tables(footprints, spacing: float):
     return kinds, prms, ras, shape
 
 
-@nb.njit(**_JIT)
+@_PAR
 def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_stamp, out_pos,
                    out_head):  # fmt: skip
     """Max-consensus: receiver r takes, for every agent m, the freshest entry among the tables
@@ -287,6 +287,7 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
     copied once at the end); one with many scans, per entry, its senders only
     until one holds the freshest stamp any table holds for m (``best[m]``), which nothing
     beats, and takes a sender's own pose, stamped t, when no table holds anything as fresh.
+    Receivers in parallel, in blocks (each receiver's row is its own).
     """
     n = stamp.shape[1]
     best = np.full(n, -np.inf)  # freshest stamp for m over every table but m's own
@@ -294,10 +295,21 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
         for m in range(n):
             if m != j and stamp[j, m] > best[m]:
                 best[m] = stamp[j, m]
+    nblk, bounds = _blocks(ptr.shape[0] - 1, 64)
+    for blk in nb.prange(nblk):
+        _merge_block(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_stamp, out_pos,
+                     out_head, best, bounds[blk], bounds[blk + 1])  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _merge_block(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_stamp, out_pos,
+                 out_head, best, r0, r1):  # fmt: skip
+    """:func:`merge_freshest` for receivers r0 … r1 − 1."""
+    n = stamp.shape[1]
     direct = np.full(n, -1, dtype=np.int64)  # receiver r hears m directly (r's mark)
     bs = np.empty(n)  # row path: the freshest stamp so far and whose it is (−1: r's own)
     src = np.empty(n, dtype=np.int64)
-    for r in range(ptr.shape[0] - 1):
+    for r in range(r0, r1):
         a, b = ptr[r], ptr[r + 1]
         if a == b:
             continue
@@ -361,7 +373,7 @@ def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_sta
                         break  # the freshest there is: no later sender beats it
 
 
-@nb.njit(**_JIT)
+@_PAR
 def deliver_own(live, t, own_pos, own_head, stamp, pos, head):
     """New tables (stamp, pos, head): receiver r's entry for m is m's pose now, stamped t,
     where live[r, m] (m's broadcast reached r), else the old one: a copy and a one-hop round
@@ -370,7 +382,7 @@ def deliver_own(live, t, own_pos, own_head, stamp, pos, head):
     st = np.empty((n, n))
     ps = np.empty((n, n, 2))
     hd = np.empty((n, n))
-    for r in range(n):
+    for r in nb.prange(n):
         for m in range(n):
             if live[r, m]:
                 st[r, m] = t

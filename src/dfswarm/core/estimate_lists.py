@@ -20,7 +20,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .kernels import _JIT
+from .kernels import _JIT, _PAR
 
 
 @nb.njit(**_JIT)
@@ -145,14 +145,14 @@ def splat_lists(agents, sa, sf, ss, known, exact, tpos, thead, positions, headin
     return base, ptr, rows
 
 
-@nb.njit(**_JIT)
+@_PAR
 def known_exact(stamp, tpos, thead, positions, headings):
     """(known, exact), (n, n): agent a holds an entry for j ≠ a, and that entry is j's pose
     now (the same position and heading, to the bit)."""
     n = stamp.shape[0]
     known = np.zeros((n, n), dtype=np.bool_)
     exact = np.zeros((n, n), dtype=np.bool_)
-    for a in range(n):
+    for a in nb.prange(n):
         for j in range(n):
             if j != a and stamp[a, j] > -np.inf and stamp[a, j] < np.inf:
                 known[a, j] = True

@@ -30,6 +30,7 @@ class InformedFields:
     def __init__(self, fs: FieldState, tables: Tables, state: SimState) -> None:
         from ..core.estimate import footprint_tables
         from ..core.estimate_lists import known_exact
+        from ..core.jit import use_threads
 
         self.fs = fs
         self.engine = fs.engine
@@ -47,6 +48,7 @@ class InformedFields:
         t = self.tables
         now = (np.ascontiguousarray(fs.positions, dtype=float),
                np.ascontiguousarray(fs.headings, dtype=float))  # fmt: skip
+        use_threads(eng.threads, float(len(t.stamp)) ** 2)
         self.known, self.exact = known_exact(t.stamp, t.pos, t.head, *now)
         self._n = n
 
