@@ -183,21 +183,27 @@ def pf_correction(
     nblk, bounds = _blocks(pos.shape[0], SCRATCH_BLOCKS)
     for blk in nb.prange(nblk):
         delta = np.zeros((nx, ny))
+        owner = np.empty((nx, ny), dtype=np.int32)
+        order = np.empty(nx * ny, dtype=np.int64)
+        lo, hi = np.empty(nx, dtype=np.int64), np.empty(nx, dtype=np.int64)
+        frag = np.empty(nx, dtype=np.bool_)
         _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar,
                   sigma, weighted, area, x0, y0, dx, dy, gpf, gd, gpf * gpf, out, delta,
-                  bounds[blk], bounds[blk + 1])  # fmt: skip
+                  owner, order, lo, hi, frag, bounds[blk], bounds[blk + 1])  # fmt: skip
 
 
 @nb.njit(**_JIT)
 def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma,
-              weighted, area, x0, y0, dx, dy, gpf, gd, g2, out, delta, a0, a1):  # fmt: skip
+              weighted, area, x0, y0, dx, dy, gpf, gd, g2, out, delta, owner, order, lo, hi,
+              frag, a0, a1):  # fmt: skip
     """:func:`pf_correction` for agents a0 … a1 − 1 (``delta``: a zero scratch grid, left
-    zero)."""
+    zero; ``owner``, ``order``, ``lo``, ``hi``, ``frag``: scratch)."""
     nx, ny = base.shape
     for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
         # the splats' union, bounded by a box: visited once when it holds fewer cells than
-        # the splats' footprints together (overlapping DFs), else footprint by footprint
+        # the splats' footprints together (overlapping DFs), else footprint by footprint (the
+        # same cells in the same order either way)
         bi0, bi1, bj0, bj1, cells = nx, 0, ny, 0, 0
         for k in range(ptr[a], ptr[a + 1]):
             sp = splats[k]
@@ -210,9 +216,10 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
                 cells += (i1 - i0) * (j1 - j0)
         ux = uy = l1 = 0.0
         if bi1 > bi0 and (bi1 - bi0) * (bj1 - bj0) <= cells:
-            ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0,
-                                   y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0, bj1,
-                                   ux, uy, l1)  # fmt: skip
+            ux, uy, l1 = _pf_union(ptr[a], ptr[a + 1], splats, prms, delta, owner, order, lo,
+                                   hi, frag, base, true_error, dstar, sigma, weighted, area,
+                                   x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
+                                   bj1)  # fmt: skip
         else:
             for k in range(ptr[a], ptr[a + 1]):
                 sp = splats[k]
@@ -225,6 +232,68 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
         out[a, 0] += ux
         out[a, 1] += uy
         out[a, 2] += l1
+
+
+@nb.njit(**_JIT)
+def _pf_union(k0, k1, splats, prms, delta, owner, order, lo, hi, frag, base, true_error, dstar,
+              sigma, weighted, area, x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
+              bj1):  # fmt: skip
+    """:func:`_pf_cells` over the splats' union (in the box [bi0, bi1) × [bj0, bj1)), in the
+    order of the footprint-by-footprint pass — each cell under the first splat whose window
+    holds it, in row order — so that the sums are the same to the bit: each cell gets the
+    number of the first window that holds it (``owner``), and the touched cells are sorted by
+    it (a counting sort: stable, so row order within a splat)."""
+    nx, ny = delta.shape
+    for i in range(bi0, bi1):
+        lo[i], hi[i], frag[i] = 0, 0, False
+        for j in range(bj0, bj1):
+            owner[i, j] = -1
+    # each row's cells already owned are kept as one interval [lo, hi) while they are one
+    # (overlapping windows), so a window paints only its new cells; a row whose windows leave
+    # a gap is tested cell by cell from then on
+    for k in range(k0, k1):
+        prm = prms[int(splats[k, 0])]
+        i0, i1 = _span(splats[k, 1], prm[3], x0, dx, nx)
+        j0, j1 = _span(splats[k, 2], prm[3], y0, dy, ny)
+        if j1 <= j0:
+            continue
+        me = k - k0
+        for i in range(i0, i1):
+            if frag[i] or (hi[i] > lo[i] and (j1 < lo[i] or j0 > hi[i])):
+                frag[i] = True
+                for j in range(j0, j1):
+                    if owner[i, j] < 0:
+                        owner[i, j] = me
+            elif hi[i] <= lo[i]:
+                for j in range(j0, j1):
+                    owner[i, j] = me
+                lo[i], hi[i] = j0, j1
+            else:
+                for j in range(j0, lo[i]):
+                    owner[i, j] = me
+                for j in range(hi[i], j1):
+                    owner[i, j] = me
+                lo[i], hi[i] = min(lo[i], j0), max(hi[i], j1)
+    start = np.zeros(k1 - k0 + 1, dtype=np.int64)
+    for i in range(bi0, bi1):
+        for j in range(bj0, bj1):
+            if delta[i, j] != 0.0:
+                start[owner[i, j] + 1] += 1
+    for k in range(k1 - k0):
+        start[k + 1] += start[k]
+    for i in range(bi0, bi1):
+        for j in range(bj0, bj1):
+            if delta[i, j] != 0.0:
+                o = owner[i, j]
+                order[start[o]] = i * ny + j
+                start[o] += 1
+    ux = uy = l1 = 0.0
+    for t in range(start[k1 - k0]):  # the total (the last entry is never advanced)
+        i, j = order[t] // ny, order[t] % ny
+        ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0,
+                               dx, dy, px, py, gpf, gd, g2, i, i + 1, j, j + 1, ux, uy,
+                               l1)  # fmt: skip
+    return ux, uy, l1
 
 
 @nb.njit(**_JIT)
