@@ -333,7 +333,7 @@ def _merge_every_pair(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, 
 @pytest.mark.parametrize("n,links", [(40, 0.15), (90, 0.95)])  # few senders, many (two paths)
 @pytest.mark.parametrize("variant", ["serial", "parallel"])
 def test_gossip_merge_equals_comparing_every_pair(t, n, links, variant):
-    from dfswarm.core.estimate import merge_freshest
+    from dfswarm.core.rounds import merge_freshest
 
     rng = np.random.default_rng(5)
     stamp = rng.choice([-np.inf, 0.0, 1.0, 2.0], size=(n, n))  # many ties

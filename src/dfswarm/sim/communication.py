@@ -147,7 +147,7 @@ def _components(A: np.ndarray, active: np.ndarray, unlimited: bool) -> int:
 def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
     """One round at ``state``: broadcasts, losses, delivery of what is due, forgetting."""
     # (its kernels run on the threads the engine's kernels last asked for: same bits either way)
-    from ..core.estimate import deliver_own, merge_freshest
+    from ..core.rounds import deliver_own, merge_freshest
 
     n, t = state.n_agents, state.time
     tables = fit_tables(tables, n)
