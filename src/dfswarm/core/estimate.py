@@ -203,9 +203,10 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
     nx, ny = base.shape
     for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
-        # the splats' union, bounded by a box: visited once when it holds fewer cells than
-        # the splats' footprints together (overlapping DFs), else footprint by footprint (the
-        # same cells in the same order either way)
+        # the splats' union, bounded by a box: visited once when it holds a quarter of the
+        # cells of the splats' windows together or fewer (DFs piled up: sorting the union is
+        # then cheaper than rescanning each window), else window by window (the same cells
+        # in the same order either way)
         bi0, bi1, bj0, bj1, cells = nx, 0, ny, 0, 0
         for k in range(ptr[a], ptr[a + 1]):
             sp = splats[k]
@@ -217,7 +218,7 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
                 bi0, bi1, bj0, bj1 = min(bi0, i0), max(bi1, i1), min(bj0, j0), max(bj1, j1)
                 cells += (i1 - i0) * (j1 - j0)
         ux = uy = l1 = 0.0
-        if bi1 > bi0 and (bi1 - bi0) * (bj1 - bj0) <= cells:
+        if bi1 > bi0 and 4 * (bi1 - bi0) * (bj1 - bj0) <= cells:
             ux, uy, l1 = _pf_union(ptr[a], ptr[a + 1], splats, prms, delta, owner, order, lo,
                                    hi, frag, base, true_error, dstar, sigma, weighted, area,
                                    x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
