@@ -316,3 +316,132 @@ def test_agents_added_and_lost_while_running_join_and_leave_the_tables():
     assert not np.isfinite(s.extra[KEY].stamp[0]).any()  # a lost agent keeps no table
     err = sim.evaluate(s).informed.estimate_error()
     assert np.isnan(err[0]) and np.all(err[1:] == 0.0)  # the others still know everyone exactly
+
+
+def _merge_every_pair(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, hd):
+    """The max-consensus merge as its definition: every (link, entry) pair in order."""
+    for r in range(len(ptr) - 1):
+        for j in snd[ptr[r] : ptr[r + 1]]:
+            for m in range(stamp.shape[1]):
+                s, p, h = (t, own_pos[j], own_head[j]) if m == j else (stamp[j, m], pos[j, m],
+                                                                       head[j, m])  # fmt: skip
+                if s > st[r, m]:
+                    st[r, m], ps[r, m], hd[r, m] = s, p, h
+
+
+@pytest.mark.parametrize("t", [3.0, 2.0])  # 2.0: tables already hold entries stamped t
+@pytest.mark.parametrize("n,links", [(40, 0.15), (90, 0.95)])  # few senders, many (two paths)
+@pytest.mark.parametrize("variant", ["serial", "parallel"])
+def test_gossip_merge_equals_comparing_every_pair(t, n, links, variant):
+    from dfswarm.core.rounds import merge_freshest
+
+    rng = np.random.default_rng(5)
+    stamp = rng.choice([-np.inf, 0.0, 1.0, 2.0], size=(n, n))  # many ties
+    pos, head = rng.normal(size=(n, n, 2)), rng.normal(size=(n, n))
+    own_pos, own_head = rng.normal(size=(n, 2)), rng.normal(size=n)
+    live = rng.random((n, n)) < links
+    np.fill_diagonal(live, False)
+    ptr = np.concatenate([[0], np.cumsum(live.sum(1))])
+    _, snd = np.nonzero(live)
+    snd = rng.permutation(snd)  # the sender order matters for ties: not sorted
+    outs = []
+    for merge in (getattr(merge_freshest, variant), _merge_every_pair):
+        st = np.where(np.arange(n)[:, None] % 2 == 0, -np.inf, 1.0) * np.ones((1, n))
+        ps, hd = np.zeros((n, n, 2)), np.zeros((n, n))
+        merge(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, hd)
+        outs.append((st, ps, hd))
+    for a, b in zip(*outs, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("spread", [0.3, 4.0])  # overlapping splats (one box), far apart
+def test_pf_correction_equals_a_dense_sum(spread):
+    from dfswarm.core.estimate import footprint_tables, pf_correction
+
+    g = dfs.Grid(BOX, 0.1)
+    X, Y = g.mesh()
+    rng = np.random.default_rng(3)
+    dstar = np.maximum(0.0, 1.0 - 0.05 * (X**2 + Y**2))  # zero near the corners
+    base = dstar - 0.8 * FP.evaluate(X - 0.3, Y + 0.2)[0]  # changes sign
+    true_e = base - 0.1
+    sp = np.zeros((6, 5))
+    sp[:, 1:3] = rng.uniform(-spread, spread, (6, 2))
+    sp[:, 4] = rng.choice([-1.0, 1.0], 6)
+    p = np.array([[0.05, -0.4], [3.0, 2.0]])
+    ptr = np.array([0, 6, 6 + 0])  # agent 1: no splats
+    gpf, gd = 0.7, 1e-3
+    out = np.zeros((2, 3))
+    pf_correction(p, ptr, sp, *footprint_tables([FP], 0.1), base, true_e, dstar, np.empty((0, 0)),
+                  g.cell_area, g.origin[0], g.origin[1], g.dx, g.dy, gpf, gd, out)  # fmt: skip
+    delta = sum(s * FP.evaluate(X - x, Y - y)[0] for _, x, y, _, s in sp)
+    cells = (delta != 0) & (dstar > 0)
+    est, b0 = np.maximum(0.0, base + delta), np.maximum(0.0, base)
+    ox, oy = X - p[0, 0], Y - p[0, 1]
+    d2 = ox**2 + oy**2
+    k = np.where(cells & (d2 > 0), gpf * g.cell_area / (np.sqrt(d2) * (gd + gpf**2 * d2)), 0.0)
+    want = [(k * (est - b0) * ox).sum(), (k * (est - b0) * oy).sum()]
+    tru = np.maximum(0.0, true_e)
+    l1 = np.where(cells, np.abs(est - tru) - np.abs(b0 - tru), 0.0).sum()
+    np.testing.assert_allclose(out[0], [*want, l1], rtol=1e-10, atol=1e-13)
+    assert np.all(out[1] == 0.0)
+
+
+def test_correction_kernels_give_the_same_bits_on_one_thread_and_in_parallel():
+    from dfswarm.core.estimate import footprint_tables, local_corrected, pf_correction
+
+    g = dfs.Grid(BOX, 0.1)
+    X, Y = g.mesh()
+    rng = np.random.default_rng(4)
+    dstar = np.maximum(0.0, 1.0 - 0.05 * (X**2 + Y**2))
+    base = dstar - 0.8 * FP.evaluate(X - 0.3, Y + 0.2)[0]
+    n = 300  # several blocks of agents
+    pos, th = rng.uniform(-4.0, 4.0, (n, 2)), np.zeros(n)
+    counts = rng.integers(0, 5, n)
+    ptr = np.concatenate([[0], np.cumsum(counts)])
+    sp = np.zeros((ptr[-1], 5))
+    sp[:, 1:3] = np.repeat(pos, counts, axis=0) + rng.normal(0.0, 1.0, (ptr[-1], 2))
+    sp[:, 4] = rng.choice([-1.0, 1.0], ptr[-1])
+    tabs = footprint_tables([FP], 0.1)
+    geo = (g.origin[0], g.origin[1], g.dx, g.dy)
+    prm = np.asarray(FP.resolve(0.1).params(0.1), dtype=float)
+    ras = np.asarray(FP.resolve(0.1).raster_values(), dtype=float)
+    outs = []
+    for variant in ("serial", "parallel"):
+        pf, loc = np.zeros((n, 3)), np.zeros((n, 5))
+        getattr(pf_correction, variant)(
+            pos,
+            ptr,
+            sp,
+            *tabs,
+            base,
+            base - 0.1,
+            dstar,
+            np.empty((0, 0)),
+            g.cell_area,
+            *geo,
+            0.7,
+            1e-3,
+            pf,
+        )
+        getattr(local_corrected, variant)(
+            0,
+            prm,
+            ras,
+            pos,
+            th,
+            ptr,
+            sp,
+            *tabs,
+            base,
+            dstar,
+            np.empty((0, 0)),
+            2.0,
+            g.cell_area,
+            *geo,
+            1.0,
+            loc,
+        )
+        outs.append((pf, loc))
+    assert np.abs(outs[0][0]).max() > 0 and np.abs(outs[0][1]).max() > 0
+    for a, b in zip(*outs, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -12,7 +12,9 @@ The caller picks, per agent, the base with fewer splats that matter. The local i
 gradient law, C_i^R, ∫D_i) are then computed on the agent's window of B plus the splats
 (:func:`local_corrected`), and the potential-field integral as the shared PF of max(0, B)
 plus Σ_q K(q − p_i)·(max(0, Ê_i) − max(0, B))·σΔA over the cells the splats touch
-(:func:`pf_correction`); both are exact, not approximations.
+(:func:`pf_correction`); both are exact, not approximations. The PF correction visits the
+splats' union once when that is cheaper than footprint by footprint, in the same order, so
+both ways give the same bits.
 
 Footprints are passed as tables: ``kinds`` (F,), ``prms`` (F, P) padded, ``ras`` (F, m, n)
 padded with each raster's shape in ``ras_shape`` (F, 2). A splat is a row of ``splats``:
@@ -28,7 +30,9 @@ import numpy as np
 
 from .kernels import (
     _JIT,
+    _PAR,
     _add_row,
+    _blocks,
     _cell,
     _chord,
     _gauss_lim,
@@ -37,6 +41,10 @@ from .kernels import (
     _span,
     _turn,
 )
+
+# agents per parallel block: each block zeroes its own scratch grids (nx × ny), so blocks are
+# few and large
+SCRATCH_BLOCKS = 128
 
 # the serial compiled variants: callable from inside another compiled function (the
 # Python-level kernels pick serial or parallel and cannot be called from compiled code)
@@ -102,22 +110,36 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
                 out[i, j] += sign * v
 
 
-@nb.njit(**_JIT)
+@_PAR
 def local_corrected(
     own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras, ras_shape,
     base, dstar, sigma, power, area, x0, y0, dx, dy, R, out,
 ):  # fmt: skip
     """:func:`kernels.local` for each agent a on its own estimate: the window (of reach
     max(support, R)) of ``base`` plus the splats ptr[a] … ptr[a+1]; W = f′(Ê)σΔA where
-    D* > 0 (``sigma`` of size 0: σ = 1). Results go to out[a] (area factors by the caller)."""
+    D* > 0 (``sigma`` of size 0: σ = 1). Results go to out[a] (area factors by the caller).
+    In parallel over blocks of agents, each with its own scratch grids."""
     nx, ny = base.shape
     reach = max(own_prm[3], R)
-    E = np.zeros((nx, ny))
-    W = np.zeros((nx, ny))
     weighted = sigma.size > 0
-    one = np.empty((1, 5))
-    first = np.zeros(1, dtype=np.int64)  # the one agent of the one-agent calls below
-    for a in range(pos.shape[0]):
+    nblk, bounds = _blocks(pos.shape[0], SCRATCH_BLOCKS)
+    for blk in nb.prange(nblk):
+        E = np.zeros((nx, ny))
+        W = np.zeros((nx, ny))
+        one = np.empty((1, 5))
+        first = np.zeros(1, dtype=np.int64)  # the one agent of the one-agent calls below
+        _local_block(own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras,
+                     ras_shape, base, dstar, sigma, weighted, power, area, x0, y0, dx, dy, R,
+                     reach, out, E, W, one, first, bounds[blk], bounds[blk + 1])  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _local_block(own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, ras, ras_shape,
+                 base, dstar, sigma, weighted, power, area, x0, y0, dx, dy, R, reach, out, E, W,
+                 one, first, a0, a1):  # fmt: skip
+    """:func:`local_corrected` for agents a0 … a1 − 1 (E, W: zero scratch grids, left zero)."""
+    nx, ny = base.shape
+    for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
         i0, i1 = _span(px, reach, x0, dx, nx)
         j0, j1 = _span(py, reach, y0, dy, ny)
@@ -149,7 +171,7 @@ def local_corrected(
                 W[i, j] = 0.0
 
 
-@nb.njit(**_JIT)
+@_PAR
 def pf_correction(
     pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma, area,
     x0, y0, dx, dy, gpf, gd, out,
@@ -157,49 +179,152 @@ def pf_correction(
     """out[a, 0:2] += Σ_q K(q − p_a)·(max(0, B + Δ_a) − max(0, B))·σΔA over the cells where
     D* > 0 that the splats of agent a touch (Δ_a: their sum); out[a, 2] += Σ_q over the same
     cells of |max(0, B + Δ_a) − max(0, E)| − |max(0, B) − max(0, E)| (the change of the
-    estimate's L1 error, ``E`` the true error)."""
+    estimate's L1 error, ``E`` the true error). In parallel over blocks of agents."""
     nx, ny = base.shape
-    delta = np.zeros((nx, ny))
     weighted = sigma.size > 0
-    g2 = gpf * gpf
-    for a in range(pos.shape[0]):
+    nblk, bounds = _blocks(pos.shape[0], SCRATCH_BLOCKS)
+    for blk in nb.prange(nblk):
+        delta = np.zeros((nx, ny))
+        owner = np.empty((nx, ny), dtype=np.int32)
+        order = np.empty(nx * ny, dtype=np.int64)
+        lo, hi = np.empty(nx, dtype=np.int64), np.empty(nx, dtype=np.int64)
+        frag = np.empty(nx, dtype=np.bool_)
+        _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar,
+                  sigma, weighted, area, x0, y0, dx, dy, gpf, gd, gpf * gpf, out, delta,
+                  owner, order, lo, hi, frag, bounds[blk], bounds[blk + 1])  # fmt: skip
+
+
+@nb.njit(**_JIT)
+def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma,
+              weighted, area, x0, y0, dx, dy, gpf, gd, g2, out, delta, owner, order, lo, hi,
+              frag, a0, a1):  # fmt: skip
+    """:func:`pf_correction` for agents a0 … a1 − 1 (``delta``: a zero scratch grid, left
+    zero; ``owner``, ``order``, ``lo``, ``hi``, ``frag``: scratch)."""
+    nx, ny = base.shape
+    for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
+        # the splats' union, bounded by a box: visited once when it holds a quarter of the
+        # cells of the splats' windows together or fewer (DFs piled up: sorting the union is
+        # then cheaper than rescanning each window), else window by window (the same cells
+        # in the same order either way)
+        bi0, bi1, bj0, bj1, cells = nx, 0, ny, 0, 0
         for k in range(ptr[a], ptr[a + 1]):
             sp = splats[k]
             prm = prms[int(sp[0])]
             i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
             j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
             _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, delta)
-        # every cell a splat touched, once: it is reset to 0 on its first visit
+            if i1 > i0 and j1 > j0:
+                bi0, bi1, bj0, bj1 = min(bi0, i0), max(bi1, i1), min(bj0, j0), max(bj1, j1)
+                cells += (i1 - i0) * (j1 - j0)
         ux = uy = l1 = 0.0
-        for k in range(ptr[a], ptr[a + 1]):
-            sp = splats[k]
-            prm = prms[int(sp[0])]
-            i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
-            j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
-            for i in range(i0, i1):
-                for j in range(j0, j1):
-                    dl = delta[i, j]
-                    if dl == 0.0:
-                        continue
-                    delta[i, j] = 0.0
-                    if dstar[i, j] <= 0.0:
-                        continue
-                    b = base[i, j]
-                    est = max(0.0, b + dl)
-                    tru = max(0.0, true_error[i, j])
-                    l1 += abs(est - tru) - abs(max(0.0, b) - tru)
-                    d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
-                    ox = x0 + i * dx - px
-                    oy = y0 + j * dy - py
-                    d2 = ox * ox + oy * oy
-                    if d != 0.0 and d2 > 0.0:
-                        c = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
-                        ux += c * ox
-                        uy += c * oy
+        if bi1 > bi0 and 4 * (bi1 - bi0) * (bj1 - bj0) <= cells:
+            ux, uy, l1 = _pf_union(ptr[a], ptr[a + 1], splats, prms, delta, owner, order, lo,
+                                   hi, frag, base, true_error, dstar, sigma, weighted, area,
+                                   x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
+                                   bj1)  # fmt: skip
+        else:
+            for k in range(ptr[a], ptr[a + 1]):
+                sp = splats[k]
+                prm = prms[int(sp[0])]
+                i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
+                j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+                ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area,
+                                       x0, y0, dx, dy, px, py, gpf, gd, g2, i0, i1, j0, j1,
+                                       ux, uy, l1)  # fmt: skip
         out[a, 0] += ux
         out[a, 1] += uy
         out[a, 2] += l1
+
+
+@nb.njit(**_JIT)
+def _pf_union(k0, k1, splats, prms, delta, owner, order, lo, hi, frag, base, true_error, dstar,
+              sigma, weighted, area, x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
+              bj1):  # fmt: skip
+    """:func:`_pf_cells` over the splats' union (in the box [bi0, bi1) × [bj0, bj1)), in the
+    order of the footprint-by-footprint pass — each cell under the first splat whose window
+    holds it, in row order — so that the sums are the same to the bit: each cell gets the
+    number of the first window that holds it (``owner``), and the touched cells are sorted by
+    it (a counting sort: stable, so row order within a splat)."""
+    nx, ny = delta.shape
+    for i in range(bi0, bi1):
+        lo[i], hi[i], frag[i] = 0, 0, False
+        for j in range(bj0, bj1):
+            owner[i, j] = -1
+    # each row's cells already owned are kept as one interval [lo, hi) while they are one
+    # (overlapping windows), so a window paints only its new cells; a row whose windows leave
+    # a gap is tested cell by cell from then on
+    for k in range(k0, k1):
+        prm = prms[int(splats[k, 0])]
+        i0, i1 = _span(splats[k, 1], prm[3], x0, dx, nx)
+        j0, j1 = _span(splats[k, 2], prm[3], y0, dy, ny)
+        if j1 <= j0:
+            continue
+        me = k - k0
+        for i in range(i0, i1):
+            if frag[i] or (hi[i] > lo[i] and (j1 < lo[i] or j0 > hi[i])):
+                frag[i] = True
+                for j in range(j0, j1):
+                    if owner[i, j] < 0:
+                        owner[i, j] = me
+            elif hi[i] <= lo[i]:
+                for j in range(j0, j1):
+                    owner[i, j] = me
+                lo[i], hi[i] = j0, j1
+            else:
+                for j in range(j0, lo[i]):
+                    owner[i, j] = me
+                for j in range(hi[i], j1):
+                    owner[i, j] = me
+                lo[i], hi[i] = min(lo[i], j0), max(hi[i], j1)
+    start = np.zeros(k1 - k0 + 1, dtype=np.int64)
+    for i in range(bi0, bi1):
+        for j in range(bj0, bj1):
+            if delta[i, j] != 0.0:
+                start[owner[i, j] + 1] += 1
+    for k in range(k1 - k0):
+        start[k + 1] += start[k]
+    for i in range(bi0, bi1):
+        for j in range(bj0, bj1):
+            if delta[i, j] != 0.0:
+                o = owner[i, j]
+                order[start[o]] = i * ny + j
+                start[o] += 1
+    ux = uy = l1 = 0.0
+    for t in range(start[k1 - k0]):  # the total (the last entry is never advanced)
+        i, j = order[t] // ny, order[t] % ny
+        ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0,
+                               dx, dy, px, py, gpf, gd, g2, i, i + 1, j, j + 1, ux, uy,
+                               l1)  # fmt: skip
+    return ux, uy, l1
+
+
+@nb.njit(**_JIT)
+def _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0, dx, dy, px, py,
+              gpf, gd, g2, i0, i1, j0, j1, ux, uy, l1):  # fmt: skip
+    """:func:`pf_correction`'s sums over the cells of [i0, i1) × [j0, j1) that the splats
+    touched (delta ≠ 0), each reset to 0 as it is counted (so counted once)."""
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            dl = delta[i, j]
+            if dl == 0.0:
+                continue
+            delta[i, j] = 0.0
+            if dstar[i, j] <= 0.0:
+                continue
+            b = base[i, j]
+            est = max(0.0, b + dl)
+            tru = max(0.0, true_error[i, j])
+            l1 += abs(est - tru) - abs(max(0.0, b) - tru)
+            d = (est - max(0.0, b)) * (sigma[i, j] if weighted else 1.0)
+            ox = x0 + i * dx - px
+            oy = y0 + j * dy - py
+            d2 = ox * ox + oy * oy
+            if d != 0.0 and d2 > 0.0:
+                c = gpf * d * area / (math.sqrt(d2) * (gd + g2 * d2))
+                ux += c * ox
+                uy += c * oy
+    return ux, uy, l1
 
 
 def footprint_tables(footprints, spacing: float):
@@ -219,28 +344,3 @@ def footprint_tables(footprints, spacing: float):
         ras[f, : r.shape[0], : r.shape[1]] = r
         shape[f] = r.shape
     return kinds, prms, ras, shape
-
-
-@nb.njit(**_JIT)
-def merge_freshest(ptr, senders, stamp, pos, head, t, own_pos, own_head, out_stamp, out_pos,
-                   out_head):  # fmt: skip
-    """Max-consensus: receiver r takes, for every agent m, the freshest entry among the tables
-    of its senders senders[ptr[r] … ptr[r+1]] (rows of ``stamp``/``pos``/``head``; a sender's
-    entry for itself is its current pose, stamped ``t``) when it is fresher than its own
-    out_stamp[r, m]."""
-    n = stamp.shape[1]
-    for r in range(ptr.shape[0] - 1):
-        for k in range(ptr[r], ptr[r + 1]):
-            j = senders[k]
-            for m in range(n):
-                if m == j:
-                    if t > out_stamp[r, m]:
-                        out_stamp[r, m] = t
-                        out_pos[r, m, 0] = own_pos[j, 0]
-                        out_pos[r, m, 1] = own_pos[j, 1]
-                        out_head[r, m] = own_head[j]
-                elif stamp[j, m] > out_stamp[r, m]:
-                    out_stamp[r, m] = stamp[j, m]
-                    out_pos[r, m, 0] = pos[j, m, 0]
-                    out_pos[r, m, 1] = pos[j, m, 1]
-                    out_head[r, m] = head[j, m]
