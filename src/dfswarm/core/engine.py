@@ -15,6 +15,7 @@ Everything here is pure: arrays in, arrays out.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -25,12 +26,13 @@ from .binding import Local, Slot
 from .fieldpass import PassBuffers, error_fields, new_buffers, tiles_of
 from .footprints import Footprint
 from .grid import Grid
-from .jit import PARALLEL_WORK, resolve_threads, use_threads
+from .jit import resolve_threads, use_threads
 from .pfkernel import pf_weight_masked
 from .potential_fft import PotentialFFT, best_coarsening, direct_is_cheaper
 from .tasks import Task
 
 BACKENDS = ("fast", "reference")
+FFT_THREADED_POINTS = 1 << 20
 PF_METHODS = ("auto", "direct", "fft")
 
 
@@ -266,9 +268,11 @@ class Engine:
         key = (float(gamma_pf), float(gamma_d), best_coarsening(self.grid, n_agents))
         if key not in self._fft:
             self._fft[key] = PotentialFFT(self.grid, *key)
-        # threaded FFTs pay off on large grids only (thread start-up per transform)
-        self._fft[key].workers = self.threads if self.grid.size >= PARALLEL_WORK else 1
-        return self._fft[key]
+        fft = self._fft[key]
+        # threaded FFTs pay off from about 2^20 points only (measured: two workers on a 540²
+        # transform took 1.1×, on 270² 3× the time of one; on 1080² 0.7×)
+        fft.workers = self.threads if fft.shape[0] * fft.shape[1] >= FFT_THREADED_POINTS else 1
+        return fft
 
     def potential(
         self,
@@ -317,8 +321,12 @@ class Engine:
             pf_kernels.pf_direct(np.ascontiguousarray(pos), qx, qy, q, float(gamma_pf),
                                  float(gamma_d), out)  # fmt: skip
             return out
-        use_threads(self.threads, self.grid.size)
-        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos, changed)
+        fft = self._fft_for(gamma_pf, gamma_d, n)
+        g = self.grid
+        near = n * math.pi * (fft.r2 / g.dx) * (fft.r2 / g.dy)  # the near sums' cells
+        spread = g.size if changed is None or changed[1] is None else g.size * changed[1].mean()
+        use_threads(self.threads, spread + near)
+        return fft(rho, pos, changed)
 
 
 class FieldState:
