@@ -17,7 +17,6 @@ from .kernels import (
     _PAR,
     _U,
     _add_row,
-    _blocks,
     _cell,
     _chord,
     _flat_raster,
@@ -34,14 +33,25 @@ from .kernels import (
     _width_py,
 )
 
+BANDS_PER_THREAD = 2
 
-@nb.njit(**_JIT)
-def _bands(nx, mx, threads):
-    """Bands of grid rows for parallel splatting: about three per thread, and at least a
-    window tall (a window's set-up is repeated in every band it meets; half-window bands made
-    the parallel kernel slower on two threads than the serial one on one)."""
-    per = (nx + 3 * threads - 1) // (3 * threads)
-    return _blocks(nx, max(1, mx, per))
+
+def _band_rows(pos, supp, x0, dx, nx):
+    """Row boundaries of the bands for parallel splatting: :data:`BANDS_PER_THREAD` bands per
+    thread, each holding an equal share of the windows' rows (agents often crowd a part of Q:
+    bands of equal height left one thread most of the work). Bands only share the work out;
+    the result does not depend on them."""
+    nband = BANDS_PER_THREAD * nb.get_num_threads()
+    fx = np.nan_to_num((pos[:, 0] - x0) / dx)
+    r = supp / dx
+    lo = np.clip(np.ceil(fx - r), 0, nx).astype(np.int64)
+    hi = np.clip(np.floor(fx + r) + 1, 0, nx).astype(np.int64)
+    cover = np.zeros(nx + 1)
+    np.add.at(cover, lo, 1.0)
+    np.add.at(cover, hi, -1.0)
+    work = np.cumsum(np.cumsum(cover)[:nx] + 1e-3)  # windows per row (empty rows count a little)
+    cuts = np.searchsorted(work, work[-1] * np.arange(1, nband) / nband)
+    return np.unique(np.concatenate([[0], cuts, [nx]])).astype(np.int64)
 
 
 def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
@@ -56,7 +66,8 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     """
     order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
     if kind != 0:
-        _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, nb.get_num_threads())
+        rows = _band_rows(pos, prm[3], x0, dx, out.shape[0])
+        _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, rows)
     else:
         _gauss(prm, pos, x0, y0, dx, dy, out, order, np.zeros((0, 0), np.bool_), 1)
 
@@ -65,21 +76,21 @@ def _gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
     """Several threads: bands of rows; one: the bands are only overhead, so window by window
     (each cell gets the same additions in the same order either way)."""
     if parallel_now():
-        _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, nb.get_num_threads())
+        rows = _band_rows(pos, prm[3], x0, dx, out.shape[0])
+        _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, rows)
     else:
         _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts)
 
 
 @_PAR
-def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, threads):
+def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, rows):
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
     mx = _width(supp, dx)
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
-    nband, rows = _bands(nx, mx, threads)
-    for band in nb.prange(nband):
+    for band in nb.prange(rows.shape[0] - 1):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
         ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
@@ -134,15 +145,13 @@ def _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, 
 
 
 @_PAR
-def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, threads):
+def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, rows):
     """:func:`splat` for disks and rasters (the same bands)."""
     nx, ny = out.shape
     supp = prm[3]
     m = _width(supp, dy)
-    mx = _width(supp, dx)
     ivy = 1.0 / dy
-    nband, rows = _bands(nx, mx, threads)
-    for band in nb.prange(nband):
+    for band in nb.prange(rows.shape[0] - 1):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2 = np.empty(m), np.empty(m)
         colb, colt = np.empty(m, np.int64), np.empty(m)
