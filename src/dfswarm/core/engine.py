@@ -15,7 +15,6 @@ Everything here is pure: arrays in, arrays out.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -272,6 +271,7 @@ class Engine:
         # threaded FFTs pay off from about 2^20 points only (measured: two workers on a 540²
         # transform took 1.1×, on 270² 3× the time of one; on 1080² 0.7×)
         fft.workers = self.threads if fft.shape[0] * fft.shape[1] >= FFT_THREADED_POINTS else 1
+        fft.threads = self.threads
         return fft
 
     def potential(
@@ -321,12 +321,7 @@ class Engine:
             pf_kernels.pf_direct(np.ascontiguousarray(pos), qx, qy, q, float(gamma_pf),
                                  float(gamma_d), out)  # fmt: skip
             return out
-        fft = self._fft_for(gamma_pf, gamma_d, n)
-        g = self.grid
-        near = n * math.pi * (fft.r2 / g.dx) * (fft.r2 / g.dy)  # the near sums' cells
-        spread = g.size if changed is None or changed[1] is None else g.size * changed[1].mean()
-        use_threads(self.threads, spread + near)
-        return fft(rho, pos, changed)
+        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos, changed)
 
 
 class FieldState:

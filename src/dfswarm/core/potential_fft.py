@@ -41,6 +41,7 @@ import scipy.fft as sfft
 
 from . import pf_kernels as kernels
 from .grid import Grid
+from .jit import use_threads
 from .pfkernel import pf_weight_masked, taper_weight
 
 # what changed in a reused ρ since the engine's previous evaluation: (stamp, tiles, tile size)
@@ -186,6 +187,7 @@ class PotentialFFT:
         )
         self.shape = padded_shape(grid, c)
         self.workers = 1  # threads of the FFTs (the engine sets its own)
+        self.threads = 1  # threads of the compiled kernels, each call by its own work
         ox = np.arange(-(mx - 1), mx)[:, None] * self.spacing[0]
         oy = np.arange(-(my - 1), my)[None, :] * self.spacing[1]
         d2 = ox * ox + oy * oy
@@ -219,9 +221,11 @@ class PotentialFFT:
             return kept[3].astype(np.float32)
         if kept is not None and kept[0] is rho and kept[1] == stamp - 1 and mask is not None:
             _, _, tmp, out = kept
+            use_threads(self.threads, rho.size * mask.mean())
             kernels.anterpolate_tiles(rho, *args, mask, ts, tmp, out)
         else:
             tmp, out = np.zeros((self.nodes[0], rho.shape[1])), np.zeros(self.nodes)
+            use_threads(self.threads, rho.size)
             kernels.anterpolate_cubic(rho, *args, out, tmp)
         if len(self._spread) > 8:  # one ρ per task of the engine; more: not the engine's
             self._spread.clear()
@@ -300,6 +304,7 @@ class PotentialFFT:
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
         far = self.far(rho, pos, changed)
         near = np.zeros((len(pos), 2))
+        use_threads(self.threads, len(pos) * math.pi * (self.r2 / g.dx) * (self.r2 / g.dy))
         kernels.pf_near(
             pos, *g.origin, g.dx, g.dy, np.ascontiguousarray(rho, dtype=float),
             self.gamma_pf, self.gamma_d, self.r1, self.r2, near,
