@@ -119,3 +119,24 @@ def test_every_benchmarked_law_is_checked_against_the_dense_step(law):
     assert row["check_u_rel"] < 1e-9
     assert row["check_modes_agree"] == 1.0
     assert row["check_cost_rel"] < 1e-10
+
+
+def test_switching_law_gives_the_same_bits_with_descent_only_where_needed(monkeypatch):
+    """From SPLIT_LOCAL agents on, the switching law asks −∂J/∂p only of the agents its rule
+    sends to the gradient law: commands, turns and modes equal those of one call for all."""
+    from dfswarm.sim.laws import switching
+
+    case = bench.paper_case("split", "switching", 80, 3)
+    eng = Engine(case.grid, [case.task])
+    eng.bind([Slot(a, 0, case.footprint) for a in range(case.n)])
+    fs = eng.evaluate(case.positions, np.zeros(case.n), 0.0)
+    law = case.law()
+    out = []
+    for split in (10**9, 1):
+        monkeypatch.setattr(switching, "SPLIT_LOCAL", split)
+        out.append(law.step(law.init(case.n), fs, np.arange(case.n)))
+    (u1, t1, s1), (u2, t2, s2) = out
+    assert 0 < np.sum(s1.mode == POTENTIAL) < case.n  # both modes present
+    np.testing.assert_array_equal(u1, u2)
+    np.testing.assert_array_equal(t1, t2)
+    np.testing.assert_array_equal(s1.mode, s2.mode)

@@ -34,6 +34,7 @@ from .gradient import GradientLaw
 from .potential import PotentialLaw
 
 DEFAULT_CRUISE_SPEED = 1.0  # units/s (see the module docstring)
+SPLIT_LOCAL = 64  # from this many agents, −∂J/∂p only for those in gradient mode
 
 if TYPE_CHECKING:
     from ...core.engine import FieldState
@@ -74,9 +75,10 @@ class SwitchingLaw:
         self, state: LawState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
         agents = np.asarray(agents)
-        if getattr(field, "descent_optional", False):
+        if len(agents) >= SPLIT_LOCAL and getattr(field, "descent_optional", False):
             # the rule needs C_i^R and ∫D_i of every agent, −∂J/∂p only of those it sends to
-            # the gradient law (the same bits as computing them all at once)
+            # the gradient law (the same bits as computing them all at once; for a few agents
+            # the second call costs more than it saves)
             loc = field.local(agents, self.neighborhood, descent=False)
             mode = self.modes(loc)
             u, turn = np.zeros((len(agents), 2)), np.zeros(len(agents))
