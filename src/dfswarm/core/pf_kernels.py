@@ -88,15 +88,16 @@ def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
     nblk, bounds = _blocks(order.shape[0], 32)
     for blk in nb.prange(nblk):
         oy, oy2 = np.empty(m), np.empty(m)
+        oyf, oy2f = np.empty(m, np.float32), np.empty(m, np.float32)
         for t in range(bounds[blk], bounds[blk + 1]):
             a = order[t]
             out[a, 0], out[a, 1] = _near_agent(
-                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2
+                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f
             )
 
 
 @nb.njit(**_JIT)
-def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2):
+def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f):
     nx, ny = rho.shape
     lim = r2 * r2
     ivy = 1.0 / dy
@@ -104,31 +105,48 @@ def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2):
     j0, j1 = _span(py, r2, y0, dy, ny)
     jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
     sq = oy2[: j1 - j0]
+    for j in range(j1 - j0):
+        oyf[j] = np.float32(oy[j])
+        oy2f[j] = np.float32(oy2[j])
+    g, gdd, g2 = np.float32(gpf), np.float32(gd), np.float32(gpf * gpf)
+    r1f, iw = np.float32(r1), np.float32(1.0 / (r2 - r1))
     ux = uy = 0.0
     for i in range(i0, i1):
         ox = x0 + i * dx - px
         ox2 = ox * ox
         ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
-        a, b = _near_row(rho, i, j0, ja, jb, ox, ox2, oy, oy2, gpf, gd, r1, 1.0 / (r2 - r1))
+        a, b = _near_row(rho, i, j0, ja, jb, np.float32(ox), np.float32(ox2), oyf, oy2f, g, gdd,
+                         g2, r1f, iw)  # fmt: skip
         ux += a
         uy += b
     return ux, uy
 
 
 @nb.njit(**_SUM)
-def _near_row(rho, i, j0, ja, jb, ox, ox2, oy, oy2, gpf, gd, r1, inv_w):
-    """One row's chord of the near sum, without branches (SIMD): the cell at the agent itself
-    has o = 0 and adds 0 (its d is floored to keep the weight finite)."""
-    ux = uy = 0.0
+def _near_row(rho, i, j0, ja, jb, ox, ox2, oy, oy2, g, gd, g2, r1, inv_w):
+    """One row's chord of the near sum, without branches, in single precision (8 SIMD lanes;
+    the near part's terms are summed to ~1e−6 of their size, far below the 1e−2 allowed): the
+    cell at the agent itself has o = 0 and adds 0 (its d is floored to keep the weight finite)."""
+    ux = np.float32(0.0)
+    uy = np.float32(0.0)
+    one, zero, tiny = np.float32(1.0), np.float32(0.0), np.float32(1e-30)
     for j in range(ja, jb):
-        q = rho[i, _U(j0 + j)]
+        q = np.float32(rho[i, _U(j0 + j)])
         d2 = ox2 + oy2[_U(j)]
-        d = math.sqrt(max(d2, 1e-300))
-        w = _taper_weight(min(max((d - r1) * inv_w, 0.0), 1.0))
-        k = w * gpf * q / (d * (gd + gpf * gpf * d2))
+        d = np.sqrt(max(d2, tiny))
+        w = _taper_weight32(min(max((d - r1) * inv_w, zero), one))
+        k = w * g * q / (d * (gd + g2 * d2))
         ux += k * ox
         uy += k * oy[_U(j)]
     return ux, uy
+
+
+@nb.njit(inline="always", **_JIT)
+def _taper_weight32(t):
+    """:func:`dfswarm.core.pfkernel.taper_weight` in single precision."""
+    return np.float32(1.0) - t * t * t * (
+        np.float32(10.0) - t * (np.float32(15.0) - np.float32(6.0) * t)
+    )
 
 
 @nb.njit(**_JIT)
