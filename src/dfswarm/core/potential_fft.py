@@ -10,7 +10,7 @@ split with a smooth partition of unity w(d) (1 inside r1, a C² smoothstep to 0 
   (bilinear interpolation would leave errors of ~1e−2 next to sharp error edges on coarse
   grids, cubic ~1e−4);
 * near part K·w: summed directly over the cells within r2 of each agent, at the agent's
-  exact position (:func:`dfswarm.core.pf_kernels.pf_near`).
+  exact position, in single precision (:func:`dfswarm.core.pf_kernels.pf_near`).
 
 Two levels (``coarsen = c > 1``, the default c = 2): the far part is computed on nodes c
 cells apart. ρ is spread onto them with the adjoint of cubic interpolation
@@ -55,7 +55,9 @@ COARSE_NEAR_NODES = (2.0, 9.0)  # r1, r2 in coarse node spacings (c cells), two 
 # Costs on one core, measured with ``dfswarm bench`` (Xeon, AVX2 code from Numba/pocketfft):
 DIRECT_PAIR_S = 1.3e-9  # one (agent, cell) pair of the direct sum (kernels.pf_direct)
 FFT_POINT_S = 1.6e-10  # per point·log2(points) of one float32 transform of the padded size
-NEAR_CELL_S = 2.0e-9  # one cell of the near part (kernels.pf_near, branch-free in SIMD lanes)
+NEAR_CELL_S = 2.0e-9  # one cell of the near part (kernels.pf_near, branch-free in SIMD lanes;
+# 1.2e-9 measured since it runs in single precision: the estimate is kept, so that no mission
+# moves between the direct sum and the FFT with it)
 GRID_CELL_S = 1.5e-9  # per grid cell: conversion of ρ, products of spectra
 ANTERP_CELL_S = 2.0e-9  # per fine cell: spreading ρ onto the coarse nodes
 # The exact direct sum is kept up to this many times the FFT's estimated cost. 2: when the
