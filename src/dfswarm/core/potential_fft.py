@@ -55,14 +55,12 @@ COARSE_NEAR_NODES = (2.0, 9.0)  # r1, r2 in coarse node spacings (c cells), two 
 # Costs on one core, measured with ``dfswarm bench`` (Xeon, AVX2 code from Numba/pocketfft):
 DIRECT_PAIR_S = 1.3e-9  # one (agent, cell) pair of the direct sum (kernels.pf_direct)
 FFT_POINT_S = 1.6e-10  # per point·log2(points) of one float32 transform of the padded size
-NEAR_CELL_S = 2.0e-9  # one cell of the near part (kernels.pf_near, branch-free in SIMD lanes;
-# 1.2e-9 measured since it runs in single precision: the estimate is kept, so that no mission
-# moves between the direct sum and the FFT with it)
+NEAR_CELL_S = 1.2e-9  # one cell of the near part (kernels.pf_near: single precision, SIMD)
 GRID_CELL_S = 1.5e-9  # per grid cell: conversion of ρ, products of spectra
-ANTERP_CELL_S = 2.0e-9  # per fine cell: spreading ρ onto the coarse nodes
-# The exact direct sum is kept up to this many times the FFT's estimated cost. 2: when the
-# near sum became twice as fast (its cost estimate halved), no mission that was computed
-# exactly before went over to the FFT (the bundled scenarios' results stay as they were).
+ANTERP_CELL_S = 1.0e-9  # per fine cell: spreading ρ onto the coarse nodes (from scratch)
+# The exact direct sum is kept up to this many times the FFT's estimated cost: it is exact, and
+# with it the bundled missions, computed exactly before the FFT got 2-3× cheaper, still are
+# (their results are unchanged: tests/test_regression.py).
 EXACT_PREFERENCE = 2.0
 
 
