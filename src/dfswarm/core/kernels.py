@@ -72,11 +72,17 @@ def _chord(ox2, oy2, lim, strict, c, inv_h):
     cell-by-cell test gives. Rows do not depend on each other and the settling loops nearly
     never iterate, so this costs a square root and four tests per row.
     """
-    n = oy2.shape[0]
     rem = lim - ox2
-    if rem < 0.0 or n == 0:  # then ox² > lim: no cell of the row passes
+    return _chord_w(ox2, oy2, lim, strict, c, math.sqrt(rem) * inv_h if rem >= 0.0 else -1.0)
+
+
+@nb.njit(inline="always", **_JIT)
+def _chord_w(ox2, oy2, lim, strict, c, w):
+    """:func:`_chord` from its estimated half-width ``w`` (window index units; < 0: no cell),
+    for kernels that compute the square roots of all their rows at once (in SIMD lanes)."""
+    n = oy2.shape[0]
+    if w < 0.0 or n == 0:  # then ox² > lim: no cell of the row passes
         return 0, 0
-    w = math.sqrt(rem) * inv_h
     ja = min(max(int(math.ceil(c - w)), 0), n)
     jb = min(max(int(math.floor(c + w)) + 1, ja), n)
     while ja > 0 and _inside(ox2, oy2[ja - 1], lim, strict):

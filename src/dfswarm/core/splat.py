@@ -9,6 +9,8 @@ the cells it writes get the same bits.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .jit import nb, parallel_now
@@ -19,6 +21,7 @@ from .kernels import (
     _add_row,
     _cell,
     _chord,
+    _chord_w,
     _flat_raster,
     _gauss_1d,
     _gauss_lim,
@@ -124,9 +127,12 @@ def _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, 
         ox_[i - i0] = x0 + i * dx - px
     _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
     ivy = 1.0 / dy
+    for i in range(b0, b1):  # the rows' chord half-widths first, their square roots in SIMD
+        rem = lim - ox_[i - i0] * ox_[i - i0]  # lanes (xsum, the x factors' sums, is not used)
+        xsum[i - b0] = math.sqrt(rem) * ivy if rem >= 0.0 else -1.0
     for i in range(b0, b1):
         ox = x0 + i * dx - px
-        ja, jb = _chord(ox * ox, sq, lim, True, jc, ivy)
+        ja, jb = _chord_w(ox * ox, sq, lim, True, jc, xsum[i - b0])
         if jb <= ja:
             continue
         if mask.shape[0] == 0:
