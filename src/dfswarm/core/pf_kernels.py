@@ -17,7 +17,7 @@ from .kernels import (
     _SUM,
     _U,
     _blocks,
-    _chord,
+    _chord_w,
     _offsets,
     _order,
     _span,
@@ -89,15 +89,17 @@ def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
     for blk in nb.prange(nblk):
         oy, oy2 = np.empty(m), np.empty(m)
         oyf, oy2f = np.empty(m, np.float32), np.empty(m, np.float32)
+        wr = np.empty(_width(r2, dx))
         for t in range(bounds[blk], bounds[blk + 1]):
             a = order[t]
             out[a, 0], out[a, 1] = _near_agent(
-                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f
+                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f,
+                wr,
             )
 
 
 @nb.njit(**_JIT)
-def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f):
+def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f, wr):
     nx, ny = rho.shape
     lim = r2 * r2
     ivy = 1.0 / dy
@@ -110,11 +112,15 @@ def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f
         oy2f[j] = np.float32(oy2[j])
     g, gdd, g2 = np.float32(gpf), np.float32(gd), np.float32(gpf * gpf)
     r1f, iw = np.float32(r1), np.float32(1.0 / (r2 - r1))
+    for i in range(i0, i1):  # the rows' chord half-widths first (square roots in SIMD lanes)
+        ox = x0 + i * dx - px
+        rem = lim - ox * ox
+        wr[i - i0] = math.sqrt(rem) * ivy if rem >= 0.0 else -1.0
     ux = uy = 0.0
     for i in range(i0, i1):
         ox = x0 + i * dx - px
         ox2 = ox * ox
-        ja, jb = _chord(ox2, sq, lim, True, jc, ivy)
+        ja, jb = _chord_w(ox2, sq, lim, True, jc, wr[i - i0])
         a, b = _near_row(rho, i, j0, ja, jb, np.float32(ox), np.float32(ox2), oyf, oy2f, g, gdd,
                          g2, r1f, iw)  # fmt: skip
         ux += a
