@@ -92,10 +92,8 @@ def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
         wr = np.empty(_width(r2, dx))
         for t in range(bounds[blk], bounds[blk + 1]):
             a = order[t]
-            out[a, 0], out[a, 1] = _near_agent(
-                pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f,
-                wr,
-            )
+            out[a, 0], out[a, 1] = _near_agent(pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf,
+                                               gd, r1, r2, oy, oy2, oyf, oy2f, wr)  # fmt: skip
 
 
 @nb.njit(**_JIT)
