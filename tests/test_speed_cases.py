@@ -140,3 +140,14 @@ def test_switching_law_gives_the_same_bits_with_descent_only_where_needed(monkey
     np.testing.assert_array_equal(u1, u2)
     np.testing.assert_array_equal(t1, t2)
     np.testing.assert_array_equal(s1.mode, s2.mode)
+
+
+def test_single_precision_taper_of_the_near_sum_is_the_numpy_one():
+    """The near sum's float32 copy of the taper polynomial agrees with the one definition the
+    far kernel is built from (a mismatch would break the kernel's partition of unity)."""
+    from dfswarm.core.pfkernel import taper_weight
+
+    t = np.linspace(0.0, 1.0, 1001)
+    got = np.array([kernels._taper_weight32(np.float32(v)) for v in t], dtype=float)
+    np.testing.assert_allclose(got, taper_weight(t), rtol=0, atol=2e-6)
+    assert got[0] == 1.0 and got[-1] == 0.0

@@ -24,12 +24,11 @@ from .kernels import (
     _width,
     _width_py,
 )
-from .pfkernel import pf_weight, taper_weight
+from .pfkernel import pf_weight
 
 # The Eq. 15 kernel and the near part's taper (one definition each, :mod:`dfswarm.core.pfkernel`),
 # inlined where they are used.
 _pf_weight = nb.njit(inline="always", **_JIT)(pf_weight)
-_taper_weight = nb.njit(inline="always", **_JIT)(taper_weight)
 
 
 @nb.njit(**_SUM)
@@ -147,7 +146,8 @@ def _near_row(rho, i, j0, ja, jb, ox, ox2, oy, oy2, g, gd, g2, r1, inv_w):
 
 @nb.njit(inline="always", **_JIT)
 def _taper_weight32(t):
-    """:func:`dfswarm.core.pfkernel.taper_weight` in single precision."""
+    """:func:`dfswarm.core.pfkernel.taper_weight` in single precision (its float64 literals
+    would promote the lanes to double; a test checks the two agree)."""
     return np.float32(1.0) - t * t * t * (
         np.float32(10.0) - t * (np.float32(15.0) - np.float32(6.0) * t)
     )

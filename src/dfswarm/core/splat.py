@@ -96,7 +96,7 @@ def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, rows):
     for band in nb.prange(rows.shape[0] - 1):
         r0, r1 = rows[band], rows[band + 1]
         oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
-        ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+        ox_, ex, xsum, wr = np.empty(mx), np.empty(mx), np.empty(mx + 1), np.empty(mx)
         for t in range(order.shape[0]):
             a = order[t]
             px, py = pos[a, 0], pos[a, 1]
@@ -110,12 +110,12 @@ def _splat_gauss(prm, pos, x0, y0, dx, dy, out, order, mask, ts, rows):
                                         (j1 - 1) // ts):  # fmt: skip
                     continue
             _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, out,
-                         oy, oy2, ey, csum, ox_, ex, xsum, mask, ts)  # fmt: skip
+                         oy, oy2, ey, csum, ox_, ex, xsum, wr, mask, ts)  # fmt: skip
 
 
 @nb.njit(**_JIT)
 def _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, out,
-                 oy, oy2, ey, csum, ox_, ex, xsum, mask, ts):  # fmt: skip
+                 oy, oy2, ey, csum, ox_, ex, xsum, wr, mask, ts):  # fmt: skip
     """Rows b0 … b1−1 of one Gaussian's window (rows i0 … i1−1): the 1-D factors over the whole
     window, then one multiply-add a row — only in the tiles ``mask`` marks, if it is not empty."""
     ny = out.shape[1]
@@ -128,11 +128,11 @@ def _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, b0, b1, 
     _gauss_1d(ox_, i1 - i0, dx, inv, Qx, ex, xsum)
     ivy = 1.0 / dy
     for i in range(b0, b1):  # the rows' chord half-widths first, their square roots in SIMD
-        rem = lim - ox_[i - i0] * ox_[i - i0]  # lanes (xsum, the x factors' sums, is not used)
-        xsum[i - b0] = math.sqrt(rem) * ivy if rem >= 0.0 else -1.0
+        rem = lim - ox_[i - i0] * ox_[i - i0]  # lanes
+        wr[i - b0] = math.sqrt(rem) * ivy if rem >= 0.0 else -1.0
     for i in range(b0, b1):
         ox = x0 + i * dx - px
-        ja, jb = _chord_w(ox * ox, sq, lim, True, jc, xsum[i - b0])
+        ja, jb = _chord_w(ox * ox, sq, lim, True, jc, wr[i - b0])
         if jb <= ja:
             continue
         if mask.shape[0] == 0:
@@ -245,7 +245,7 @@ def _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
     lim, inv = _gauss_lim(prm)
     Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
     oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
-    ox_, ex, xsum = np.empty(mx), np.empty(mx), np.empty(mx + 1)
+    ox_, ex, xsum, wr = np.empty(mx), np.empty(mx), np.empty(mx + 1), np.empty(mx)
     for t in range(order.shape[0]):
         a = order[t]
         px, py = pos[a, 0], pos[a, 1]
@@ -257,7 +257,7 @@ def _splat_gauss_tiles(prm, pos, x0, y0, dx, dy, out, order, mask, ts):
                                           (j1 - 1) // ts):  # fmt: skip
             continue
         _gauss_agent(prm, lim, inv, Qx, Qy, px, py, x0, y0, dx, dy, i0, i1, i0, i1, out,
-                     oy, oy2, ey, csum, ox_, ex, xsum, mask, ts)  # fmt: skip
+                     oy, oy2, ey, csum, ox_, ex, xsum, wr, mask, ts)  # fmt: skip
 
 
 @nb.njit(**_JIT)
