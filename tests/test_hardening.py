@@ -658,3 +658,12 @@ def test_ctrl_c_inside_a_c_callback_stops_the_run_at_its_next_step(monkeypatch):
     other = types.SimpleNamespace(exc_type=ValueError)
     cli._interrupt_in_callback(other)
     assert printed == [other]
+    # an llvmlite finalizer failing after an interrupted compile: nothing printed
+    from llvmlite.binding import ffi
+
+    debris = types.SimpleNamespace(exc_type=AttributeError, object=ffi.ObjectRef.__del__)
+    cli._interrupt_in_callback(debris)
+    assert printed == [other]
+    elsewhere = types.SimpleNamespace(exc_type=AttributeError, object=types.SimpleNamespace)
+    cli._interrupt_in_callback(elsewhere)
+    assert printed == [other, elsewhere]

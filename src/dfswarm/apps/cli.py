@@ -203,7 +203,18 @@ def _interrupt_in_callback(unraisable) -> None:
     if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
         _interrupt_pending.append(True)
         return
+    if _llvmlite_debris(unraisable):
+        return
     sys.__unraisablehook__(unraisable)
+
+
+def _llvmlite_debris(unraisable) -> bool:
+    """A Ctrl-C that interrupts Numba's compiler can leave an llvmlite object half-built, whose
+    finalizer then fails ("'PassBuilder' object has no attribute '_as_parameter_'", seen in the
+    SIGINT test): debris of the interrupted compile, nothing to report."""
+    owner = getattr(unraisable, "object", None)
+    module = getattr(owner, "__module__", None) or ""
+    return module.startswith("llvmlite.") and unraisable.exc_type is AttributeError
 
 
 def _interruptible(progress: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
