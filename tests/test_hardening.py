@@ -452,7 +452,7 @@ def test_budget_refuses_past_available_memory(tmp_path, monkeypatch):
 
 
 def test_first_run_says_it_compiles(tmp_path, monkeypatch):
-    monkeypatch.setattr(cli, "_kernels_compiled", lambda: False)
+    monkeypatch.setattr(cli, "kernels_compiled", lambda: False)
     res = _invoke("run", _mission(tmp_path), "--out", tmp_path / "o", "--no-figure")
     assert res.exit_code == 0 and "compiling the numerical kernels" in res.stderr
     res = _invoke("run", _mission(tmp_path), "--out", tmp_path / "p", "-q", "--no-figure")
@@ -642,28 +642,28 @@ def test_ctrl_c_inside_a_c_callback_stops_the_run_at_its_next_step(monkeypatch):
     the run stops at its next step; anything else is reported as Python would."""
     import types
 
-    from dfswarm.apps import cli
+    from dfswarm.apps import common as cli
 
     printed = []
     monkeypatch.setattr(sys, "__unraisablehook__", lambda u: printed.append(u))
     monkeypatch.setattr(cli, "_interrupt_pending", [])
     steps = []
-    progress = cli._interruptible(lambda k, n: steps.append(k))
+    progress = cli.interruptible(lambda k, n: steps.append(k))
     progress(1, 10)
-    cli._interrupt_in_callback(types.SimpleNamespace(exc_type=KeyboardInterrupt))
+    cli.interrupt_in_callback(types.SimpleNamespace(exc_type=KeyboardInterrupt))
     assert printed == [] and steps == [1]
     with pytest.raises(KeyboardInterrupt):
         progress(2, 10)
     assert steps == [1]
     other = types.SimpleNamespace(exc_type=ValueError)
-    cli._interrupt_in_callback(other)
+    cli.interrupt_in_callback(other)
     assert printed == [other]
     # an llvmlite finalizer failing after an interrupted compile: nothing printed
     from llvmlite.binding import ffi
 
     debris = types.SimpleNamespace(exc_type=AttributeError, object=ffi.ObjectRef.__del__)
-    cli._interrupt_in_callback(debris)
+    cli.interrupt_in_callback(debris)
     assert printed == [other]
     elsewhere = types.SimpleNamespace(exc_type=AttributeError, object=types.SimpleNamespace)
-    cli._interrupt_in_callback(elsewhere)
+    cli.interrupt_in_callback(elsewhere)
     assert printed == [other, elsewhere]

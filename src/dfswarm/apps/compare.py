@@ -79,7 +79,7 @@ def command():
     import click
 
     from ..output.io import check_output_dir
-    from .cli import EXIT_WRITE_FAILED, _BadInput, _handled, _load, _one_line
+    from .common import EXIT_WRITE_FAILED, BadInput, handled, load, one_line
 
     @click.command(name="compare")
     @click.argument("mission")
@@ -94,7 +94,7 @@ def command():
     @click.option("--duration", type=click.FloatRange(min=0.0), default=None,
                   help="Override the simulated duration [s].")  # fmt: skip
     @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
-    @_handled
+    @handled
     def compare_cmd(mission: str, laws: str, out: Path, duration: float | None, quiet: bool):
         """Run every law of --laws on MISSION and write a table and a figure to --out."""
         from ..output.comparison import markdown_table
@@ -103,8 +103,8 @@ def command():
         bad = [s for s in names if s not in LAWS]
         if bad or not names:
             what = f"unknown law {bad[0]!r}" if bad else "name at least one law"
-            raise _BadInput(f"--laws: {what} (choose from {', '.join(LAWS)})")
-        _load(mission)  # a bad file is bad input, before anything runs
+            raise BadInput(f"--laws: {what} (choose from {', '.join(LAWS)})")
+        load(mission)  # a bad file is bad input, before anything runs
         check_output_dir(out, overwrite=True)  # an OutputError is bad input (exit 2)
 
         def say(name: str) -> None:
@@ -114,7 +114,7 @@ def command():
         try:
             rows = compare(mission, names, out=out, duration=duration, progress=say)
         except OSError as exc:
-            click.echo(f"error: cannot write {out}: {_one_line(exc)}", err=True)
+            click.echo(f"error: cannot write {out}: {one_line(exc)}", err=True)
             raise SystemExit(EXIT_WRITE_FAILED) from None
         click.echo(markdown_table(rows), nl=False)
         click.echo(f"-> {out}/comparison.md, comparison.json, comparison.png")

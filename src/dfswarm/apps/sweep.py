@@ -172,7 +172,7 @@ def command():
 
     import click
 
-    from .cli import _BadInput, _check_out_dir, _handled
+    from .common import BadInput, check_out_dir, handled
 
     @click.command(name="sweep")
     @click.argument("sweep_file", metavar="SWEEP.toml")
@@ -184,7 +184,7 @@ def command():
     @click.option("--workers", type=click.IntRange(min=1), default=None,
                   help="Workers of the LocalCluster (default: one per CPU).")  # fmt: skip
     @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-    @_handled
+    @handled
     def sweep_cmd(sweep_file: str, out: Path, scheduler, workers, quiet: bool) -> None:
         """Run every combination of SWEEP.toml on Dask; resumable (finished runs are kept)."""
         from .sweep_spec import load_sweep
@@ -193,8 +193,8 @@ def command():
             load_sweep(sweep_file)  # every combination, before anything runs
             _distributed()
         except (ValueError, ImportError) as exc:
-            raise _BadInput(exc) from None
-        _check_out_dir(out)
+            raise BadInput(exc) from None
+        check_out_dir(out)
         res = sweep(sweep_file, out, scheduler=scheduler, workers=workers,
                     progress=not quiet and sys.stderr.isatty())  # fmt: skip
         click.echo(
