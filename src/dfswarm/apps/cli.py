@@ -246,11 +246,11 @@ def show(name: str) -> None:
 
 # The other commands, each in its own module (built on .common, never on this one): one line
 # each, so that a new command is one module and one line here.
-from . import compare, sweep  # noqa: E402
+from . import compare, schema, sweep  # noqa: E402
 from .comm_sweep import _command as _comm_sweep  # noqa: E402
 from .live.command import serve  # noqa: E402
 
-for _command in (serve, _comm_sweep(), compare.command(), sweep.command()):
+for _command in (serve, _comm_sweep(), compare.command(), sweep.command(), schema.command()):
     main.add_command(_command)
 
 if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual

@@ -39,193 +39,366 @@ def _exactly(n: int, what: str):
     return AfterValidator(check)
 
 
+class _Items:
+    """JSON Schema metadata only: an array of exactly ``n`` items (``_exactly`` validates it)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def __get_pydantic_json_schema__(self, core_schema: Any, handler: Any) -> dict[str, Any]:
+        return {**handler(core_schema), "minItems": self.n, "maxItems": self.n}
+
+
 Number = float  # strict: int accepted, bool and str refused, inf/nan refused
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 Index = Annotated[int, Field(ge=0)]
 Name = Annotated[str, Field(min_length=1)]
-Point = Annotated[list[float], _exactly(2, "a point [x, y]")]
+Point = Annotated[list[float], _exactly(2, "a point [x, y]"), _Items(2)]
 Points = Annotated[list[Point], Field(min_length=1)]
-Interval = Annotated[list[float], _exactly(2, "[min, max]")]
-Bounds = Annotated[list[Interval], _exactly(2, "[[xmin, xmax], [ymin, ymax]]")]
-Waypoint = Annotated[list[float], _exactly(3, "a row [t, x, y]")]
+Interval = Annotated[list[float], _exactly(2, "[min, max]"), _Items(2)]
+Bounds = Annotated[list[Interval], _exactly(2, "[[xmin, xmax], [ymin, ymax]]"), _Items(2)]
+_NUMBERS = {"type": "array", "items": {"type": "number"}, "minItems": 1}  # JSON Schema
+Waypoint = Annotated[list[float], _exactly(3, "a row [t, x, y]"), _Items(3)]
 
 
 class _Table(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+    # each key's docstring is its description (the reference and `dfswarm schema` show it)
+    model_config["use_attribute_docstrings"] = True
 
 
 class DomainSpec(_Table):
+    """``[domain]``: the rectangle Q and the grid the fields are computed on."""
+
     bounds: Bounds
+    """The rectangle Q: [[xmin, xmax], [ymin, ymax]] [length]."""
     spacing: Positive
+    """Grid cell size (the grid is cell-centred) [length]."""
 
 
 class FootprintSpec(_Table):
+    """``[footprints.NAME]``: a descriptor function (an agent's capability, a target's demand)."""
+
     shape: Literal["gaussian", "disk", "raster"]
+    """The DF's form: a truncated Gaussian (Eq. 19), a disk with an edge ramp, or a raster image
+    (Eq. 22)."""
     amplitude: Positive = 1.0
+    """Peak value of the DF (gaussian, disk)."""
     sigma: Positive | None = None
+    """Standard deviation of the Gaussian (gaussian, required) [length]."""
     radius: Positive | None = None
+    """The Gaussian's truncation radius (omitted: untruncated) or the disk's radius (required)
+    [length]."""
     edge: Positive | None = None
+    """Width of the disk's edge ramp, which gives a uniform disk a gradient (default: one grid
+    cell) [length]."""
     file: Name | None = None
+    """Raster: a .npy array or a greyscale PNG, relative to the scenario file, seen from above with
+    the agent at the centre heading +x."""
     cell: Positive | None = None
+    """Raster: the size of one pixel (required) [length]."""
     oriented: bool = False
+    """Raster: the picture turns with the agent's heading."""
     scale: Positive = 1.0
+    """Raster: a factor on the image's values."""
 
 
 class ControllerSpec(_Table):
+    """``[controller]`` (and ``[agents.controller]``): the control law and its gains."""
+
     law: Literal["gradient", "potential", "switching", "lloyd", "assignment", "ergodic"] | None = (
         None
     )
+    """The control law: gradient (Eq. 8), potential field (Eq. 15), switching (Eq. 16), or a
+    classical baseline (lloyd, assignment, ergodic)."""
     alpha: Positive | None = None
+    """Gain α of the gradient law u = −α ∂J/∂p (Eq. 8)."""
     alpha_heading: NonNegative | None = None
+    """Gain α_θ of an oriented footprint's heading under the gradient law (default: alpha)."""
     beta: Positive | None = None
+    """Overall gain β of the potential-field law (β = 1 is the paper's Eq. 15)."""
     gamma_pf: Positive | None = None
+    """γ_PF of the potential-field kernel γ_PF ρ / (d (γ_D + γ_PF² d²)) (Eq. 15)."""
     gamma_d: Positive | None = None
+    """γ_D of the potential-field kernel: keeps it finite near the agent (Eq. 15)."""
     turn_gain: NonNegative | None = None
+    """Under the potential field, how fast an oriented agent turns to face where it moves [1/s]."""
     gamma: NonNegative | None = None
+    """Switching threshold γ: potential field when C_i^R ≤ γ ∫ D_i dq, gradient otherwise
+    (Eq. 16)."""
     neighborhood: Positive | None = None
+    """Switching neighbourhood R over which C_i^R is integrated (Eq. 16) [length]."""
     cruise_speed: NonNegative | None = None
+    """Switching law: the least speed of a potential-field agent with no demand within R/2, towards
+    the error (0: the paper's law) [length/s]."""
 
     # the classical baselines' gains (see dfswarm.sim.laws.lloyd, assignment, ergodic)
     lloyd_gain: Positive | None = None
+    """Lloyd: gain towards the centroid of the agent's Voronoi cell [1/s]."""
     lloyd_density: Literal["desired", "error"] | None = None
+    """Lloyd: the density φ of the cells: D* (desired) or max(0, E) (error)."""
     assign_gain: Positive | None = None
+    """Assignment: go-to-goal gain towards the assigned target [1/s]."""
     assign_speed: Positive | None = None
+    """Assignment: speed cap (default: the vehicle's) [length/s]."""
     ergodic_coefficients: Annotated[int, Field(ge=1, le=64)] | None = None
+    """Ergodic: cosine basis functions per axis."""
     ergodic_speed: Positive | None = None
+    """Ergodic: the agents' speed [length/s]."""
 
 
 class VehicleSpec(_Table):
     """``[agents.vehicle]``: the group's vehicle model and its limits (units/s, rad/s, units/s²)."""
 
     model: Literal["single_integrator", "unicycle", "double_integrator"] = "single_integrator"
+    """The vehicle: single integrator ṗ = u (the paper's), unicycle, or double integrator."""
     max_speed: Positive | None = None
+    """Speed limit (unicycle: the forward speed's; required unless the group sets max_speed)
+    [length/s]."""
     min_speed: NonNegative | None = None
+    """Unicycle: the least forward speed [length/s]."""
     max_turn_rate: Positive | None = None
+    """Unicycle: the largest turn rate (required) [rad/s]."""
     heading_gain: Positive | None = None
+    """Unicycle: ω = clip(heading_gain · wrap(∠u − θ), ±max_turn_rate) [1/s]."""
     max_accel: Positive | None = None
+    """Double integrator: the largest acceleration (required) [length/s²]."""
 
 
 class AgentSpec(_Table):
+    """``[[agents]]``: a group of agents with the same footprints, limits and law."""
+
     footprint: Name | None = None
+    """Single task: the name of this group's footprint (a key of [footprints])."""
     tasks: dict[str, Name] | None = None
+    """Several tasks: task name → this group's footprint for that task."""
     primary: Name | None = None
+    """The one task this group moves for (its DFs still count in every task it serves)."""
     weights: dict[str, NonNegative] | None = None
+    """Task name → weight ω_ik of that task in this group's command (default: the tasks'
+    weights)."""
     positions: Points
-    headings: Any = None  # a number or one per agent: checked when the group is built
+    """Initial positions, one [x, y] per agent [length]."""
+    headings: Any = Field(None, json_schema_extra={"anyOf": [{"type": "number"}, _NUMBERS]})
+    # a number or one per agent: checked when the group is built
+    """Initial heading: one number for the group or one per agent (default 0) [rad]."""
     max_speed: Positive | None = None
+    """Speed limit of this group's single integrators (omitted: none) [length/s]."""
     name: str = ""
+    """A name for the group, used in outputs."""
     controller: ControllerSpec | None = None
+    """This group's own law and gains (the keys of [controller]); unset keys fall back to the
+    mission's."""
     vehicle: VehicleSpec | None = None
+    """This group's vehicle model and its limits (default: the single integrator)."""
 
 
 class TargetSpec(_Table):
+    """``[[targets]]``: point targets, each a footprint of demand in D* (Eq. 17)."""
+
     footprint: Name
+    """The name of the target's DF (a key of [footprints]): the desired DF is a sum of footprints
+    (Eq. 17)."""
     positions: Points | None = None
+    """Fixed target positions, one [x, y] per target [length]."""
     velocity: Point | None = None
+    """Constant velocity [vx, vy] of every target of this group from t = 0 [length/s]."""
     waypoints: Annotated[list[Waypoint], Field(min_length=1)] | None = None
+    """A moving target: rows [t, x, y], linearly interpolated (instead of positions)."""
     heading: Number = 0.0
+    """The targets' heading, for oriented footprints [rad]."""
     appear: Number | None = None
+    """Time at which the targets appear (omitted: from the start) [s]."""
     vanish: Number | None = None
+    """Time at which the targets vanish (omitted: never) [s]."""
 
 
 class RegionSpec(_Table):
+    """``[[regions]]``: a region of demand in D* (a disk, a polygon or a raster)."""
+
     shape: Literal["disk", "polygon", "raster"]
+    """The region's form: a disk, a polygon, or a raster image over the domain."""
     center: Point | None = None
+    """Disk: the centre [x, y] (required) [length]."""
     radius: Positive | None = None
+    """Disk: the radius (required) [length]."""
     vertices: Annotated[list[Point], Field(min_length=3)] | None = None
+    """Polygon: at least three [x, y] points of a simple polygon (required) [length]."""
     file: Name | None = None
+    """Raster: a .npy array or greyscale PNG stretched over the domain or over bounds (required)."""
     bounds: Bounds | None = None
+    """Raster: [[xmin, xmax], [ymin, ymax]] the image covers (default: the domain) [length]."""
     level: NonNegative = 1.0
+    """The desired DF's value inside the region (a raster: the factor on its values)."""
     appear: Number | None = None
+    """Time at which the region appears (omitted: from the start) [s]."""
     vanish: Number | None = None
+    """Time at which the region vanishes (omitted: never) [s]."""
 
 
 class TaskSettings(_Table):
+    """``[task]``: the settings of a single-task mission."""
+
     name: Name = "task"
+    """The task's name, used by [[agents]] tasks, primary and weights."""
     weight: NonNegative = 1.0
+    """Weight w_k of the task in the mission cost J = Σ w_k J_k."""
     penalty_power: Annotated[float, Field(gt=1)] = 2.0
-    sigma: Any = 1.0  # a number >= 0 or an image file: checked when the task is built
+    """Exponent p of the penalty f(t) = max(0, t)^p in the cost (Eq. 7)."""
+    sigma: Any = Field(
+        1.0,
+        json_schema_extra={
+            "anyOf": [{"type": "number", "minimum": 0}, {"type": "string", "minLength": 1}]
+        },
+    )
+    # a number >= 0 or an image file: checked when the task is built
+    """Weighting σ of the cost over Q (Eq. 7): a number ≥ 0 or a greyscale image file over the
+    domain."""
 
 
 class TaskSpec(TaskSettings):
+    """``[[tasks]]``: one task of several, with its own targets and regions."""
+
     name: Name
+    """The task's name (required), used by [[agents]] tasks, primary and weights."""
     targets: list[TargetSpec] = []
+    """The task's point targets (the keys of [[targets]])."""
     regions: list[RegionSpec] = []
+    """The task's demand regions (the keys of [[regions]])."""
 
 
 class SimulationSpec(_Table):
+    """``[simulation]``: time step, duration and recording."""
+
     dt: Positive = 0.05
+    """Time step [s]."""
     duration: NonNegative = 40.0
+    """Simulated time [s]."""
     stop_tolerance: NonNegative | None = None
+    """Stop once the cost J is at most this (omitted: run for the whole duration)."""
     record_every: Annotated[int, Field(ge=1)] = 1
+    """Keep every n-th step in the recording [steps]."""
 
 
 class ReassignSpec(_Table):
+    """``[events.reassign]``: agents that change their tasks or footprint."""
+
     agents: Annotated[list[Index], Field(min_length=1)]
+    """Agent indices, in file order (agents added by events follow)."""
     tasks: dict[str, Name] | None = None
+    """Several tasks: the agents' new task name → footprint map."""
     footprint: Name | None = None
+    """Single task: the agents' new footprint."""
     primary: Name | None = None
+    """The agents' new primary task."""
 
 
 class EventSpec(_Table):
+    """``[[events]]``: losses, reinforcements and reassignments at a given time."""
+
     time: Number
+    """When the event happens (within [0, duration]) [s]."""
     lose: list[Index] = []
+    """Agent indices lost at that time, in file order (agents added by events follow)."""
     add: AgentSpec | None = None
+    """A group of agents that joins at that time (the keys of [[agents]])."""
     reassign: ReassignSpec | None = None
+    """Agents that change their tasks or footprint at that time."""
 
 
 class LossesSpec(_Table):
+    """``[losses]``: random agent losses at a constant rate, seeded."""
+
     rate: NonNegative
+    """Probability per agent per second that an agent is lost [1/s]."""
     seed: Index = 0
+    """Seed of the random losses (the same seed, the same losses)."""
     start: NonNegative = 0.0
+    """Time from which agents may be lost [s]."""
 
 
 class SafetySpec(_Table):
     """``[safety]``: the separation the filter keeps and how it reports agents it holds."""
 
     min_separation: Positive | None = None
+    """No two agents ever closer than this (omitted: keep-out zones only) [length]."""
     decay: Annotated[float, Field(gt=0, le=1)] = 0.5  # CBF rate: h' >= (1 - decay) h per step
+    """Barrier rate γ of the filter: h(next) ≥ (1 − γ) h(now), in (0, 1]."""
     hold_time: Positive = 5.0  # s: an agent held still this long is reported (deadlock)
+    """Agents the filter holds still this long are reported as deadlocked [s]."""
 
 
 class ObstacleSpec(_Table):
     """``[[obstacles]]``: a keep-out zone (no agent may enter; footprints still see into it)."""
 
     shape: Literal["disk", "polygon"]
+    """The zone's form: a disk or a simple polygon."""
     center: Point | None = None
+    """Disk: the centre [x, y] (required) [length]."""
     radius: Positive | None = None
+    """Disk: the radius (required) [length]."""
     vertices: Annotated[list[Point], Field(min_length=3)] | None = None
+    """Polygon: at least three [x, y] points; edges may not cross (required) [length]."""
 
 
 class CommunicationSpec(_Table):
+    """``[communication]``: what each agent knows, and over which graph it learns it."""
+
     knowledge: Literal["global", "neighbors", "gossip"] = "global"
+    """What each agent acts on: the true error (global), its one-hop neighbours' poses (neighbors),
+    or relayed tables (gossip)."""
     range: NonNegative | None = None  # length units; omitted: everyone hears everyone
+    """Disk graph: i hears j when |p_i − p_j| ≤ range (omitted: unlimited) [length]."""
     loss: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability a message is dropped
+    """Probability that one message on one link is dropped."""
     delay: Annotated[int, Field(ge=0)] = 0  # steps
+    """Steps a message takes [steps]."""
     period: Annotated[int, Field(ge=1)] = 1  # steps between broadcasts
+    """An agent broadcasts every period steps [steps]."""
     max_age: NonNegative | None = None  # s; omitted: never forgotten
+    """An entry older than this is forgotten (omitted: never) [s]."""
     seed: Index = 0
+    """Seed of the message losses."""
 
 
 class ScenarioSpec(_Table):
+    """A whole scenario file: the top-level keys and tables."""
+
     name: Name | None = None
+    """The mission's name, used in outputs (default: the file's name)."""
     description: str = ""
+    """Free text; its first line is shown by dfswarm list."""
     domain: DomainSpec
+    """The rectangle Q and its grid."""
     footprints: dict[str, FootprintSpec]
+    """Descriptor functions by name; agents and targets refer to them."""
     agents: Annotated[list[AgentSpec], Field(min_length=1)]
+    """Agent groups, one table each (at least one)."""
     targets: list[TargetSpec] | None = None
+    """The single task's point targets (Eq. 17); several tasks: [[tasks]]."""
     regions: list[RegionSpec] | None = None
+    """The single task's demand regions; D* is the sum of every target and region."""
     task: TaskSettings | None = None
+    """The single task's settings: name, weight, penalty and weighting σ."""
     tasks: Annotated[list[TaskSpec], Field(min_length=1)] | None = None
+    """Several tasks, each with its own targets, regions and settings (instead of targets, regions
+    and task)."""
     controller: ControllerSpec = ControllerSpec()
+    """The mission's control law and gains (a group's own [agents.controller] overrides them)."""
     simulation: SimulationSpec = SimulationSpec()
+    """Time step, duration and recording."""
     events: list[EventSpec] = []
+    """Scheduled losses, reinforcements and reassignments."""
     losses: LossesSpec | None = None
+    """Random agent losses, seeded and reproducible."""
     safety: SafetySpec | None = None
+    """The safety filter's separation between agents (a control-barrier-function QP)."""
     obstacles: list[ObstacleSpec] = []
+    """Keep-out zones no agent may enter (footprints still see into them)."""
 
     communication: CommunicationSpec | None = None
+    """What each agent knows: global knowledge or a lossy communication graph."""
 
 
 # keys that belong to each shape (beyond `shape`); the others are refused for that shape
