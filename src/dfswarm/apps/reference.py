@@ -83,12 +83,12 @@ def cli_reference() -> str:
     from .cli import main
 
     out = ["# Command line", "", CLI_INTRO.strip(), ""]
-    ctx = click.Context(main, info_name="dfswarm", terminal_width=100, max_content_width=100)
+    width = {"terminal_width": 100, "max_content_width": 100}
+    ctx = click.Context(main, info_name="dfswarm", **width, **main.context_settings)
     out += ["```console", "$ dfswarm --help", main.get_help(ctx).rstrip(), "```"]
     for name in sorted(main.commands):
         cmd = main.commands[name]
-        sub = click.Context(cmd, info_name=name, parent=ctx, terminal_width=100,
-                            max_content_width=100)  # fmt: skip
+        sub = click.Context(cmd, info_name=name, parent=ctx, **width, **cmd.context_settings)
         out += ["", f"## `dfswarm {name}`", "", "```console", f"$ dfswarm {name} --help"]
         out += [cmd.get_help(sub).rstrip(), "```"]
     return "\n".join(out) + "\n"
