@@ -136,13 +136,13 @@ BAD_MISSIONS = {
     "a key the shape does not take": _edit(EXAMPLE, "sigma = 1.0", "sigma = 1.0\nedge = 0.3"),
     "a shape's required key missing": _edit(EXAMPLE, "sigma = 1.0\n", ""),
     "no agents": re.sub(r"\[\[agents\]\].*?(?=\[\[targets\]\])", "", EXAMPLE, flags=re.S),
-    "a required key missing": _edit(EXAMPLE, "positions = [[-8.0, 8.0], [0.0, 9.0], [8.0, 8.0]]\n", ""),
+    "a required key missing": _edit(EXAMPLE, "positions = [[-8.0, -8.0], [8.0, -9.0]]\n", ""),
     "an integer key given a string": EXAMPLE + "record_every = 'often'\n",
     "a probability above 1": EXAMPLE + "\n[communication]\nknowledge = 'gossip'\nloss = 1.5\n",
     "a unicycle without its turn rate": _edit(
         EXAMPLE, "max_speed = 2.0\n", "\n[agents.vehicle]\nmodel = 'unicycle'\nmax_speed = 2.0\n"
     ),
-    "a table given a number": _edit(EXAMPLE, "[simulation]\ndt = 0.05\nduration = 40.0", "simulation = 3"),
+    "a table given a number": "simulation = 3\n" + EXAMPLE[: EXAMPLE.index("[simulation]")],
 }
 
 
