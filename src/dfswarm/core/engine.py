@@ -133,6 +133,7 @@ class Engine:
 
     # ----------------------------------------------------------------- fields
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """The cell centres' coordinates ``(X, Y)`` (each (nx, ny)), computed once."""
         if self._mesh is None:
             self._mesh = self.grid.mesh()
         return self._mesh

@@ -47,6 +47,7 @@ class Footprint(ABC):
         """Flat parameter vector for the compiled kernels (``spacing``: the grid cell size)."""
 
     def raster_values(self) -> np.ndarray:
+        """The raster's pixel values (a raster footprint's; a 1 × 1 zero for the others)."""
         return np.zeros((1, 1))
 
     def resolve(self, spacing: float) -> Footprint:
@@ -81,10 +82,14 @@ class GaussianFootprint(Footprint):
 
     @property
     def support(self) -> float:
+        """Radius beyond which the DF and its derivatives are zero: the truncation radius, or
+        6.1 σ."""
         cut = _GAUSS_CUT * self.sigma
         return cut if self.radius is None else min(self.radius, cut)
 
     def evaluate(self, ox, oy, heading: float = 0.0) -> Derivatives:
+        """Value and pose derivatives ``(v, ∂v/∂x, ∂v/∂y, ∂v/∂θ)`` at offsets ``(ox, oy) = q
+        − p``."""
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         d2 = ox * ox + oy * oy
         v = self.amplitude * np.exp(-d2 / self.sigma**2)
@@ -99,11 +104,13 @@ class GaussianFootprint(Footprint):
         return math.pi * self.sigma**2 * self.amplitude * (1.0 - tail)
 
     def params(self, spacing: float) -> np.ndarray:
+        """``[amplitude, sigma, radius, support]`` for the compiled kernels."""
         r = math.inf if self.radius is None else self.radius
         return np.array([self.amplitude, self.sigma, r, self.support])
 
     @property
     def peak(self) -> float:
+        """The amplitude: the DF's value at its centre."""
         return self.amplitude
 
 
@@ -131,13 +138,17 @@ class DiskFootprint(Footprint):
         return self.edge if self.edge is not None else self.radius / 20.0
 
     def resolve(self, spacing: float) -> DiskFootprint:
+        """This disk with its edge ramp fixed: ``edge`` if given, else the grid's ``spacing``."""
         return self if self.edge is not None else replace(self, edge=float(spacing))
 
     @property
     def support(self) -> float:
+        """The radius plus half the edge ramp: the DF is zero beyond it."""
         return self.radius + 0.5 * self._edge()
 
     def evaluate(self, ox, oy, heading: float = 0.0) -> Derivatives:
+        """Value and pose derivatives at offsets ``(ox, oy) = q − p`` (the ramp gives the
+        gradient)."""
         w = self._edge()
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         d = np.hypot(ox, oy)
@@ -148,14 +159,17 @@ class DiskFootprint(Footprint):
         return v, s * ox, s * oy, np.zeros_like(v)
 
     def integral(self) -> float:
+        """∫ D dq of the ideal disk, π r² a."""
         return math.pi * self.radius**2 * self.amplitude
 
     def params(self, spacing: float) -> np.ndarray:
+        """``[amplitude, radius, edge, support]`` for the compiled kernels (edge resolved)."""
         w = self.resolve(spacing)._edge()
         return np.array([self.amplitude, self.radius, w, self.radius + 0.5 * w])
 
     @property
     def peak(self) -> float:
+        """The amplitude: the disk's value inside."""
         return self.amplitude
 
 
@@ -188,17 +202,22 @@ class RasterFootprint(Footprint):
 
     @property
     def support(self) -> float:
+        """Radius beyond which the raster is zero: its half diagonal plus one pixel."""
         m, n = self.values.shape
         return math.hypot((0.5 * m + 1) * self.cell, (0.5 * n + 1) * self.cell)
 
     def raster_values(self) -> np.ndarray:
+        """The raster's pixel values (row 0 the top, +y side; column 0 the left, −x side)."""
         return self.values
 
     def params(self, spacing: float) -> np.ndarray:
+        """``[rows, columns, cell, support, oriented]`` for the compiled kernels."""
         m, n = self.values.shape
         return np.array([float(m), float(n), self.cell, self.support, float(self.oriented)])
 
     def evaluate(self, ox, oy, heading: float = 0.0) -> Derivatives:
+        """Bilinear value and pose derivatives at offsets ``(ox, oy) = q − p``, turned by
+        ``heading`` when the footprint is oriented."""
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         c, s = (math.cos(heading), math.sin(heading)) if self.oriented else (1.0, 0.0)
         lu = c * ox + s * oy
@@ -212,6 +231,10 @@ class RasterFootprint(Footprint):
 
     @classmethod
     def from_file(cls, path: str | Path, cell: float, oriented: bool = False) -> RasterFootprint:
+        """A raster footprint from a ``.npy`` array or a greyscale PNG (see :func:`load_raster`).
+
+        Example:
+            ``RasterFootprint.from_file("camera.png", cell=0.1, oriented=True)``"""
         return cls(load_raster(path), cell, oriented, source=str(path))
 
 

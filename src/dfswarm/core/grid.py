@@ -42,14 +42,17 @@ class Grid:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """``(nx, ny)``: cells along x and along y."""
         return (self.nx, self.ny)
 
     @property
     def size(self) -> int:
+        """The number of cells, nx · ny."""
         return self.nx * self.ny
 
     @property
     def cell_area(self) -> float:
+        """The area of one cell, dx · dy."""
         return self.dx * self.dy
 
     @property
@@ -59,10 +62,12 @@ class Grid:
 
     @property
     def xs(self) -> np.ndarray:
+        """The x coordinates of the cell centres, (nx,)."""
         return self.origin[0] + self.dx * np.arange(self.nx)
 
     @property
     def ys(self) -> np.ndarray:
+        """The y coordinates of the cell centres, (ny,)."""
         return self.origin[1] + self.dy * np.arange(self.ny)
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:

@@ -28,10 +28,12 @@ class Schedule:
     vanish: float = INF
 
     def active(self, t: float) -> bool:
+        """Whether the term is present at time ``t`` (appear ≤ t < vanish)."""
         return self.appear <= t < self.vanish
 
     @property
     def changes(self) -> tuple[float, ...]:
+        """The finite times at which the term appears or vanishes."""
         return tuple(x for x in (self.appear, self.vanish) if math.isfinite(x))
 
 
@@ -62,9 +64,11 @@ class Target:
 
     @property
     def moving(self) -> bool:
+        """Whether the target moves (waypoints or a non-zero velocity)."""
         return self.waypoints is not None or any(v != 0.0 for v in self.velocity)
 
     def position_at(self, t: float) -> np.ndarray:
+        """The target's position at time ``t``, (2,): interpolated waypoints or p₀ + v t."""
         if self.waypoints is not None:
             w = self.waypoints
             return np.array([np.interp(t, w[:, 0], w[:, 1]), np.interp(t, w[:, 0], w[:, 2])])
@@ -81,6 +85,7 @@ class DiskRegion:
     schedule: Schedule = field(default_factory=Schedule)
 
     def values(self, grid: Grid) -> np.ndarray:
+        """The region's D* term on every cell of ``grid``: ``level`` inside the disk, 0 outside."""
         X, Y = grid.mesh()
         inside = (X - self.center[0]) ** 2 + (Y - self.center[1]) ** 2 <= self.radius**2
         return self.level * inside
@@ -95,6 +100,8 @@ class PolygonRegion:
     schedule: Schedule = field(default_factory=Schedule)
 
     def values(self, grid: Grid) -> np.ndarray:
+        """The region's D* term on every cell of ``grid``: ``level`` inside the polygon, 0
+        outside."""
         from matplotlib.path import Path
 
         X, Y = grid.mesh()
@@ -116,6 +123,8 @@ class RasterRegion:
     schedule: Schedule = field(default_factory=Schedule)
 
     def values(self, grid: Grid) -> np.ndarray:
+        """The region's D* term on every cell of ``grid``: the image, bilinearly interpolated
+        over its bounds (the domain by default) and scaled by ``level``."""
         from scipy.interpolate import RegularGridInterpolator
 
         img = np.asarray(self.image, float)[::-1, :].T  # to field layout [ix, iy]
@@ -146,9 +155,11 @@ class HingePenalty:
             raise ValueError(f"penalty power must be > 1 (got {self.power})")
 
     def value(self, e: np.ndarray) -> np.ndarray:
+        """f(e) = max(0, e)^power, elementwise."""
         return np.maximum(e, 0.0) ** self.power
 
     def derivative(self, e: np.ndarray) -> np.ndarray:
+        """f'(e) = power · max(0, e)^(power − 1), elementwise."""
         if self.power == 2.0:
             return 2.0 * np.maximum(e, 0.0)
         return self.power * np.maximum(e, 0.0) ** (self.power - 1.0)

@@ -16,6 +16,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class DiskZone:
+    """A disk keep-out zone: no agent may enter the disk of ``radius`` around ``center``."""
+
     center: tuple[float, float]
     radius: float
     name: str = "disk"
@@ -67,9 +69,11 @@ class PolygonZone:
 
     @property
     def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The polygon's bounding box ``(lower-left, upper-right)``."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     def contains(self, p: np.ndarray) -> np.ndarray:
+        """Whether each point of ``p`` ((m, 2) or (2,)) lies strictly inside the polygon, (m,)."""
         p = np.asarray(p, float).reshape(-1, 2)
         inside = np.zeros(len(p), dtype=bool)
         for dist, _ in self.nearest(p):

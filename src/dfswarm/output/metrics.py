@@ -44,6 +44,7 @@ def demand_density(result: Result) -> np.ndarray:
 
 
 def final_active_positions(result: Result) -> np.ndarray:
+    """The final positions of the agents still active at the end, (m, 2)."""
     p = result.positions[-1]
     return p[(result.status[-1] == Status.ACTIVE) & np.isfinite(p).all(axis=1)]
 

@@ -62,6 +62,7 @@ class Communication:
 
     @property
     def is_global(self) -> bool:
+        """Whether every agent knows the true error (``knowledge == "global"``)."""
         return self.knowledge == "global"
 
 
@@ -89,6 +90,7 @@ class Tables:
 
     @property
     def n(self) -> int:
+        """The number of agents the tables cover."""
         return len(self.stamp)
 
 
@@ -98,6 +100,7 @@ def _frozen(*arrays: np.ndarray) -> None:
 
 
 def empty_tables(comm: Communication, n: int) -> Tables:
+    """The tables at the start: nobody has heard from anybody (the random stream seeded)."""
     rng = np.random.default_rng(comm.seed)
     return Tables(
         stamp=np.full((n, n), -np.inf),

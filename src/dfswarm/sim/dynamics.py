@@ -20,10 +20,12 @@ class Vehicle(Protocol):
     """One step of motion for a set of agents of one group."""
 
     @property
-    def name(self) -> str: ...
+    def name(self) -> str:
+        """The model's name (``single_integrator``, ``unicycle``, ``double_integrator``)."""
 
     @property
-    def max_speed(self) -> float | None: ...
+    def max_speed(self) -> float | None:
+        """The speed limit (None: unlimited)."""
 
     def move(
         self,
@@ -51,6 +53,8 @@ class SingleIntegrator:
             raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
 
     def move(self, grid, positions, headings, velocities, command, turn, dt):
+        """One step of ṗ = u with the speed limit; the step ends on the domain's edge if it would
+        leave it. Returns (positions, headings, velocities)."""
         speed = np.inf if self.max_speed is None else self.max_speed
         norm = np.hypot(command[:, 0], command[:, 1])
         scale = np.where(norm > speed, speed / np.where(norm > 0, norm, 1.0), 1.0)
@@ -96,6 +100,8 @@ class Unicycle:
             )
 
     def move(self, grid, positions, headings, velocities, command, turn, dt):
+        """One step of the unicycle: turn towards ∠u (bounded rate), drive forward with the part
+        of u along the heading. Returns (positions, headings, velocities)."""
         c, s = np.cos(headings), np.sin(headings)
         norm = np.hypot(command[:, 0], command[:, 1])
         err = _wrap(np.arctan2(command[:, 1], command[:, 0]) - headings)
@@ -125,6 +131,8 @@ class DoubleIntegrator:
             raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
 
     def move(self, grid, positions, headings, velocities, command, turn, dt):
+        """One step of the double integrator: accelerate towards u (at most ``max_accel``), move.
+        Returns (positions, headings, velocities)."""
         dv = command - velocities
         need = np.hypot(dv[:, 0], dv[:, 1])
         room = self.max_accel * dt

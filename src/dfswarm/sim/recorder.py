@@ -32,9 +32,11 @@ class Recorder:
         self.last: Evaluation | None = None
 
     def due(self, state: SimState) -> bool:
+        """Whether ``state``'s step is one to record (every ``every``-th)."""
         return state.step % self.every == 0
 
     def record(self, sim: Simulator, state: SimState, ev: Evaluation, force: bool = False) -> None:
+        """Keep a sample of ``state`` and its evaluation ``ev`` if due (or if ``force``)."""
         if not (force or self.due(state)):
             return
         t = state.time

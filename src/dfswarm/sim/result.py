@@ -52,10 +52,12 @@ class Result:
 
     @property
     def task_names(self) -> list[str]:
+        """The tasks' names, in order."""
         return self.scenario.task_names
 
     @property
     def final_status(self) -> list[str]:
+        """Each agent's status at the end (``"active"`` or ``"lost"``), in file order."""
         return [STATUS_NAMES[int(s)] for s in self.status[-1]]
 
     def final_positions(self) -> np.ndarray:
@@ -73,6 +75,7 @@ class Result:
         ]  # fmt: skip
 
     def summary(self) -> dict[str, Any]:
+        """The run's summary: the contents of ``summary.json``, as a dict."""
         from ..output.io import summary
 
         return summary(self)

@@ -115,6 +115,8 @@ class SafetyFilter:
 
     # ------------------------------------------------------------------ the hook
     def __call__(self, sim: Simulator, state: SimState, u: np.ndarray) -> np.ndarray:
+        """The safe commands: the smallest change to ``u`` (n, 2) that keeps every barrier at the
+        next step (a QP); ``u`` itself when it already does."""
         act = np.flatnonzero(state.active)
         out = np.array(u, dtype=float)
         if act.size:

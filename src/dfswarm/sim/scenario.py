@@ -64,6 +64,8 @@ class AgentGroup:
         return len(self.positions)
 
     def task_footprints(self, default_task: str) -> dict[str, Footprint]:
+        """Task name → this group's footprint for it (a single footprint serves
+        ``default_task``)."""
         if isinstance(self.footprints, Footprint):
             return {default_task: self.footprints}
         return dict(self.footprints)
@@ -134,6 +136,7 @@ class Scenario:
     # ------------------------------------------------------------ agents
     @property
     def task_names(self) -> list[str]:
+        """The tasks' names, in order."""
         return [t.name for t in self.tasks]
 
     @property
@@ -143,10 +146,12 @@ class Scenario:
 
     @property
     def initial_headings(self) -> np.ndarray:
+        """Every agent's initial heading, in file order, (N,)."""
         return np.concatenate([g.headings for g in self.agents])
 
     @property
     def n_agents(self) -> int:
+        """The number of agents at the start."""
         return sum(len(g) for g in self.agents)
 
     def all_groups(self) -> list[AgentGroup]:
@@ -154,6 +159,7 @@ class Scenario:
         return list(self.agents) + [e.add for e in self.events if e.add is not None]
 
     def target_positions(self, t: float = 0.0) -> np.ndarray:
+        """Every target's position at time ``t``, (m, 2), task by task."""
         from ..core.tasks import target_positions
 
         return np.concatenate([target_positions(k, t) for k in self.tasks]).reshape(-1, 2)
@@ -163,6 +169,7 @@ class Scenario:
         return np.concatenate([np.full(len(g), i) for i, g in enumerate(self.all_groups())])
 
     def laws(self) -> list[Law]:
+        """The law of each group (its own or the mission's), added groups included."""
         return [g.law or self.law for g in self.all_groups()]
 
     def slots_for(self, agent: int, group: AgentGroup, taskmap=None, primary=None) -> list[Slot]:
@@ -173,6 +180,7 @@ class Scenario:
     # ------------------------------------------------------------ evaluation without a run
     @cached_property
     def engine(self) -> Engine:
+        """A field engine on this scenario's grid and tasks."""
         from ..core.engine import Engine
 
         return Engine(self.grid, self.tasks)
@@ -216,6 +224,8 @@ class Scenario:
         return run_laws(laws, states, fs, members)[0]
 
     def local(self, positions, radius: float = 0.0, headings=None) -> Local:
+        """The local integrals (gradient, C_i^R within ``radius``, ∫ D_i) of every agent at
+        ``positions``."""
         fs = self._field(positions, headings)
         return fs.local(np.arange(len(fs.positions)), radius)
 

@@ -89,6 +89,7 @@ class StepInfo:
 
     @property
     def cost(self) -> float:
+        """The mission cost J at this step."""
         return self.evaluation.cost
 
 

@@ -74,6 +74,7 @@ class SimState:
 
     @property
     def n_agents(self) -> int:
+        """The number of agents in the state (lost ones included)."""
         return len(self.status)
 
     @cached_property
@@ -82,4 +83,5 @@ class SimState:
         return self.status == ACTIVE
 
     def replace(self, **changes: Any) -> SimState:
+        """A copy of the state with ``changes`` (the arrays stay read-only)."""
         return replace(self, **changes)

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class AssignmentState:
+    """The assignment law's memory: the matching, the set it was made for, the goals."""
+
     mode: np.ndarray
     key: Any = None  # (active agents, goal set) the matching was made for
     goal_of: Mapping[int, int] = field(default_factory=dict)  # global agent -> goal index
@@ -77,6 +79,11 @@ def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class AssignmentLaw:
+    """Optimal assignment (Hungarian matching, total distance) to the targets, then go-to-goal.
+
+    Without targets, the goals are greedy peaks of the demand. The matching is redone when the
+    agents or the goals change."""
+
     assign_gain: float = 2.0  # 1/s near the goal
     assign_speed: float | None = None  # m/s cap (None: the vehicle's limit only)
     name: ClassVar[str] = "assignment"
@@ -87,14 +94,18 @@ class AssignmentLaw:
             check_gain("assign_speed", self.assign_speed)
 
     def gains(self) -> dict[str, float | None]:
+        """The law's gains, by their ``[controller]`` keys."""
         return {"assign_gain": self.assign_gain, "assign_speed": self.assign_speed}
 
     def init(self, n: int) -> AssignmentState:
+        """The initial state for ``n`` agents (every mode ``baseline``)."""
         return AssignmentState(baseline_modes(n))
 
     def step(
         self, state: AssignmentState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, AssignmentState]:
+        """One step of the law for ``agents`` (indices) on the field ``field``: returns their
+        commands (n, 2), heading rates (n,) and the next state."""
         agents = np.asarray(agents)
         p = field.positions[agents]
         live, goals = _targets(field)

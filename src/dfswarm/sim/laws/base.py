@@ -34,19 +34,27 @@ class LawState:
 
 @runtime_checkable
 class Law(Protocol):
+    """The interface of a control law: a name, its gains, an initial state and a step."""
+
     @property
-    def name(self) -> str: ...
+    def name(self) -> str:
+        """The law's name (``gradient``, ``potential``, ``switching``, ...)."""
 
-    def init(self, n: int) -> LawState: ...
+    def init(self, n: int) -> LawState:
+        """The law's initial state for ``n`` agents (their modes, and any memory of its own)."""
 
-    def gains(self) -> dict[str, float | None]: ...
+    def gains(self) -> dict[str, float | None]:
+        """The law's gains, by their ``[controller]`` keys."""
 
     def step(
         self, state: LawState, field: FieldState, agents: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, LawState]: ...
+    ) -> tuple[np.ndarray, np.ndarray, LawState]:
+        """One step of the law for ``agents`` (indices) on the field ``field``: returns their
+        commands (n, 2), heading rates (n,) and the next state."""
 
 
 def check_gain(name: str, value: float, *, strict: bool = True) -> float:
+    """``value`` as a float if it is finite and > 0 (``strict=False``: ≥ 0), else ValueError."""
     value = float(value)
     ok = np.isfinite(value) and (value > 0 if strict else value >= 0)
     if not ok:

@@ -26,4 +26,5 @@ def demand(field: FieldState, kind: str = "desired") -> np.ndarray:
 
 
 def baseline_modes(n: int) -> np.ndarray:
+    """``n`` agents' modes, all ``baseline`` (the classical laws' mode)."""
     return np.full(n, BASELINE, dtype=np.int8)

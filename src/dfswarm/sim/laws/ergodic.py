@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class ErgodicState:
+    """The ergodic law's memory: the time and the agents' accumulated visits per basis function."""
+
     mode: np.ndarray
     time: float = 0.0  # the time of the last step
     visits: np.ndarray | None = None  # Σ_j ∫ f_k(x_j) dτ, (K, K)
@@ -39,6 +41,11 @@ class ErgodicState:
 
 @dataclass(frozen=True)
 class ErgodicLaw:
+    """Spectral multiscale coverage (Mathew & Mezić 2011) towards D* normalised to a density.
+
+    A cosine basis with ``ergodic_coefficients`` functions per axis on the grid; agents move
+    at ``ergodic_speed``."""
+
     ergodic_coefficients: int = 10
     ergodic_speed: float = 1.0  # u_max, m/s
     name: ClassVar[str] = "ergodic"
@@ -54,15 +61,19 @@ class ErgodicLaw:
         check_gain("ergodic_speed", self.ergodic_speed)
 
     def gains(self) -> dict[str, float | None]:
+        """The law's gains, by their ``[controller]`` keys."""
         return {"ergodic_coefficients": self.ergodic_coefficients,
                 "ergodic_speed": self.ergodic_speed}  # fmt: skip
 
     def init(self, n: int) -> ErgodicState:
+        """The initial state for ``n`` agents (no visits yet)."""
         return ErgodicState(baseline_modes(n))
 
     def step(
         self, state: ErgodicState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, ErgodicState]:
+        """One step of the law for ``agents`` (indices) on the field ``field``: returns their
+        commands (n, 2), heading rates (n,) and the next state."""
         agents = np.asarray(agents)
         basis = CosineBasis(field.engine.grid, self.ergodic_coefficients)
         n = len(agents)

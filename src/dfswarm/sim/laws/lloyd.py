@@ -26,6 +26,9 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class LloydLaw:
+    """Lloyd's algorithm (Cortés et al. 2004): each agent moves toward the centroid of its
+    Voronoi cell under the density φ (D*, or max(0, E))."""
+
     lloyd_gain: float = 1.0  # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
     lloyd_density: str = "desired"
     name: ClassVar[str] = "lloyd"
@@ -38,9 +41,11 @@ class LloydLaw:
             )
 
     def gains(self) -> dict[str, float | None]:
+        """The law's gains, by their ``[controller]`` keys."""
         return {"lloyd_gain": self.lloyd_gain}
 
     def init(self, n: int) -> LawState:
+        """The initial state for ``n`` agents (every mode ``baseline``)."""
         return LawState(baseline_modes(n))
 
     def cells(self, field: FieldState, agents: np.ndarray):
@@ -56,6 +61,8 @@ class LloydLaw:
     def step(
         self, state: LawState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
+        """One step of the law for ``agents`` (indices) on the field ``field``: returns their
+        commands (n, 2), heading rates (n,) and the next state."""
         agents = np.asarray(agents)
         cells, _ = self.cells(field, agents)
         p = field.positions[agents]

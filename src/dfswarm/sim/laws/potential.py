@@ -28,6 +28,8 @@ DEFAULT_BETA = 10.0
 
 @dataclass(frozen=True)
 class PotentialLaw:
+    """The potential-field law (Eq. 15) with an overall gain β (β = 1 is the paper's law)."""
+
     beta: float = DEFAULT_BETA
     gamma_pf: float = 1.0
     gamma_d: float = 1e-6
@@ -41,6 +43,7 @@ class PotentialLaw:
         check_gain("turn_gain", self.turn_gain, strict=False)
 
     def gains(self) -> dict[str, float | None]:
+        """The law's gains, by their ``[controller]`` keys."""
         return {
             "beta": self.beta,
             "gamma_pf": self.gamma_pf,
@@ -49,16 +52,20 @@ class PotentialLaw:
         }
 
     def init(self, n: int) -> LawState:
+        """The initial state for ``n`` agents (every mode ``potential``)."""
         return LawState(np.full(n, POTENTIAL, dtype=np.int8))
 
     def step(
         self, state: LawState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
+        """One step of the law for ``agents`` (indices) on the field ``field``: returns their
+        commands (n, 2), heading rates (n,) and the next state."""
         u = self.command(field, agents)
         turn = self.turn(field.headings[agents], u)
         return u, turn, LawState(np.full(len(agents), POTENTIAL, dtype=np.int8))
 
     def command(self, field, agents) -> np.ndarray:
+        """u = β Σ_q K(q − p) max(0, E)_q for ``agents`` (Eq. 15), (n, 2)."""
         return self.beta * field.potential(agents, self.gamma_pf, self.gamma_d)
 
     def turn(self, headings: np.ndarray, u: np.ndarray) -> np.ndarray:

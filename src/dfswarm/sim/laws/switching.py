@@ -42,6 +42,11 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class SwitchingLaw:
+    """The switching law (Eq. 16): potential field where C_i^R ≤ γ ∫ D_i dq, gradient elsewhere.
+
+    ``cruise_speed`` is the least speed of a potential-field agent with no demand within half
+    its neighbourhood (0: the paper's law)."""
+
     gamma: float = 0.4
     neighborhood: float = 2.0
     cruise_speed: float = DEFAULT_CRUISE_SPEED
@@ -55,6 +60,8 @@ class SwitchingLaw:
         check_gain("cruise_speed", self.cruise_speed, strict=False)
 
     def gains(self) -> dict[str, float | None]:
+        """The law's gains (its own, the gradient's and the potential field's), by their
+        ``[controller]`` keys."""
         return {
             "gamma": self.gamma,
             "neighborhood": self.neighborhood,
@@ -64,6 +71,7 @@ class SwitchingLaw:
         }
 
     def init(self, n: int) -> LawState:
+        """The initial state for ``n`` agents (every mode ``gradient``)."""
         return LawState(np.full(n, GRADIENT, dtype=np.int8))
 
     def modes(self, loc) -> np.ndarray:
@@ -74,6 +82,8 @@ class SwitchingLaw:
     def step(
         self, state: LawState, field: FieldState, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
+        """One step of the law for ``agents`` (indices) on the field ``field``: returns their
+        commands (n, 2), heading rates (n,) and the next state."""
         agents = np.asarray(agents)
         if len(agents) >= SPLIT_LOCAL and getattr(field, "descent_optional", False):
             # the rule needs C_i^R and ∫D_i of every agent, −∂J/∂p only of those it sends to

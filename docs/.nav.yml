@@ -1,0 +1,30 @@
+# The site's navigation (mkdocs-awesome-nav). A page added under docs/guide/ appears under
+# "Guides" by itself, sorted by file name; list it explicitly here to place it elsewhere.
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Tutorials:
+      - Reproduce the paper: tutorials/reproduce.md
+      - A first mission: tutorials/first-mission.md
+      - Stepping from Python: tutorials/stepping.md
+      - Decentralised knowledge: tutorials/decentralised.md
+      - Comparing controllers: tutorials/comparing.md
+      - Sweeps on a cluster: tutorials/sweeps.md
+      - The live page: tutorials/live.md
+      - Learning environments: tutorials/learning.md
+  - How-to:
+      - Tasks, teams and events: how-to/missions.md
+      - Vehicles and safety: how-to/vehicles-and-safety.md
+      - Editor completion: how-to/editor.md
+      - Run directories and outputs: how-to/outputs.md
+  - Guides:
+      - glob: "guide/*.md"
+        ignore_no_matches: true
+  - Reference:
+      - Mission files: reference/mission.md
+      - Sweep files: reference/sweep.md
+      - Command line: reference/cli.md
+      - Python API: reference/api.md
+  - The method: method.md
+  - Speed: speed.md
+  - Gallery: gallery.md
