@@ -1,5 +1,6 @@
 # The site's navigation (mkdocs-awesome-nav). A page added under docs/guide/ appears under
-# "Guides" by itself, sorted by file name; list it explicitly here to place it elsewhere.
+# "Guides" by itself (guide/index.md first, then the others by file name); list it explicitly
+# here to place it elsewhere.
 nav:
   - Home: index.md
   - Getting started: getting-started.md
@@ -17,9 +18,7 @@ nav:
       - Vehicles and safety: how-to/vehicles-and-safety.md
       - Editor completion: how-to/editor.md
       - Run directories and outputs: how-to/outputs.md
-  - Guides:
-      - glob: "guide/*.md"
-        ignore_no_matches: true
+  - Guides: guide
   - Reference:
       - Mission files: reference/mission.md
       - Sweep files: reference/sweep.md

@@ -54,8 +54,8 @@ def page(facts: dict[str, dict]) -> str:
         "Every bundled scenario, run to its end by `python scripts/make_gallery.py` (which also",
         "writes this page): the agents' tracks (a circle where each starts, a square where it",
         "ends, a cross where it was lost) over the final coverage of the first task, targets as",
-        "crosses, the desired DF outlined at half its maximum. `dfswarm show NAME` prints a",
-        "scenario's file, `dfswarm run NAME --out DIR` runs it.",
+        "crosses, the desired DF outlined at half its maximum; the cost J from the start to the",
+        "end. `dfswarm show NAME` prints a scenario's file, `dfswarm run NAME --out DIR` runs it.",
         "",
     ]
     for name, f in facts.items():
@@ -66,7 +66,8 @@ def page(facts: dict[str, dict]) -> str:
         lines += [
             f"![{name}: the agents' tracks](gallery/{name}.png)",
             "",
-            f"{f['agents']} agents, {tasks}, grid {f['grid']}, law `{f['law']}`; "
+            f"{f['agents']} agent{'s' * (f['agents'] != 1)}, {tasks}, grid {f['grid']}, "
+            f"law `{f['law']}`; "
             f"J {j0:.3g} → {j1:.3g} in {f['duration']:g} s.",
             "",
         ]

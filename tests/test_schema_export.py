@@ -210,3 +210,22 @@ def test_taplo_reads_the_schema_line_the_docs_recommend(schemas, tmp_path):
     assert refused.returncode == 1
     assert '"0.1" is not of type "number"' in refused.stderr
     assert "bad.toml:11:11" in refused.stderr  # line and column of spacing's value
+
+
+def test_taplo_binds_the_schema_by_file_name_with_the_docs_config(schemas, tmp_path):
+    taplo = _tool("taplo")
+    shutil.copy(schemas["mission"], tmp_path / "mission.schema.json")
+    page = (ROOT / "docs" / "how-to" / "editor.md").read_text(encoding="utf-8")
+    config = re.search(r"```toml\n(\[\[rule\]\].*?)```", page, flags=re.S)
+    assert config, "the taplo configuration of docs/how-to/editor.md"
+    (tmp_path / ".taplo.toml").write_text(config.group(1), encoding="utf-8")
+    (tmp_path / "missions").mkdir()
+    (tmp_path / "missions" / "good.toml").write_text(EXAMPLE, encoding="utf-8")
+    (tmp_path / "missions" / "bad.toml").write_text(BAD_MISSIONS["unknown law"])
+    run = [taplo, "check"]
+    good = subprocess.run([*run, "missions/good.toml"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert good.returncode == 0, good.stderr
+    bad = subprocess.run([*run, "missions/bad.toml"], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=60)  # fmt: skip
+    assert bad.returncode == 1 and '"teleport" is not one of' in bad.stderr, bad.stderr
