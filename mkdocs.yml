@@ -27,6 +27,9 @@ theme:
       primary: indigo
       toggle: {icon: material/brightness-4, name: Light mode}
 
+extra_css:
+  - stylesheets/extra.css
+
 plugins:
   - search
   - awesome-nav

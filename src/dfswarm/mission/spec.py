@@ -58,7 +58,7 @@ Point = Annotated[list[float], _exactly(2, "a point [x, y]"), _Items(2)]
 Points = Annotated[list[Point], Field(min_length=1)]
 Interval = Annotated[list[float], _exactly(2, "[min, max]"), _Items(2)]
 Bounds = Annotated[list[Interval], _exactly(2, "[[xmin, xmax], [ymin, ymax]]"), _Items(2)]
-_NUMBERS = {"type": "array", "items": {"type": "number"}, "minItems": 1}  # JSON Schema
+_NUMBERS: dict[str, Any] = {"type": "array", "items": {"type": "number"}, "minItems": 1}
 Waypoint = Annotated[list[float], _exactly(3, "a row [t, x, y]"), _Items(3)]
 
 
