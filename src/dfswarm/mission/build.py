@@ -31,6 +31,8 @@ from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
 from .build_files import FileInputs
 from .build_safety import SafetyInputs
+from .geo import export_settings, frame_of, resolve
+from .geo_files import is_geotiff, raster_values
 from .spec import (
     _FOOTPRINT_KEYS,
     _FOOTPRINT_REQUIRED,
@@ -61,8 +63,11 @@ class Builder(FileInputs, SafetyInputs):
 
     # ---------------------------------------------------------------- top level
     def build(self) -> Scenario:
-        s = self.spec
         self.grid = self._grid()
+        self.geo = frame_of(self.spec)  # None: a mission in plain metres, built as always
+        if self.geo is not None:  # lonlat keys and layers become the metric tables of today
+            self.spec = resolve(self.spec, self.geo, self.grid, self.base)
+        s = self.spec
         sim = s.simulation
         if sim.dt > sim.duration > 0:
             raise Invalid(
@@ -110,10 +115,22 @@ class Builder(FileInputs, SafetyInputs):
                 notes=s.description,
                 record_every=sim.record_every,
                 safety=safety,
+                geo=self._geo_attrs(groups, events),
             )
         except ValueError as exc:
             raise Invalid((), str(exc)) from None
         return sc
+
+    def _geo_attrs(self, groups, events) -> dict[str, Any] | None:
+        """The georeference and the ``[agents.export]`` settings, as plain data for the run's
+        files (the simulator never reads them)."""
+        counts = [len(g) for g in groups] + [len(e.add) for e in events if e.add is not None]
+        agents = export_settings(self.spec, counts)
+        if self.geo is None and agents is None:
+            return None
+        frame = self.geo.attrs() if self.geo is not None else {}
+        return {"crs": None, "crs_wkt": None, "origin": None, "frame": None, **frame,
+                "agents": agents}  # fmt: skip
 
     def _communication(self) -> Communication | None:
         c = self.spec.communication
@@ -311,6 +328,14 @@ class Builder(FileInputs, SafetyInputs):
             if getattr(r, key) is None:
                 raise Invalid((*loc, key), f"missing required key (for a {r.shape!r} region)")
         sched = self._schedule(r, loc)
+        if r.shape == "raster" and self.geo is not None and is_geotiff(r.file):
+            if r.bounds is not None:
+                raise Invalid((*loc, "bounds"), "a GeoTIFF region places itself (no bounds)")
+            img = raster_values(r, self.geo, self.grid, self.base, loc)
+            return RasterRegion(img, r.level, self.grid.bounds, sched)
+        for key in ("band", "resampling", "scale"):
+            if getattr(r, key) is not None:
+                raise Invalid((*loc, key), "only for a GeoTIFF (.tif) in a georeferenced mission")
         if r.shape == "disk":
             return DiskRegion((r.center[0], r.center[1]), r.radius, r.level, sched)
         if r.shape == "polygon":
@@ -394,6 +419,8 @@ class Builder(FileInputs, SafetyInputs):
                     (*loc, "weights", task),
                     f"{task!r} is not one of this group's tasks ({', '.join(taskmap)})",
                 )
+        if g.positions is None:
+            raise Invalid((*loc, "positions"), "missing required key (or lonlat, on a map)")
         pos = self._inside(g.positions, (*loc, "positions"))
         headings = self._headings(g.headings, len(pos), (*loc, "headings"))
         law = None

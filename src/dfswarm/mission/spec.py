@@ -58,6 +58,9 @@ class _Table(BaseModel):
 class DomainSpec(_Table):
     bounds: Bounds
     spacing: Positive
+    # georeferencing (dfswarm.mission.geo): a projected CRS in metres, or a WGS 84 origin
+    crs: Name | None = None  # bounds in this CRS
+    origin: Annotated[list[float], _exactly(2, "[lat, lon]")] | None = None  # bounds: m E/N
 
 
 class FootprintSpec(_Table):
@@ -106,17 +109,33 @@ class VehicleSpec(_Table):
     max_accel: Positive | None = None
 
 
+class ExportSpec(_Table):
+    """``[agents.export]``: how the group's tracks become vehicle plans (dfswarm.output.export)."""
+
+    altitude: NonNegative | None = None  # m above home, when the run has no altitude of its own
+    speed: Positive | None = None  # m/s the vehicles fly the plan at
+    tolerance: Positive | None = None  # m: the waypoints stay this close to the track
+    finish: Literal["land", "return"] | None = None  # the plan's last item
+
+
+# a georeferenced table's points as [lon, lat] (rows [t, lon, lat] for waypoints): checked and
+# turned into the mission's metres by dfswarm.mission.geo before anything is built
+LonLat = Annotated[list[Any], Field(min_length=1)]
+
+
 class AgentSpec(_Table):
     footprint: Name | None = None
     tasks: dict[str, Name] | None = None
     primary: Name | None = None
     weights: dict[str, NonNegative] | None = None
-    positions: Points
+    positions: Points | None = None  # required unless lonlat is given (dfswarm.mission.geo)
+    lonlat: LonLat | None = None
     headings: Any = None  # a number or one per agent: checked when the group is built
     max_speed: Positive | None = None
     name: str = ""
     controller: ControllerSpec | None = None
     vehicle: VehicleSpec | None = None
+    export: ExportSpec | None = None
 
 
 class TargetSpec(_Table):
@@ -127,6 +146,7 @@ class TargetSpec(_Table):
     heading: Number = 0.0
     appear: Number | None = None
     vanish: Number | None = None
+    lonlat: LonLat | None = None
 
 
 class RegionSpec(_Table):
@@ -139,6 +159,11 @@ class RegionSpec(_Table):
     level: NonNegative = 1.0
     appear: Number | None = None
     vanish: Number | None = None
+    lonlat: LonLat | None = None
+    # a GeoTIFF region in a georeferenced mission (dfswarm.mission.geo_files)
+    band: Annotated[int, Field(ge=1)] | None = None
+    resampling: Literal["nearest", "bilinear", "cubic", "average", "max", "min"] | None = None
+    scale: NonNegative | None = None
 
 
 class TaskSettings(_Table):
@@ -196,6 +221,20 @@ class ObstacleSpec(_Table):
     center: Point | None = None
     radius: Positive | None = None
     vertices: Annotated[list[Point], Field(min_length=3)] | None = None
+    lonlat: LonLat | None = None
+
+
+class LayerSpec(_Table):
+    """``[[layers]]``: a GIS vector file whose features become zones, regions or targets."""
+
+    file: Name
+    role: Literal["obstacle", "demand", "targets"]
+    layer: Name | None = None  # which layer of a multi-layer file (GeoPackage)
+    where: Name | None = None  # an OGR SQL condition on the features' properties
+    crs: Name | None = None  # for a file that states no CRS
+    level: NonNegative | Name | None = None  # demand: a number or a property's name
+    footprint: Name | None = None  # targets
+    task: Name | None = None  # demand and targets, in a file with several tasks
 
 
 class CommunicationSpec(_Table):
@@ -224,6 +263,7 @@ class ScenarioSpec(_Table):
     losses: LossesSpec | None = None
     safety: SafetySpec | None = None
     obstacles: list[ObstacleSpec] = []
+    layers: list[LayerSpec] = []
 
     communication: CommunicationSpec | None = None
 
@@ -238,7 +278,7 @@ _FOOTPRINT_REQUIRED = {"gaussian": ("sigma",), "disk": ("radius",), "raster": ("
 _REGION_KEYS = {
     "disk": ("center", "radius"),
     "polygon": ("vertices",),
-    "raster": ("file", "bounds"),
+    "raster": ("file", "bounds", "band", "resampling", "scale"),
 }
 _REGION_COMMON = ("level", "appear", "vanish")
 _VEHICLE_KEYS = {

@@ -311,10 +311,37 @@ def to_dataset(result: Result) -> xr.Dataset:
         "stopped_early": np.int8(result.stopped_early),
         "wall_time_s": float(result.wall_time_s),
         "pf_methods": json.dumps(dict(result.pf_methods)),
+        "footprint_support": footprint_support(result),  # per agent, LENGTH_UNITS
     }
     attrs.update({f"gain_{k}": v for k, v in result.gains()[0]["gains"].items()})
     attrs["groups"] = json.dumps(result.gains())
+    if getattr(sc, "geo", None) is not None:  # a mission on a map: what the exporters need
+        attrs["geo"] = json.dumps(_jsonable(geo_record(result)))
+        if sc.geo.get("crs_wkt"):
+            attrs["crs_wkt"] = sc.geo["crs_wkt"]
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def geo_record(result: Result) -> dict[str, Any]:
+    """A georeferenced run's place on the Earth, its keep-out zones (metres, the mission's
+    frame) and each agent's plan settings (``trajectory.nc``'s ``geo``
+    attribute, read by :mod:`dfswarm.output.export`)."""
+    sc = result.scenario
+    zones: list[dict[str, Any]] = []
+    for z in getattr(sc.safety, "zones", ()) or ():
+        if hasattr(z, "radius"):
+            zones.append({"shape": "disk", "center": list(z.center), "radius": z.radius})
+        else:
+            zones.append({"shape": "polygon", "vertices": np.asarray(z.vertices).tolist()})
+    return {**sc.geo, "zones": zones}
+
+
+def footprint_support(result: Result) -> np.ndarray:
+    """Each agent's reach: the largest support radius of its DFs (as it joined)."""
+    sc = result.scenario
+    first = sc.tasks[0].name
+    return np.array([max(f.support for f in g.task_footprints(first).values())
+                     for g in sc.all_groups() for _ in range(len(g))], float)  # fmt: skip
 
 
 def load_trajectory(path: str | Path) -> xr.Dataset:

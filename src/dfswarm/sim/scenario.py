@@ -114,6 +114,9 @@ class Scenario:
     source: str = ""
     notes: str = ""
     safety: Any = None  # a dfswarm.sim.safety.SafetyConfig: separation and keep-out zones
+    # the mission's place on the Earth and its vehicle-plan settings, as plain data for the run's
+    # files (dfswarm.mission.geo writes it, dfswarm.output.export reads it; never simulated)
+    geo: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))
