@@ -87,6 +87,12 @@ def main() -> None:
     default=None,
     help="Also write animation.gif (or .mp4, needs ffmpeg) of the run.",
 )
+@click.option(
+    "--export",
+    "export",
+    default=None,
+    help="Also export into OUT/export: geojson, geotiff, qgc, wpl, ros2bag or all.",
+)
 @handled
 def run(
     scenario: str,
@@ -99,6 +105,7 @@ def run(
     overwrite: bool,
     force: bool,
     animate: str | None,
+    export: str | None,
 ) -> None:
     """Simulate SCENARIO (a bundled name or a TOML file) and save the result in --out."""
     from ..output.budget import check_budget
@@ -107,6 +114,7 @@ def run(
     from ..sim.simulator import SimulationError
 
     sc = load(scenario)
+    formats = _export_formats(export, sc, scenario)
     if duration is not None and 0 < duration < sc.dt:
         raise BadInput(f"--duration: {duration:g} is shorter than the time step dt = {sc.dt:g}")
     check_output_dir(out, overwrite)
@@ -146,11 +154,30 @@ def run(
             from ..output.animate import animate as _animate
 
             _animate(result, stage / f"animation.{animate}", progress=talk)
+        if formats:
+            from ..output.export import read_run, write_exports
+
+            (stage / "export").mkdir()
+            write_exports(read_run(stage), formats, stage / "export")
     click.echo(
         f"{sc.name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "
         f"{result.wall_time_s:.2f} s -> {out}"
     )
+
+
+def _export_formats(text: str | None, sc, scenario: str) -> list[str]:
+    """``--export``: the formats, refused before the run if this mission cannot give them."""
+    if text is None:
+        return []
+    from ..output.export import ExportError, check_formats, parse_formats
+
+    try:
+        formats = parse_formats(text)
+        check_formats(formats, bool(sc.geo and sc.geo.get("crs_wkt")), scenario)
+    except ExportError as exc:
+        raise BadInput(f"--export: {exc}") from None
+    return formats
 
 
 @main.command()
@@ -246,11 +273,11 @@ def show(name: str) -> None:
 
 # The other commands, each in its own module (built on .common, never on this one): one line
 # each, so that a new command is one module and one line here.
-from . import compare, sweep  # noqa: E402
+from . import compare, export, sweep  # noqa: E402
 from .comm_sweep import _command as _comm_sweep  # noqa: E402
 from .live.command import serve  # noqa: E402
 
-for _command in (serve, _comm_sweep(), compare.command(), sweep.command()):
+for _command in (serve, _comm_sweep(), compare.command(), sweep.command(), export.command()):
     main.add_command(_command)
 
 if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual

@@ -49,7 +49,9 @@ def need(module: str, loc: Loc) -> Any:
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise Invalid(loc, f"needs the optional geo packages ({EXTRA}): {module} is missing") from None
+        raise Invalid(
+            loc, f"needs the optional geo packages ({EXTRA}): {module} is missing"
+        ) from None
 
 
 @dataclass
@@ -98,7 +100,7 @@ def frame_of(spec: ScenarioSpec) -> GeoFrame | None:
         if where is not None:
             raise Invalid(
                 where,
-                "needs a georeferenced domain: give [domain] crs = \"EPSG:...\" (bounds in "
+                'needs a georeferenced domain: give [domain] crs = "EPSG:..." (bounds in '
                 "that CRS) or origin = [lat, lon] (bounds in metres east/north of it)",
             )
         return None
@@ -125,7 +127,9 @@ def frame_of(spec: ScenarioSpec) -> GeoFrame | None:
     try:
         crs = pyproj.CRS.from_user_input(d.crs)
     except pyproj.exceptions.CRSError:
-        raise Invalid(("domain", "crs"), f"unknown CRS {d.crs!r} (pyproj does not know it)") from None
+        raise Invalid(
+            ("domain", "crs"), f"unknown CRS {d.crs!r} (pyproj does not know it)"
+        ) from None
     if crs.is_geographic:
         raise Invalid(("domain", "crs"), _degrees_message(pyproj, crs, d.crs, d.bounds))
     units = {a.unit_name for a in crs.axis_info[:2]}
@@ -260,7 +264,9 @@ def _resolve_table(frame: GeoFrame, table: M, loc: Loc) -> M:
     if key == "center":
         if not (isinstance(value, list) and len(value) == 2 and not isinstance(value[0], list)):
             raise Invalid(lloc, f"expected one point [lon, lat] (got {_show(value)})")
-        return replaced(table, center=_metric(frame, _lonlat_rows([value], 2, lloc))[0], lonlat=None)
+        return replaced(
+            table, center=_metric(frame, _lonlat_rows([value], 2, lloc))[0], lonlat=None
+        )
     rows = _lonlat_rows(value, width, lloc)
     if key == "vertices" and len(rows) < 3:
         raise Invalid(lloc, f"needs at least 3 items (got {len(rows)})")
@@ -321,7 +327,9 @@ def _task_index(tasks: Sequence[TaskSpec], name: str | None, loc: Loc) -> int:
     if name is None:
         if len(tasks) == 1:
             return 0
-        raise Invalid((*loc, "task"), f"missing required key (the file has tasks {', '.join(names)})")
+        raise Invalid(
+            (*loc, "task"), f"missing required key (the file has tasks {', '.join(names)})"
+        )
     if name not in names:
         raise Invalid((*loc, "task"), f"unknown task {name!r} (known: {', '.join(names)})")
     return names.index(name)

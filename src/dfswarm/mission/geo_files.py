@@ -34,6 +34,9 @@ def is_geotiff(name: str | None) -> bool:
 
 
 def _one_line(exc: BaseException) -> str:
+    cause = exc.__cause__ or exc.__context__
+    if "previous exception" in str(exc) and cause is not None:  # rasterio's: GDAL's is better
+        exc = cause
     return " ".join((str(exc).strip() or type(exc).__name__).split())
 
 
@@ -85,9 +88,12 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
                         f"{right:.6g}, y {bottom:.6g} to {top:.6g} in the mission's CRS "
                         f"({src.crs.to_string() or 'its CRS'} transformed)",
                     )
+                values = src.read(band)  # the whole band first: a damaged file fails here
                 reproject(
-                    source=rasterio.band(src, band),
+                    source=values,
                     destination=dst,
+                    src_transform=src.transform,
+                    src_crs=src.crs,
                     src_nodata=src.nodata,
                     dst_transform=from_origin(x0, y1, grid.dx, grid.dy),
                     dst_crs=dst_crs,
@@ -130,7 +136,9 @@ def layer_tables(
             raise Invalid((*loc, "footprint"), "missing required key (for role = 'targets')")
         if footprints and layer.footprint not in footprints:
             known = ", ".join(sorted(footprints))
-            raise Invalid((*loc, "footprint"), f"unknown footprint {layer.footprint!r} (known: {known})")
+            raise Invalid(
+                (*loc, "footprint"), f"unknown footprint {layer.footprint!r} (known: {known})"
+            )
     floc = (*loc, "file")
     path = _file(layer.file, base, floc)
     need("pyproj", floc)
@@ -160,7 +168,9 @@ def layer_tables(
         if geom is None or geom.is_empty:
             raise Invalid(floc, f"{name}: {label(i)}: has no geometry")
         if not geom.is_valid:
-            raise Invalid(floc, f"{name}: {label(i)}: invalid geometry ({shapely.is_valid_reason(geom)})")
+            raise Invalid(
+                floc, f"{name}: {label(i)}: invalid geometry ({shapely.is_valid_reason(geom)})"
+            )
         want = _TYPES[layer.role]
         if geom.geom_type not in (want, f"Multi{want}"):
             raise Invalid(

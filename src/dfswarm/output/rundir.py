@@ -64,7 +64,8 @@ def _make_dirs(directory: Path) -> list[Path]:
 # directory beside the target and moved into place with one rename; an old run is renamed
 # aside first and deleted only once the new one is in place. A lock file beside the target
 # (flock, released by the kernel even on SIGKILL) keeps two writers apart.
-RUN_MARKERS = (SUMMARY, TRAJECTORY, FIGURE, "REPRODUCTION.md", "comparison.json")  # dfswarm outputs
+EXPORT_MANIFEST = "export.json"  # the manifest of an export directory (dfswarm.output.export)
+RUN_MARKERS = (SUMMARY, TRAJECTORY, FIGURE, "REPRODUCTION.md", "comparison.json", EXPORT_MANIFEST)
 
 
 class OutputError(ValueError):

@@ -1,0 +1,100 @@
+"""Results out, in the formats vehicles and GIS tools read: each module writes one format from a
+finished run directory (:func:`dfswarm.output.export.run.read_run`).
+
+=========  ==========================================================  ======================
+format     files                                                       written with
+=========  ==========================================================  ======================
+geojson    ``tracks.geojson`` (tracks, targets, zones; WGS 84)          shapely + json
+geotiff    ``coverage.tif``, ``desired.tif``, ``error.tif``             rasterio
+qgc        ``plans/agent_N.plan`` (QGroundControl plans)                json
+wpl        ``wpl/agent_N.tolXm.waypoints`` (``QGC WPL 110``)            pymavlink
+ros2bag    ``bag/`` (rosbag2, MCAP storage)                             rosbags
+=========  ==========================================================  ======================
+
+An export directory is written like a run directory (:func:`dfswarm.output.io.run_directory`):
+complete, with its manifest ``export.json``, or untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..rundir import EXPORT_MANIFEST, run_directory
+from .run import ExportError, RunData, need, read_run
+
+FORMATS = ("geojson", "geotiff", "qgc", "wpl", "ros2bag")
+NEEDS_CRS = ("geojson", "qgc", "wpl")  # longitude and latitude: a run on a map
+PACKAGES = {"geojson": ("pyproj", "shapely"), "geotiff": ("rasterio",),
+            "qgc": ("pyproj", "shapely"), "wpl": ("pyproj", "shapely", "pymavlink"),
+            "ros2bag": ("rosbags",)}  # fmt: skip
+EXPORT_DIR = "export"
+
+
+def parse_formats(text: str) -> list[str]:
+    """``"qgc,ros2bag"`` or ``"all"`` → the formats, in the table's order."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise ExportError("no export format given (formats: " + ", ".join(FORMATS) + ", all)")
+    if "all" in names:
+        return list(FORMATS)
+    unknown = [n for n in names if n not in FORMATS]
+    if unknown:
+        raise ExportError(
+            f"unknown export format {unknown[0]!r} (formats: {', '.join(FORMATS)}, all)"
+        )
+    return [f for f in FORMATS if f in names]
+
+
+def check_formats(formats: Sequence[str], georeferenced: bool, where: str) -> None:
+    """Refuse, before any work, formats that this run cannot give or this install cannot write."""
+    if not georeferenced:
+        for f in formats:
+            if f in NEEDS_CRS:
+                raise ExportError(
+                    f"{where}: the {f} export needs a mission on a map, and this one has no CRS "
+                    '(give [domain] crs = "EPSG:..." or origin = [lat, lon])'
+                )
+    for f in formats:
+        for module in PACKAGES[f]:
+            need(module, f"the {f} export")
+
+
+def write_exports(run: RunData, formats: Sequence[str], directory: Path) -> dict[str, Any]:
+    """Write ``formats`` of ``run`` into the existing, empty ``directory``; returns the
+    manifest (also written there as export.json)."""
+    from . import geojson, geotiff, qgc, ros2bag, wpl
+
+    writers = {"geojson": lambda: geojson.write(run, directory),
+               "geotiff": lambda: geotiff.write(run, directory),
+               "qgc": lambda: qgc.write(run, directory / "plans"),
+               "wpl": lambda: wpl.write(run, directory / "wpl"),
+               "ros2bag": lambda: ros2bag.write(run, directory)}  # fmt: skip
+    manifest: dict[str, Any] = {"run": str(run.path), "scenario": run.name,
+                                "frame": (run.geo or {}).get("frame"), "formats": {}}  # fmt: skip
+    for f in formats:
+        t0 = time.perf_counter()
+        files = writers[f]()
+        manifest["formats"][f] = {"files": files, "wall_time_s": time.perf_counter() - t0}
+    text = json.dumps(manifest, indent=2, allow_nan=False) + "\n"
+    (directory / EXPORT_MANIFEST).write_text(text, encoding="utf-8")
+    return manifest
+
+
+def export_run(run_dir: str | Path, formats: Sequence[str], out: str | Path | None = None,
+               overwrite: bool = False) -> tuple[Path, dict[str, Any]]:  # fmt: skip
+    """Export the finished run in ``run_dir`` to ``out`` (default ``run_dir/export``): the
+    directory is complete or untouched. Returns it and its manifest."""
+    run = read_run(run_dir)
+    check_formats(formats, run.crs_wkt is not None, str(run_dir))
+    target = Path(out) if out is not None else Path(run_dir) / EXPORT_DIR
+    with run_directory(target, overwrite=overwrite) as stage:
+        manifest = write_exports(run, formats, stage)
+    return target, manifest
+
+
+__all__ = ["FORMATS", "ExportError", "check_formats", "export_run", "parse_formats",
+           "read_run", "write_exports"]  # fmt: skip

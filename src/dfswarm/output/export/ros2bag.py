@@ -1,0 +1,210 @@
+"""A ROS 2 bag of the run (rosbag2 layout, MCAP storage, written by ``rosbags``), stamped in
+simulated time (t = 0 is stamp 0), every message in the ``map`` frame:
+
+- ``/swarm/poses`` (geometry_msgs/msg/PoseArray): every recorded sample, the agents whose
+  position is known, in agent order (their indices in the bag's metadata);
+- ``/agent_N/odom`` (nav_msgs/msg/Odometry): each agent while it is in the mission, with its
+  velocity from the recorded positions (finite differences, in the agent's own frame);
+- ``/swarm/cost`` (std_msgs/msg/Float64): the mission cost J;
+- ``/swarm/desired`` and ``/swarm/error`` (nav_msgs/msg/OccupancyGrid, ``/swarm/task_K/...``
+  with several tasks): the final time only (the run keeps the fields at its final time), cell
+  value = round(100 · value / scale), E clipped at 0 (the lack of resources), scale in metadata;
+- ``/swarm/footprints`` (visualization_msgs/msg/MarkerArray): a cylinder of the footprint's
+  support radius around each present agent, every recorded sample.
+
+The ``map`` frame is the mission's metric frame (x east, y north for a mission on a map),
+shifted so that its origin is the point stated in the bag's ``custom_data`` (for a mission in
+a projected CRS: the domain's lower-left corner, keeping coordinates small for float32
+viewers; else the mission frame's own origin).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .run import RunData, need
+
+STORE = "ROS2_JAZZY"
+METADATA_VERSION = 8  # rosbag2 metadata of ROS 2 Jazzy (custom_data since version 7)
+
+
+def map_origin(run: RunData) -> tuple[float, float]:
+    """The map frame's origin in the mission frame."""
+    if run.geo is not None and run.geo.get("crs") is not None:
+        return run.bounds[0][0], run.bounds[1][0]
+    return 0.0, 0.0
+
+
+def origin_statement(run: RunData) -> dict[str, Any]:
+    ox, oy = map_origin(run)
+    out: dict[str, Any] = {"frame_id": "map", "origin_in_mission_frame": [ox, oy],
+                           "mission_frame": (run.geo or {}).get("frame") or
+                           "the mission's own frame (no CRS)"}  # fmt: skip
+    if run.crs_wkt is not None:
+        lon, lat = run.to_lonlat(np.array([ox]), np.array([oy]))
+        out["origin_wgs84_lat_lon"] = [float(lat[0]), float(lon[0])]
+        out["crs"] = (run.geo or {}).get("crs") or run.crs_wkt  # EPSG code, else the WKT
+    return out
+
+
+def stamp(t: float) -> int:
+    return int(round(t * 1e9))
+
+
+def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
+    rosbag2 = need("rosbags.rosbag2", "the ROS 2 bag export")
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(getattr(Stores, STORE))
+    T = ts.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Pose, Point, Quat = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]  # fmt: skip
+    ox, oy = map_origin(run)
+    n, steps = run.n_agents, len(run.time)
+    alt = np.zeros((steps, n))
+    refs = set()
+    for a in range(n):
+        alt[:, a], ref = run.altitude(a, np.arange(steps))
+        refs.add(ref)
+    x, y = run.positions[..., 0] - ox, run.positions[..., 1] - oy
+    half = 0.5 * run.headings
+    qz, qw = np.sin(half), np.cos(half)
+    vel = _velocity(run)
+    path = directory / "bag"
+    meta = {
+        "dfswarm.map_frame": json.dumps(origin_statement(run)),
+        "dfswarm.scenario": run.name,
+        "dfswarm.time": "stamps are simulated time, t = 0 at stamp 0",
+        "dfswarm.altitude": "; ".join(sorted(refs)),
+        "dfswarm.poses": "/swarm/poses holds the agents whose position is known, in agent order",
+    }
+    counts: dict[str, int] = {}
+
+    def header(t: float) -> Any:
+        ns = stamp(t)
+        return Header(
+            stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="map"
+        )
+
+    def pose(k: int, a: int) -> Any:
+        return Pose(position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
+                    orientation=Quat(x=0.0, y=0.0, z=float(qz[k, a]), w=float(qw[k, a])))  # fmt: skip
+
+    with rosbag2.Writer(path, version=METADATA_VERSION,
+                        storage_plugin=rosbag2.StoragePlugin.MCAP) as w:  # fmt: skip
+        conns: dict[str, Any] = {}
+
+        def put(topic: str, msgtype: str, t: float, msg: Any) -> None:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], stamp(t), ts.serialize_cdr(msg, msgtype))
+            counts[topic] = counts.get(topic, 0) + 1
+
+        poses_t, odom_t = "geometry_msgs/msg/PoseArray", "nav_msgs/msg/Odometry"
+        markers_t = "visualization_msgs/msg/MarkerArray"
+        known = ~np.isnan(run.positions[..., 0])
+        present = [run.present(a) for a in range(n)]
+        active = np.zeros((steps, n), bool)
+        for a, s in enumerate(present):
+            active[s, a] = True
+        for k, t in enumerate(run.time):
+            h = header(float(t))
+            agents = np.flatnonzero(known[k])
+            put(
+                "/swarm/poses", poses_t, t, T[poses_t](header=h, poses=[pose(k, a) for a in agents])
+            )
+            put(
+                "/swarm/cost",
+                "std_msgs/msg/Float64",
+                t,
+                T["std_msgs/msg/Float64"](data=float(run.cost[k])),
+            )
+            for a in np.flatnonzero(active[k]):
+                put(f"/agent_{a}/odom", odom_t, t, _odometry(T, h, a, pose(k, a), vel[k, a]))
+            put("/swarm/footprints", markers_t, t, _markers(T, h, run, agents, k, x, y, alt))
+        scales = _grids(T, put, header, run, ox, oy)
+        meta["dfswarm.fields"] = json.dumps(scales)
+        for key, value in meta.items():
+            w.set_custom_data(key, value)
+    return [{"file": "bag", "storage": "mcap", "topics": counts,
+             "bytes": sum(f.stat().st_size for f in path.iterdir())}]  # fmt: skip
+
+
+def _velocity(run: RunData) -> np.ndarray:
+    """(T, N, 2) world-frame velocity from the recorded positions (central differences)."""
+    if len(run.time) < 2:
+        return np.zeros_like(run.positions)
+    with np.errstate(invalid="ignore"):
+        v = np.gradient(run.positions, run.time, axis=0)
+    return np.nan_to_num(v)
+
+
+def _odometry(T: Any, h: Any, a: int, pose: Any, v: np.ndarray) -> Any:
+    q = pose.orientation
+    theta = 2.0 * np.arctan2(q.z, q.w)
+    c, s = np.cos(theta), np.sin(theta)
+    cov = np.zeros(36)
+    twist = T["geometry_msgs/msg/Twist"](
+        linear=T["geometry_msgs/msg/Vector3"](x=float(c * v[0] + s * v[1]), y=float(-s * v[0] + c * v[1]), z=0.0),
+        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+    )  # fmt: skip
+    return T["nav_msgs/msg/Odometry"](
+        header=h,
+        child_frame_id=f"agent_{a}/base_link",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
+    )
+
+
+def _markers(T: Any, h: Any, run: RunData, agents: np.ndarray, k: int, x: np.ndarray,
+             y: np.ndarray, alt: np.ndarray) -> Any:  # fmt: skip
+    M = T["visualization_msgs/msg/Marker"]
+    V3, C = T["geometry_msgs/msg/Vector3"], T["std_msgs/msg/ColorRGBA"]
+    Pose, Point, Quat = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]  # fmt: skip
+    D = T["builtin_interfaces/msg/Duration"]
+    empty_tex = T["sensor_msgs/msg/CompressedImage"](
+        header=h, format="", data=np.zeros(0, np.uint8)
+    )
+    no_mesh = T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8))
+    markers = []
+    for a in agents:
+        r = float(run.support[a]) if np.isfinite(run.support[a]) else 1.0
+        markers.append(M(
+            header=h, ns="footprints", id=int(a), type=M.CYLINDER, action=M.ADD,
+            pose=Pose(position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
+                      orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
+            scale=V3(x=2 * r, y=2 * r, z=0.1), color=C(r=0.2, g=0.5, b=1.0, a=0.3),
+            lifetime=D(sec=0, nanosec=0), frame_locked=False, points=[], colors=[],
+            texture_resource="", texture=empty_tex, uv_coordinates=[], text="",
+            mesh_resource="", mesh_file=no_mesh, mesh_use_embedded_materials=False,
+        ))  # fmt: skip
+    return T["visualization_msgs/msg/MarkerArray"](markers=markers)
+
+
+def _grids(T: Any, put: Any, header: Any, run: RunData, ox: float, oy: float) -> dict[str, Any]:
+    """The final D* and max(0, E) of each task as OccupancyGrids; returns their scales."""
+    t = float(run.time[-1])
+    nx, ny = len(run.xs), len(run.ys)
+    (x0, _), (y0, _) = run.bounds
+    info = T["nav_msgs/msg/MapMetaData"](
+        map_load_time=header(t).stamp, resolution=float(run.dx), width=nx, height=ny,
+        origin=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=x0 - ox, y=y0 - oy, z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+    )  # fmt: skip
+    grid_t = "nav_msgs/msg/OccupancyGrid"
+    out: dict[str, Any] = {"time_s": t, "frames": "the final time only", "cell": "round(100 * value / scale)",
+                           "dx_dy": [run.dx, run.dy], "tasks": {}}  # fmt: skip
+    for k, name in enumerate(run.task_names):
+        scale = float(np.max(run.desired[k])) or 1.0
+        prefix = "/swarm" if len(run.task_names) == 1 else f"/swarm/task_{k}"
+        for what, values in (("desired", run.desired[k]), ("error", np.maximum(run.error[k], 0.0))):
+            cells = np.clip(np.rint(100.0 * values / scale), 0, 100).astype(np.int8)
+            data = np.ascontiguousarray(cells.T).ravel()  # row-major, x fastest, from (x0, y0)
+            put(f"{prefix}/{what}", grid_t, t, T[grid_t](header=header(t), info=info, data=data))
+        out["tasks"][name] = {"topics": [f"{prefix}/desired", f"{prefix}/error"], "scale": scale}
+    return out
