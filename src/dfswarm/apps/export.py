@@ -42,4 +42,4 @@ def command() -> click.Command:
         took = sum(v["wall_time_s"] for v in manifest["formats"].values())
         click.echo(f"{', '.join(formats)}: {files} files in {took:.2f} s -> {target}")
 
-    return export  # fmt: skip
+    return export

@@ -242,8 +242,9 @@ def _no_crs(geoms: Sequence[Any], grid: Grid, name: str, label: Any, loc: Loc) -
         )
 
 
-def _tables(layer: LayerSpec, g: Any, props: dict[str, Any], i: int, name: str, label: Any,
-            loc: Loc) -> list[Any]:  # fmt: skip
+def _tables(
+    layer: LayerSpec, g: Any, props: dict[str, Any], i: int, name: str, label: Any, loc: Loc
+) -> list[Any]:
     """One feature (already in metres) as spec tables."""
     import shapely
 
@@ -269,8 +270,9 @@ def _tables(layer: LayerSpec, g: Any, props: dict[str, Any], i: int, name: str, 
     return out
 
 
-def _level(layer: LayerSpec, props: dict[str, Any], i: int, name: str, label: Any,
-           loc: Loc) -> float:  # fmt: skip
+def _level(
+    layer: LayerSpec, props: dict[str, Any], i: int, name: str, label: Any, loc: Loc
+) -> float:
     """A demand feature's level: the ``level`` number, or its value of the property named."""
     if layer.level is None or isinstance(layer.level, float | int):
         return 1.0 if layer.level is None else float(layer.level)
@@ -284,9 +286,12 @@ def _level(layer: LayerSpec, props: dict[str, Any], i: int, name: str, label: An
     try:
         level = float(v)
     except (TypeError, ValueError):
-        raise Invalid((*loc, "file"), f"{name}: {label(i)}: property {key!r} is not a number "
-                      f"(got {v!r})") from None  # fmt: skip
+        raise Invalid(
+            (*loc, "file"), f"{name}: {label(i)}: property {key!r} is not a number (got {v!r})"
+        ) from None
     if not (math.isfinite(level) and level >= 0):
-        raise Invalid((*loc, "file"), f"{name}: {label(i)}: property {key!r} must be a finite "
-                      f"number >= 0 (got {level:g})")  # fmt: skip
+        raise Invalid(
+            (*loc, "file"),
+            f"{name}: {label(i)}: property {key!r} must be a finite number >= 0 (got {level:g})",
+        )
     return level

@@ -28,9 +28,13 @@ from .run import ExportError, RunData, need, read_run
 
 FORMATS = ("geojson", "geotiff", "qgc", "wpl", "ros2bag")
 NEEDS_CRS = ("geojson", "qgc", "wpl")  # longitude and latitude: a run on a map
-PACKAGES = {"geojson": ("pyproj", "shapely"), "geotiff": ("rasterio",),
-            "qgc": ("pyproj", "shapely"), "wpl": ("pyproj", "shapely", "pymavlink"),
-            "ros2bag": ("rosbags",)}  # fmt: skip
+PACKAGES = {
+    "geojson": ("pyproj", "shapely"),
+    "geotiff": ("rasterio",),
+    "qgc": ("pyproj", "shapely"),
+    "wpl": ("pyproj", "shapely", "pymavlink"),
+    "ros2bag": ("rosbags",),
+}
 EXPORT_DIR = "export"
 
 
@@ -68,13 +72,19 @@ def write_exports(run: RunData, formats: Sequence[str], directory: Path) -> dict
     manifest (also written there as export.json)."""
     from . import geojson, geotiff, qgc, ros2bag, wpl
 
-    writers = {"geojson": lambda: geojson.write(run, directory),
-               "geotiff": lambda: geotiff.write(run, directory),
-               "qgc": lambda: qgc.write(run, directory / "plans"),
-               "wpl": lambda: wpl.write(run, directory / "wpl"),
-               "ros2bag": lambda: ros2bag.write(run, directory)}  # fmt: skip
-    manifest: dict[str, Any] = {"run": str(run.path), "scenario": run.name,
-                                "frame": (run.geo or {}).get("frame"), "formats": {}}  # fmt: skip
+    writers = {
+        "geojson": lambda: geojson.write(run, directory),
+        "geotiff": lambda: geotiff.write(run, directory),
+        "qgc": lambda: qgc.write(run, directory / "plans"),
+        "wpl": lambda: wpl.write(run, directory / "wpl"),
+        "ros2bag": lambda: ros2bag.write(run, directory),
+    }
+    manifest: dict[str, Any] = {
+        "run": str(run.path),
+        "scenario": run.name,
+        "frame": (run.geo or {}).get("frame"),
+        "formats": {},
+    }
     for f in formats:
         t0 = time.perf_counter()
         files = writers[f]()
@@ -84,8 +94,12 @@ def write_exports(run: RunData, formats: Sequence[str], directory: Path) -> dict
     return manifest
 
 
-def export_run(run_dir: str | Path, formats: Sequence[str], out: str | Path | None = None,
-               overwrite: bool = False) -> tuple[Path, dict[str, Any]]:  # fmt: skip
+def export_run(
+    run_dir: str | Path,
+    formats: Sequence[str],
+    out: str | Path | None = None,
+    overwrite: bool = False,
+) -> tuple[Path, dict[str, Any]]:
     """Export the finished run in ``run_dir`` to ``out`` (default ``run_dir/export``): the
     directory is complete or untouched. Returns it and its manifest."""
     run = read_run(run_dir)
@@ -96,5 +110,12 @@ def export_run(run_dir: str | Path, formats: Sequence[str], out: str | Path | No
     return target, manifest
 
 
-__all__ = ["FORMATS", "ExportError", "check_formats", "export_run", "parse_formats",
-           "read_run", "write_exports"]  # fmt: skip
+__all__ = [
+    "FORMATS",
+    "ExportError",
+    "check_formats",
+    "export_run",
+    "parse_formats",
+    "read_run",
+    "write_exports",
+]

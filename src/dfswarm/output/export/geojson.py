@@ -40,35 +40,51 @@ def features(run: RunData) -> list[dict[str, Any]]:
         coords = np.column_stack([lon, lat, alt])
         if len(coords) == 1:  # a LineString needs two positions
             coords = np.vstack([coords, coords])
-        out.append({
-            "type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": coords.tolist()},
-            "properties": {
-                "kind": "track", "agent": a, "group": run.groups[run.group_of[a]]
-                if run.groups else "", "status": STATUS_NAMES[int(run.status[-1, a])],
-                "times": run.time[samples].tolist(), "altitude": reference,
-            },
-        })  # fmt: skip
+        out.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": coords.tolist()},
+                "properties": {
+                    "kind": "track",
+                    "agent": a,
+                    "group": run.groups[run.group_of[a]] if run.groups else "",
+                    "status": STATUS_NAMES[int(run.status[-1, a])],
+                    "times": run.time[samples].tolist(),
+                    "altitude": reference,
+                },
+            }
+        )
     for w in range(run.target_positions.shape[1]):
         tp = run.target_positions[:, w]
         ok = np.flatnonzero(~np.isnan(tp[:, 0]))
         if ok.size == 0:
             continue
         lon, lat = run.to_lonlat(tp[ok[:1], 0], tp[ok[:1], 1])
-        out.append({
-            "type": "Feature",
-            "geometry": {"type": "Point", "coordinates": [float(lon[0]), float(lat[0])]},
-            "properties": {"kind": "target", "target": w, "time": float(run.time[ok[0]]),
-                           "task": run.task_names[int(run.target_task[w])]},
-        })  # fmt: skip
+        out.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [float(lon[0]), float(lat[0])]},
+                "properties": {
+                    "kind": "target",
+                    "target": w,
+                    "time": float(run.time[ok[0]]),
+                    "task": run.task_names[int(run.target_task[w])],
+                },
+            }
+        )
     for i, z in enumerate(run.zones()):
         if z["shape"] == "disk":
             geom = shapely.Point(z["center"]).buffer(z["radius"], quad_segs=32)
         else:
             geom = shapely.Polygon(z["vertices"])
         mapped = json.loads(shapely.to_geojson(_lonlat(run, geom)))
-        out.append({"type": "Feature", "geometry": mapped,
-                    "properties": {"kind": "keep-out zone", "zone": i, "shape": z["shape"]}})  # fmt: skip
+        out.append(
+            {
+                "type": "Feature",
+                "geometry": mapped,
+                "properties": {"kind": "keep-out zone", "zone": i, "shape": z["shape"]},
+            }
+        )
     return out
 
 

@@ -46,8 +46,16 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
         values = field_values(run, name)
         k, nx, ny = values.shape
         path = directory / f"{name}.tif"
-        profile = {"driver": "GTiff", "width": nx, "height": ny, "count": k, "dtype": "float64",
-                   "crs": crs, "transform": transform, "compress": "deflate"}  # fmt: skip
+        profile = {
+            "driver": "GTiff",
+            "width": nx,
+            "height": ny,
+            "count": k,
+            "dtype": "float64",
+            "crs": crs,
+            "transform": transform,
+            "compress": "deflate",
+        }
         with rasterio.open(path, "w", **profile) as dst:
             for band in range(k):
                 dst.write(raster_rows(values[band]), band + 1)
@@ -59,6 +67,12 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
                 scenario=run.name,
                 frame=(run.geo or {}).get("frame") or "the mission's own frame (no CRS)",
             )
-        written.append({"file": path.name, "what": what, "bands": run.task_names,
-                        "crs": (run.geo or {}).get("crs") or (run.geo or {}).get("frame")})  # fmt: skip
+        written.append(
+            {
+                "file": path.name,
+                "what": what,
+                "bands": run.task_names,
+                "crs": (run.geo or {}).get("crs") or (run.geo or {}).get("frame"),
+            }
+        )
     return written

@@ -81,8 +81,16 @@ def plan_for(run: RunData, agent: int) -> Plan | None:
         items.append(Item(NAV_RETURN_TO_LAUNCH, rel, (0.0,) * 7))  # type: ignore[arg-type]
     else:
         items.append(Item(NAV_LAND, rel, (0.0, 0.0, 0.0, NAN, lat[-1], lon[-1], 0.0)))
-    return Plan(agent, (float(lat[0]), float(lon[0]), 0.0), items, speed, tol, reference,
-                int(samples.size), samples[kept])  # fmt: skip
+    return Plan(
+        agent,
+        (float(lat[0]), float(lon[0]), 0.0),
+        items,
+        speed,
+        tol,
+        reference,
+        int(samples.size),
+        samples[kept],
+    )
 
 
 def plans(run: RunData) -> list[Plan]:

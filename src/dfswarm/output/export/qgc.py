@@ -23,11 +23,18 @@ def _number(x: float) -> float | None:
 
 def plan_document(run: RunData, plan: Plan) -> dict[str, Any]:
     items = [
-        {"type": "SimpleItem", "command": it.command, "frame": it.frame,
-         "params": [_number(p) for p in it.params], "autoContinue": True,
-         "doJumpId": i + 1, "AMSLAltAboveTerrain": None, "Altitude": _number(it.params[6])}
+        {
+            "type": "SimpleItem",
+            "command": it.command,
+            "frame": it.frame,
+            "params": [_number(p) for p in it.params],
+            "autoContinue": True,
+            "doJumpId": i + 1,
+            "AMSLAltAboveTerrain": None,
+            "Altitude": _number(it.params[6]),
+        }
         for i, it in enumerate(plan.items)
-    ]  # fmt: skip
+    ]
     return {
         "fileType": "Plan",
         "version": 1,
@@ -68,6 +75,12 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
         path = directory / f"agent_{plan.agent}.plan"
         text = json.dumps(plan_document(run, plan), indent=2, allow_nan=False)
         path.write_text(text + "\n", encoding="utf-8")
-        written.append({"file": f"{directory.name}/{path.name}", "agent": plan.agent,
-                        "items": len(plan.items), "tolerance_m": plan.tolerance})  # fmt: skip
+        written.append(
+            {
+                "file": f"{directory.name}/{path.name}",
+                "agent": plan.agent,
+                "items": len(plan.items),
+                "tolerance_m": plan.tolerance,
+            }
+        )
     return written

@@ -41,9 +41,11 @@ def map_origin(run: RunData) -> tuple[float, float]:
 
 def origin_statement(run: RunData) -> dict[str, Any]:
     ox, oy = map_origin(run)
-    out: dict[str, Any] = {"frame_id": "map", "origin_in_mission_frame": [ox, oy],
-                           "mission_frame": (run.geo or {}).get("frame") or
-                           "the mission's own frame (no CRS)"}  # fmt: skip
+    out: dict[str, Any] = {
+        "frame_id": "map",
+        "origin_in_mission_frame": [ox, oy],
+        "mission_frame": (run.geo or {}).get("frame") or "the mission's own frame (no CRS)",
+    }
     if run.crs_wkt is not None:
         lon, lat = run.to_lonlat(np.array([ox]), np.array([oy]))
         out["origin_wgs84_lat_lon"] = [float(lat[0]), float(lon[0])]
@@ -62,7 +64,11 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
     ts = get_typestore(getattr(Stores, STORE))
     T = ts.types
     Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-    Pose, Point, Quat = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]  # fmt: skip
+    Pose, Point, Quat = (
+        T["geometry_msgs/msg/Pose"],
+        T["geometry_msgs/msg/Point"],
+        T["geometry_msgs/msg/Quaternion"],
+    )
     ox, oy = map_origin(run)
     n, steps = run.n_agents, len(run.time)
     alt = np.zeros((steps, n))
@@ -91,11 +97,14 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
         )
 
     def pose(k: int, a: int) -> Any:
-        return Pose(position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
-                    orientation=Quat(x=0.0, y=0.0, z=float(qz[k, a]), w=float(qw[k, a])))  # fmt: skip
+        return Pose(
+            position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
+            orientation=Quat(x=0.0, y=0.0, z=float(qz[k, a]), w=float(qw[k, a])),
+        )
 
-    with rosbag2.Writer(path, version=METADATA_VERSION,
-                        storage_plugin=rosbag2.StoragePlugin.MCAP) as w:  # fmt: skip
+    with rosbag2.Writer(
+        path, version=METADATA_VERSION, storage_plugin=rosbag2.StoragePlugin.MCAP
+    ) as w:
         conns: dict[str, Any] = {}
 
         def put(topic: str, msgtype: str, t: float, msg: Any) -> None:
@@ -130,8 +139,14 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
         meta["dfswarm.fields"] = json.dumps(scales)
         for key, value in meta.items():
             w.set_custom_data(key, value)
-    return [{"file": "bag", "storage": "mcap", "topics": counts,
-             "bytes": sum(f.stat().st_size for f in path.iterdir())}]  # fmt: skip
+    return [
+        {
+            "file": "bag",
+            "storage": "mcap",
+            "topics": counts,
+            "bytes": sum(f.stat().st_size for f in path.iterdir()),
+        }
+    ]
 
 
 def _velocity(run: RunData) -> np.ndarray:
@@ -149,9 +164,11 @@ def _odometry(T: Any, h: Any, a: int, pose: Any, v: np.ndarray) -> Any:
     c, s = np.cos(theta), np.sin(theta)
     cov = np.zeros(36)
     twist = T["geometry_msgs/msg/Twist"](
-        linear=T["geometry_msgs/msg/Vector3"](x=float(c * v[0] + s * v[1]), y=float(-s * v[0] + c * v[1]), z=0.0),
+        linear=T["geometry_msgs/msg/Vector3"](
+            x=float(c * v[0] + s * v[1]), y=float(-s * v[0] + c * v[1]), z=0.0
+        ),
         angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-    )  # fmt: skip
+    )
     return T["nav_msgs/msg/Odometry"](
         header=h,
         child_frame_id=f"agent_{a}/base_link",
@@ -160,11 +177,23 @@ def _odometry(T: Any, h: Any, a: int, pose: Any, v: np.ndarray) -> Any:
     )
 
 
-def _markers(T: Any, h: Any, run: RunData, agents: np.ndarray, k: int, x: np.ndarray,
-             y: np.ndarray, alt: np.ndarray) -> Any:  # fmt: skip
+def _markers(
+    T: Any,
+    h: Any,
+    run: RunData,
+    agents: np.ndarray,
+    k: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    alt: np.ndarray,
+) -> Any:
     M = T["visualization_msgs/msg/Marker"]
     V3, C = T["geometry_msgs/msg/Vector3"], T["std_msgs/msg/ColorRGBA"]
-    Pose, Point, Quat = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]  # fmt: skip
+    Pose, Point, Quat = (
+        T["geometry_msgs/msg/Pose"],
+        T["geometry_msgs/msg/Point"],
+        T["geometry_msgs/msg/Quaternion"],
+    )
     D = T["builtin_interfaces/msg/Duration"]
     empty_tex = T["sensor_msgs/msg/CompressedImage"](
         header=h, format="", data=np.zeros(0, np.uint8)
@@ -173,15 +202,32 @@ def _markers(T: Any, h: Any, run: RunData, agents: np.ndarray, k: int, x: np.nda
     markers = []
     for a in agents:
         r = float(run.support[a]) if np.isfinite(run.support[a]) else 1.0
-        markers.append(M(
-            header=h, ns="footprints", id=int(a), type=M.CYLINDER, action=M.ADD,
-            pose=Pose(position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
-                      orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
-            scale=V3(x=2 * r, y=2 * r, z=0.1), color=C(r=0.2, g=0.5, b=1.0, a=0.3),
-            lifetime=D(sec=0, nanosec=0), frame_locked=False, points=[], colors=[],
-            texture_resource="", texture=empty_tex, uv_coordinates=[], text="",
-            mesh_resource="", mesh_file=no_mesh, mesh_use_embedded_materials=False,
-        ))  # fmt: skip
+        markers.append(
+            M(
+                header=h,
+                ns="footprints",
+                id=int(a),
+                type=M.CYLINDER,
+                action=M.ADD,
+                pose=Pose(
+                    position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
+                    orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0),
+                ),
+                scale=V3(x=2 * r, y=2 * r, z=0.1),
+                color=C(r=0.2, g=0.5, b=1.0, a=0.3),
+                lifetime=D(sec=0, nanosec=0),
+                frame_locked=False,
+                points=[],
+                colors=[],
+                texture_resource="",
+                texture=empty_tex,
+                uv_coordinates=[],
+                text="",
+                mesh_resource="",
+                mesh_file=no_mesh,
+                mesh_use_embedded_materials=False,
+            )
+        )
     return T["visualization_msgs/msg/MarkerArray"](markers=markers)
 
 
@@ -191,14 +237,23 @@ def _grids(T: Any, put: Any, header: Any, run: RunData, ox: float, oy: float) ->
     nx, ny = len(run.xs), len(run.ys)
     (x0, _), (y0, _) = run.bounds
     info = T["nav_msgs/msg/MapMetaData"](
-        map_load_time=header(t).stamp, resolution=float(run.dx), width=nx, height=ny,
+        map_load_time=header(t).stamp,
+        resolution=float(run.dx),
+        width=nx,
+        height=ny,
         origin=T["geometry_msgs/msg/Pose"](
             position=T["geometry_msgs/msg/Point"](x=x0 - ox, y=y0 - oy, z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
-    )  # fmt: skip
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+    )
     grid_t = "nav_msgs/msg/OccupancyGrid"
-    out: dict[str, Any] = {"time_s": t, "frames": "the final time only", "cell": "round(100 * value / scale)",
-                           "dx_dy": [run.dx, run.dy], "tasks": {}}  # fmt: skip
+    out: dict[str, Any] = {
+        "time_s": t,
+        "frames": "the final time only",
+        "cell": "round(100 * value / scale)",
+        "dx_dy": [run.dx, run.dy],
+        "tasks": {},
+    }
     for k, name in enumerate(run.task_names):
         scale = float(np.max(run.desired[k])) or 1.0
         prefix = "/swarm" if len(run.task_names) == 1 else f"/swarm/task_{k}"

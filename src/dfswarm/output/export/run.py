@@ -108,8 +108,12 @@ class RunData:
         agents = (self.geo or {}).get("agents") or {}
         values = agents.get(key)
         value = values[agent] if values is not None else None
-        default = {"altitude": DEFAULT_ALTITUDE, "speed": DEFAULT_SPEED,
-                   "tolerance": DEFAULT_TOLERANCE, "finish": DEFAULT_FINISH}[key]  # fmt: skip
+        default = {
+            "altitude": DEFAULT_ALTITUDE,
+            "speed": DEFAULT_SPEED,
+            "tolerance": DEFAULT_TOLERANCE,
+            "finish": DEFAULT_FINISH,
+        }[key]
         return default if value is None else value
 
     def altitude(self, agent: int, samples: np.ndarray) -> tuple[np.ndarray, str]:

@@ -39,6 +39,12 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
     for plan in plans(run):
         path = directory / file_name(plan)
         save(plan, path)
-        written.append({"file": f"{directory.name}/{path.name}", "agent": plan.agent,
-                        "items": len(plan.items) + 1, "tolerance_m": plan.tolerance})  # fmt: skip
+        written.append(
+            {
+                "file": f"{directory.name}/{path.name}",
+                "agent": plan.agent,
+                "items": len(plan.items) + 1,
+                "tolerance_m": plan.tolerance,
+            }
+        )
     return written
