@@ -64,6 +64,10 @@ CHAOTIC = {
     "relay": Chaotic(),
     # a smoother cost: agents held at their separation and speed limit (measured above)
     "safety": Chaotic(cost_every_sample=1e-5, final_cost=1e-7),
+    # eight drones leaving one launch site choose among crowds and targets: under a 1e-9 m
+    # perturbation (three seeds) cost(t) moved by up to 8.7e-3·J(0), the final cost by
+    # 6.0e-3·J(0), 1.0 % of the modes and the coverage by 2.9e-2 (measured 2026-12, EPYC)
+    "survey": Chaotic(cost_every_sample=2e-2, final_cost=2e-2, modes_differing=0.02, coverage=0.06),
 }
 
 

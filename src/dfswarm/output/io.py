@@ -315,10 +315,11 @@ def to_dataset(result: Result) -> xr.Dataset:
     }
     attrs.update({f"gain_{k}": v for k, v in result.gains()[0]["gains"].items()})
     attrs["groups"] = json.dumps(result.gains())
-    if getattr(sc, "geo", None) is not None:  # a mission on a map: what the exporters need
+    geo = getattr(sc, "geo", None)
+    if geo is not None:  # a mission on a map: what the exporters need
         attrs["geo"] = json.dumps(_jsonable(geo_record(result)))
-        if sc.geo.get("crs_wkt"):
-            attrs["crs_wkt"] = sc.geo["crs_wkt"]
+        if geo.get("crs_wkt"):
+            attrs["crs_wkt"] = geo["crs_wkt"]
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -333,7 +334,7 @@ def geo_record(result: Result) -> dict[str, Any]:
             zones.append({"shape": "disk", "center": list(z.center), "radius": z.radius})
         else:
             zones.append({"shape": "polygon", "vertices": np.asarray(z.vertices).tolist()})
-    return {**sc.geo, "zones": zones}
+    return {**(sc.geo or {}), "zones": zones}
 
 
 def footprint_support(result: Result) -> np.ndarray:

@@ -90,8 +90,9 @@ def features(run: RunData) -> list[dict[str, Any]]:
 
 def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
     run.require_crs("the GeoJSON export")
-    doc = {"type": "FeatureCollection", "name": run.name, "features": features(run)}
+    feats = features(run)
+    doc = {"type": "FeatureCollection", "name": run.name, "features": feats}
     path = directory / "tracks.geojson"
     path.write_text(json.dumps(doc, allow_nan=False) + "\n", encoding="utf-8")
-    n = sum(f["properties"]["kind"] == "track" for f in doc["features"])
-    return [{"file": path.name, "tracks": n, "features": len(doc["features"]), "crs": "WGS 84"}]
+    n = sum(f["properties"]["kind"] == "track" for f in feats)
+    return [{"file": path.name, "tracks": n, "features": len(feats), "crs": "WGS 84"}]

@@ -124,7 +124,10 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
             h = header(float(t))
             agents = np.flatnonzero(known[k])
             put(
-                "/swarm/poses", poses_t, t, T[poses_t](header=h, poses=[pose(k, a) for a in agents])
+                "/swarm/poses",
+                poses_t,
+                t,
+                T[poses_t](header=h, poses=[pose(k, int(a)) for a in agents]),
             )
             put(
                 "/swarm/cost",
@@ -132,7 +135,7 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
                 t,
                 T["std_msgs/msg/Float64"](data=float(run.cost[k])),
             )
-            for a in np.flatnonzero(active[k]):
+            for a in map(int, np.flatnonzero(active[k])):
                 put(f"/agent_{a}/odom", odom_t, t, _odometry(T, h, a, pose(k, a), vel[k, a]))
             put("/swarm/footprints", markers_t, t, _markers(T, h, run, agents, k, x, y, alt))
         scales = _grids(T, put, header, run, ox, oy)
