@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import rasterio
-from rasterio.transform import from_origin
+from affine import Affine
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "dfswarm" / "scenarios"
 
@@ -58,7 +58,7 @@ def people() -> np.ndarray:
 def main() -> None:
     profile = {"driver": "GTiff", "width": WIDTH, "height": HEIGHT, "count": 1,
                "dtype": "float32", "crs": "EPSG:4326", "compress": "deflate", "nodata": -1.0,
-               "transform": from_origin(WEST, NORTH, PIXEL, PIXEL)}  # fmt: skip
+               "transform": Affine(PIXEL, 0.0, WEST, 0.0, -PIXEL, NORTH)}  # fmt: skip
     with rasterio.open(OUT / "survey_people.tif", "w", **profile) as dst:
         dst.write(people(), 1)
         dst.update_tags(what="illustrative density of people (made-up numbers, see "

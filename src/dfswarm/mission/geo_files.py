@@ -58,7 +58,7 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
     rasterio = need("rasterio", floc)
     from rasterio.crs import CRS
     from rasterio.enums import Resampling
-    from rasterio.transform import from_origin
+    from affine import Affine
     from rasterio.warp import reproject, transform_bounds
 
     (x0, x1), (y0, y1) = grid.bounds
@@ -95,7 +95,7 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
                     src_transform=src.transform,
                     src_crs=src.crs,
                     src_nodata=src.nodata,
-                    dst_transform=from_origin(x0, y1, grid.dx, grid.dy),
+                    dst_transform=Affine(grid.dx, 0.0, x0, 0.0, -grid.dy, y1),
                     dst_crs=dst_crs,
                     dst_nodata=np.nan,
                     resampling=Resampling[r.resampling or "bilinear"],

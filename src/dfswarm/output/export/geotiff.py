@@ -36,10 +36,10 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
     """Write the three GeoTIFFs into ``directory``; returns what each file is."""
     rasterio = need("rasterio", "the GeoTIFF export")
     from rasterio.crs import CRS
-    from rasterio.transform import from_origin
+    from affine import Affine
 
     (x0, _), (_, y1) = run.bounds
-    transform = from_origin(x0, y1, run.dx, run.dy)
+    transform = Affine(run.dx, 0.0, x0, 0.0, -run.dy, y1)
     crs = CRS.from_wkt(run.crs_wkt) if run.crs_wkt is not None else None
     written = []
     for name, what in FIELDS.items():
