@@ -63,8 +63,8 @@ class Builder(FileInputs, SafetyInputs):
 
     # ---------------------------------------------------------------- top level
     def build(self) -> Scenario:
-        self.grid = self._grid()
         self.geo = frame_of(self.spec)  # None: a mission in plain metres, built as always
+        self.grid = self._grid()
         if self.geo is not None:  # lonlat keys and layers become the metric tables of today
             self.spec = resolve(self.spec, self.geo, self.grid, self.base)
         s = self.spec

@@ -56,9 +56,9 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
     assert r.file is not None
     path = _file(r.file, base, floc)
     rasterio = need("rasterio", floc)
+    from affine import Affine
     from rasterio.crs import CRS
     from rasterio.enums import Resampling
-    from affine import Affine
     from rasterio.warp import reproject, transform_bounds
 
     (x0, x1), (y0, y1) = grid.bounds

@@ -35,8 +35,8 @@ def raster_rows(values: np.ndarray) -> np.ndarray:
 def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
     """Write the three GeoTIFFs into ``directory``; returns what each file is."""
     rasterio = need("rasterio", "the GeoTIFF export")
-    from rasterio.crs import CRS
     from affine import Affine
+    from rasterio.crs import CRS
 
     (x0, _), (_, y1) = run.bounds
     transform = Affine(run.dx, 0.0, x0, 0.0, -run.dy, y1)
