@@ -269,7 +269,9 @@ def test_bag_is_read_back_by_rosbags_and_poses_equal_the_trajectory(world):
                 assert (msg.info.width, msg.info.height) == world["sc"].grid.shape
                 assert msg.info.origin.position.x == 0.0 and len(msg.data) == world["sc"].grid.size
             elif conn.topic == "/swarm/footprints":
-                assert len(msg.markers) == n_agents
+                (m,) = msg.markers  # one support radius: one SPHERE_LIST of every agent
+                got = np.array([[q.x + ox, q.y + oy] for q in m.points])
+                assert np.max(np.abs(got - pos[k])) <= 1e-9 and m.scale.x == 2 * 80.0
     T = len(time)
     assert counts["/swarm/poses"] == T and counts["/swarm/cost"] == T
     assert counts["/swarm/footprints"] == T

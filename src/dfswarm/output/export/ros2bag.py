@@ -9,8 +9,9 @@ simulated time (t = 0 is stamp 0), every message in the ``map`` frame:
 - ``/swarm/desired`` and ``/swarm/error`` (nav_msgs/msg/OccupancyGrid, ``/swarm/task_K/...``
   with several tasks): the final time only (the run keeps the fields at its final time), cell
   value = round(100 · value / scale), E clipped at 0 (the lack of resources), scale in metadata;
-- ``/swarm/footprints`` (visualization_msgs/msg/MarkerArray): a cylinder of the footprint's
-  support radius around each present agent, every recorded sample.
+- ``/swarm/footprints`` (visualization_msgs/msg/MarkerArray): every recorded sample, a flat
+  disk of the footprint's support radius at each present agent (a SPHERE_LIST marker per
+  radius).
 
 The ``map`` frame is the mission's metric frame (x east, y north for a mission on a map),
 shifted so that its origin is the point stated in the bag's ``custom_data`` (for a mission in
@@ -79,7 +80,6 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
     x, y = run.positions[..., 0] - ox, run.positions[..., 1] - oy
     half = 0.5 * run.headings
     qz, qw = np.sin(half), np.cos(half)
-    vel = _velocity(run)
     path = directory / "bag"
     meta = {
         "dfswarm.map_frame": json.dumps(origin_statement(run)),
@@ -96,48 +96,61 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
             stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="map"
         )
 
-    def pose(k: int, a: int) -> Any:
-        return Pose(
-            position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
-            orientation=Quat(x=0.0, y=0.0, z=float(qz[k, a]), w=float(qw[k, a])),
-        )
+    # everything numeric up front, as Python floats (rosbags' messages are dataclasses)
+    xs, ys, zs = x.tolist(), y.tolist(), alt.tolist()
+    qzs, qws = qz.tolist(), qw.tolist()
+    c, s = np.cos(run.headings), np.sin(run.headings)
+    vel = _velocity(run)
+    vx, vy = (
+        (c * vel[..., 0] + s * vel[..., 1]).tolist(),
+        (-s * vel[..., 0] + c * vel[..., 1]).tolist(),
+    )
+    costs = run.cost.tolist()
+    known = ~np.isnan(run.positions[..., 0])
+    active = np.zeros((steps, n), bool)
+    for a in range(n):
+        active[run.present(a), a] = True
+    V3 = T["geometry_msgs/msg/Vector3"]
+    zero3, cov = V3(x=0.0, y=0.0, z=0.0), np.zeros(36)
+    Twist, Odom = T["geometry_msgs/msg/Twist"], T["nav_msgs/msg/Odometry"]
+    PoseCov, TwistCov = (
+        T["geometry_msgs/msg/PoseWithCovariance"],
+        T["geometry_msgs/msg/TwistWithCovariance"],
+    )
+    PoseArray, Float64 = T["geometry_msgs/msg/PoseArray"], T["std_msgs/msg/Float64"]
+    poses_t, odom_t = "geometry_msgs/msg/PoseArray", "nav_msgs/msg/Odometry"
+    markers_t = "visualization_msgs/msg/MarkerArray"
+    children = [f"agent_{a}/base_link" for a in range(n)]
 
     with rosbag2.Writer(
         path, version=METADATA_VERSION, storage_plugin=rosbag2.StoragePlugin.MCAP
     ) as w:
         conns: dict[str, Any] = {}
 
-        def put(topic: str, msgtype: str, t: float, msg: Any) -> None:
+        def put(topic: str, msgtype: str, ns: int, msg: Any) -> None:
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], stamp(t), ts.serialize_cdr(msg, msgtype))
+            w.write(conns[topic], ns, ts.serialize_cdr(msg, msgtype))
             counts[topic] = counts.get(topic, 0) + 1
 
-        poses_t, odom_t = "geometry_msgs/msg/PoseArray", "nav_msgs/msg/Odometry"
-        markers_t = "visualization_msgs/msg/MarkerArray"
-        known = ~np.isnan(run.positions[..., 0])
-        present = [run.present(a) for a in range(n)]
-        active = np.zeros((steps, n), bool)
-        for a, s in enumerate(present):
-            active[s, a] = True
-        for k, t in enumerate(run.time):
-            h = header(float(t))
+        for k, t in enumerate(run.time.tolist()):
+            h, ns = header(t), stamp(t)
+            X, Y, Z, QZ, QW = xs[k], ys[k], zs[k], qzs[k], qws[k]
             agents = np.flatnonzero(known[k])
-            put(
-                "/swarm/poses",
-                poses_t,
-                t,
-                T[poses_t](header=h, poses=[pose(k, int(a)) for a in agents]),
-            )
-            put(
-                "/swarm/cost",
-                "std_msgs/msg/Float64",
-                t,
-                T["std_msgs/msg/Float64"](data=float(run.cost[k])),
-            )
-            for a in map(int, np.flatnonzero(active[k])):
-                put(f"/agent_{a}/odom", odom_t, t, _odometry(T, h, a, pose(k, a), vel[k, a]))
-            put("/swarm/footprints", markers_t, t, _markers(T, h, run, agents, k, x, y, alt))
+            poses = {
+                a: Pose(position=Point(x=X[a], y=Y[a], z=Z[a]),
+                        orientation=Quat(x=0.0, y=0.0, z=QZ[a], w=QW[a]))
+                for a in agents.tolist()
+            }  # fmt: skip
+            put("/swarm/poses", poses_t, ns, PoseArray(header=h, poses=list(poses.values())))
+            put("/swarm/cost", "std_msgs/msg/Float64", ns, Float64(data=costs[k]))
+            for a in np.flatnonzero(active[k]).tolist():
+                twist = Twist(linear=V3(x=vx[k][a], y=vy[k][a], z=0.0), angular=zero3)
+                odom = Odom(header=h, child_frame_id=children[a],
+                            pose=PoseCov(pose=poses[a], covariance=cov),
+                            twist=TwistCov(twist=twist, covariance=cov))  # fmt: skip
+                put(f"/agent_{a}/odom", odom_t, ns, odom)
+            put("/swarm/footprints", markers_t, ns, _markers(T, h, run, agents, k, x, y, alt))
         scales = _grids(T, put, header, run, ox, oy)
         meta["dfswarm.fields"] = json.dumps(scales)
         for key, value in meta.items():
@@ -153,31 +166,13 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
 
 
 def _velocity(run: RunData) -> np.ndarray:
-    """(T, N, 2) world-frame velocity from the recorded positions (central differences)."""
+    """(T, N, 2) world-frame velocity from the recorded positions (central differences);
+    /agent_N/odom gives it in the agent's frame (x along its heading)."""
     if len(run.time) < 2:
         return np.zeros_like(run.positions)
     with np.errstate(invalid="ignore"):
         v = np.gradient(run.positions, run.time, axis=0)
     return np.nan_to_num(v)
-
-
-def _odometry(T: Any, h: Any, a: int, pose: Any, v: np.ndarray) -> Any:
-    q = pose.orientation
-    theta = 2.0 * np.arctan2(q.z, q.w)
-    c, s = np.cos(theta), np.sin(theta)
-    cov = np.zeros(36)
-    twist = T["geometry_msgs/msg/Twist"](
-        linear=T["geometry_msgs/msg/Vector3"](
-            x=float(c * v[0] + s * v[1]), y=float(-s * v[0] + c * v[1]), z=0.0
-        ),
-        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-    )
-    return T["nav_msgs/msg/Odometry"](
-        header=h,
-        child_frame_id=f"agent_{a}/base_link",
-        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
-        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
-    )
 
 
 def _markers(
@@ -190,47 +185,34 @@ def _markers(
     y: np.ndarray,
     alt: np.ndarray,
 ) -> Any:
+    """The footprints at sample ``k``: one SPHERE_LIST marker per support radius, each present
+    agent a flat disk of that radius (one marker of many points: a marker per agent costs
+    ~30x more to serialise)."""
     M = T["visualization_msgs/msg/Marker"]
     V3, C = T["geometry_msgs/msg/Vector3"], T["std_msgs/msg/ColorRGBA"]
-    Pose, Point, Quat = (
-        T["geometry_msgs/msg/Pose"],
-        T["geometry_msgs/msg/Point"],
-        T["geometry_msgs/msg/Quaternion"],
-    )
-    D = T["builtin_interfaces/msg/Duration"]
-    empty_tex = T["sensor_msgs/msg/CompressedImage"](
-        header=h, format="", data=np.zeros(0, np.uint8)
-    )
-    no_mesh = T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8))
+    Pose, Point = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"]
+    Quat = T["geometry_msgs/msg/Quaternion"]
+    empty = np.zeros(0, np.uint8)
+    radius = np.where(np.isfinite(run.support), run.support, 1.0)
     markers = []
-    for a in agents:
-        r = float(run.support[a]) if np.isfinite(run.support[a]) else 1.0
+    for i, r in enumerate(np.unique(radius[agents])):
+        mine = agents[radius[agents] == r]
+        points = [Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])) for a in mine]
         markers.append(
             M(
-                header=h,
-                ns="footprints",
-                id=int(a),
-                type=M.CYLINDER,
-                action=M.ADD,
-                pose=Pose(
-                    position=Point(x=float(x[k, a]), y=float(y[k, a]), z=float(alt[k, a])),
-                    orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0),
-                ),
-                scale=V3(x=2 * r, y=2 * r, z=0.1),
+                header=h, ns="footprints", id=i, type=M.SPHERE_LIST, action=M.ADD,
+                pose=Pose(position=Point(x=0.0, y=0.0, z=0.0),
+                          orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
+                scale=V3(x=2 * float(r), y=2 * float(r), z=0.1),
                 color=C(r=0.2, g=0.5, b=1.0, a=0.3),
-                lifetime=D(sec=0, nanosec=0),
-                frame_locked=False,
-                points=[],
-                colors=[],
-                texture_resource="",
-                texture=empty_tex,
-                uv_coordinates=[],
-                text="",
-                mesh_resource="",
-                mesh_file=no_mesh,
+                lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+                frame_locked=False, points=points, colors=[], texture_resource="",
+                texture=T["sensor_msgs/msg/CompressedImage"](header=h, format="", data=empty),
+                uv_coordinates=[], text="", mesh_resource="",
+                mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=empty),
                 mesh_use_embedded_materials=False,
             )
-        )
+        )  # fmt: skip
     return T["visualization_msgs/msg/MarkerArray"](markers=markers)
 
 
@@ -263,6 +245,11 @@ def _grids(T: Any, put: Any, header: Any, run: RunData, ox: float, oy: float) ->
         for what, values in (("desired", run.desired[k]), ("error", np.maximum(run.error[k], 0.0))):
             cells = np.clip(np.rint(100.0 * values / scale), 0, 100).astype(np.int8)
             data = np.ascontiguousarray(cells.T).ravel()  # row-major, x fastest, from (x0, y0)
-            put(f"{prefix}/{what}", grid_t, t, T[grid_t](header=header(t), info=info, data=data))
+            put(
+                f"{prefix}/{what}",
+                grid_t,
+                stamp(t),
+                T[grid_t](header=header(t), info=info, data=data),
+            )
         out["tasks"][name] = {"topics": [f"{prefix}/desired", f"{prefix}/error"], "scale": scale}
     return out
