@@ -2,7 +2,7 @@
 10,000-step georeferenced run; print each format's wall time (the median of ``--repeats``
 exports of the same run directory) and the size of what it wrote (the bag's above all).
 
-    python benchmarks/bench_export.py [--repeats 3] [--json out.json]
+    python benchmarks/bench_export.py [--repeats 3] [--big-repeats 1] [--json out.json]
 
 The runs are simulated first (not timed here); the export reads them back from their run
 directories, as ``dfswarm export`` does. Needs ``pip install -e ".[geo]"``.
@@ -71,20 +71,21 @@ def bench(run_dir: Path, repeats: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=3, help="exports of the survey run")
+    ap.add_argument("--big-repeats", type=int, default=1, help="exports of the 100-agent run")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     results = {"processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                "load_before": os.getloadavg(), "cases": {}}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        for name, sc in (("survey", dfs.load_scenario("survey")),
-                         ("100 agents, 10,000 steps", scenario_from_dict(big_mission()))):  # fmt: skip
+        big = scenario_from_dict(big_mission())
+        for name, sc in (("survey", dfs.load_scenario("survey")), ("100 agents", big)):
             t0 = time.perf_counter()
             res = dfs.simulate(sc)
             sim_s = time.perf_counter() - t0
             run_dir = Path(tmp) / name.split()[0] / "run"
             res.save(run_dir, figure=False)
-            case = bench(run_dir, a.repeats)
+            case = bench(run_dir, a.repeats if name == "survey" else a.big_repeats)
             case.update(agents=int(res.positions.shape[1]), samples=len(res.time), sim_s=sim_s)
             results["cases"][name] = case
             print(f"{name}: {case['agents']} agents, {case['samples']} samples "

@@ -16,9 +16,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import rasterio  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import rasterio
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "src" / "dfswarm" / "scenarios"
 
@@ -37,8 +37,9 @@ def main(run: Path, out: Path) -> None:
         g, name = f["geometry"], f["properties"]["name"]
         if g["type"] == "Polygon":
             ring = np.array(g["coordinates"][0])
+            zone = "no-fly zone" if name == "Leaning Tower" else None
             ax.fill(ring[:, 0], ring[:, 1], facecolor="0.45", edgecolor="k", hatch="//",
-                    alpha=0.8, label="no-fly zone" if name == "Leaning Tower" else None)  # fmt: skip
+                    alpha=0.8, label=zone)  # fmt: skip
             ax.annotate(name, ring.max(axis=0), fontsize=8, xytext=(3, 0),
                         textcoords="offset points")  # fmt: skip
         else:

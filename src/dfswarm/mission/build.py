@@ -31,8 +31,8 @@ from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
 from .build_files import FileInputs
 from .build_safety import SafetyInputs
-from .geo import export_settings, frame_of, resolve
-from .geo_files import is_geotiff, raster_values
+from .geo import export_settings, frame_of
+from .geo_files import is_geotiff, raster_values, resolve
 from .spec import (
     _FOOTPRINT_KEYS,
     _FOOTPRINT_REQUIRED,

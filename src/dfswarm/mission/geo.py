@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
@@ -23,20 +22,16 @@ from pydantic import BaseModel
 
 from .spec import (
     AgentSpec,
-    EventSpec,
     Invalid,
     Loc,
-    ObstacleSpec,
     ScenarioSpec,
     TargetSpec,
-    TaskSpec,
     _show,
 )
 
 if TYPE_CHECKING:
     import pyproj
 
-    from ..core.grid import Grid
 
 EXTRA = 'pip install "dfswarm[geo]"'
 M = TypeVar("M", bound=BaseModel)
@@ -242,7 +237,7 @@ def _metric(frame: GeoFrame, rows: np.ndarray) -> list[list[float]]:
     return [[float(v) for v in r] for r in out]
 
 
-def _resolve_table(frame: GeoFrame, table: M, loc: Loc) -> M:
+def resolve_table(frame: GeoFrame, table: M, loc: Loc) -> M:
     """The table with its ``lonlat`` turned into the metric key it stands for."""
     value = table.lonlat  # type: ignore[attr-defined]
     if value is None:
@@ -273,68 +268,6 @@ def _resolve_table(frame: GeoFrame, table: M, loc: Loc) -> M:
     return replaced(table, **{key: _metric(frame, rows), "lonlat": None})
 
 
-def resolve(spec: ScenarioSpec, frame: GeoFrame, grid: Grid, base: Path) -> ScenarioSpec:
-    """``spec`` in the mission's metres: every ``lonlat`` transformed, every layer's features
-    added as obstacles, regions and targets (GeoTIFF regions are read by the builder)."""
-    from .geo_files import layer_tables
-
-    def each(tables: Sequence[M], loc: Loc) -> list[M]:
-        return [_resolve_table(frame, t, (*loc, i)) for i, t in enumerate(tables)]
-
-    agents = each(spec.agents, ("agents",))
-    events: list[EventSpec] = []
-    for i, e in enumerate(spec.events):
-        add = None if e.add is None else _resolve_table(frame, e.add, ("events", i, "add"))
-        events.append(replaced(e, add=add) if add is not e.add else e)
-    changes: dict[str, Any] = {"agents": agents, "events": events}
-    obstacles: list[ObstacleSpec] = each(spec.obstacles, ("obstacles",))
-    targets = None if spec.targets is None else each(spec.targets, ("targets",))
-    regions = None if spec.regions is None else each(spec.regions, ("regions",))
-    tasks = None
-    if spec.tasks is not None:
-        tasks = [
-            replaced(
-                t,
-                targets=each(t.targets, ("tasks", k, "targets")),
-                regions=each(t.regions, ("tasks", k, "regions")),
-            )
-            for k, t in enumerate(spec.tasks)
-        ]
-    for i, layer in enumerate(spec.layers):
-        loc: Loc = ("layers", i)
-        found: list[Any] = layer_tables(layer, frame, grid, base, loc, spec.footprints.keys())
-        if layer.role == "obstacle":
-            obstacles += found
-            continue
-        if tasks is None:
-            if layer.task is not None:
-                raise Invalid((*loc, "task"), "only for a file with [[tasks]]")
-            if layer.role == "demand":
-                regions = [*(regions or []), *found]
-            else:
-                targets = [*(targets or []), *found]
-            continue
-        k = _task_index(tasks, layer.task, loc)
-        key = "regions" if layer.role == "demand" else "targets"
-        tasks[k] = replaced(tasks[k], **{key: [*getattr(tasks[k], key), *found]})
-    changes.update(obstacles=obstacles, targets=targets, regions=regions, tasks=tasks)
-    out = spec.model_copy(update=changes)  # the given keys stay as the file set them
-    return out
-
-
-def _task_index(tasks: Sequence[TaskSpec], name: str | None, loc: Loc) -> int:
-    names = [t.name for t in tasks]
-    if name is None:
-        if len(tasks) == 1:
-            return 0
-        raise Invalid(
-            (*loc, "task"), f"missing required key (the file has tasks {', '.join(names)})"
-        )
-    if name not in names:
-        raise Invalid((*loc, "task"), f"unknown task {name!r} (known: {', '.join(names)})")
-    return names.index(name)
-
-
 def export_settings(spec: ScenarioSpec, counts: Sequence[int]) -> dict[str, list[Any]] | None:
     """``[agents.export]`` per agent (file order, then agents added by events in time order:
     ``counts`` gives each group's size in that order); None when no group has the table."""
@@ -350,4 +283,4 @@ def export_settings(spec: ScenarioSpec, counts: Sequence[int]) -> dict[str, list
     return out
 
 
-__all__ = ["EXTRA", "GeoFrame", "frame_of", "need", "resolve", "uses_geo"]
+__all__ = ["EXTRA", "GeoFrame", "export_settings", "frame_of", "need", "resolve_table", "uses_geo"]

@@ -5,7 +5,8 @@ vector layer (GeoJSON, GeoPackage, Shapefile: anything GDAL reads, through pyogr
 with shapely and its features become the metric spec tables of today — polygons keep-out
 zones (``role = "obstacle"``) or demand regions (``role = "demand"``), points targets
 (``role = "targets"``). Every problem is one line naming the file, the feature and what is
-wrong, raised before anything is simulated.
+wrong, raised before anything is simulated. :func:`resolve` turns a whole georeferenced spec
+into the metric spec of today (``lonlat`` keys through :mod:`dfswarm.mission.geo`).
 """
 
 from __future__ import annotations
@@ -14,18 +15,30 @@ import math
 import warnings
 from collections.abc import Collection, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
+from pydantic import BaseModel
 
 from .build_files import MIN_RASTER_LIMIT, RASTER_CELLS_FACTOR
-from .geo import GeoFrame, need
-from .spec import Invalid, LayerSpec, Loc, ObstacleSpec, RegionSpec, TargetSpec
+from .geo import GeoFrame, need, replaced, resolve_table
+from .spec import (
+    EventSpec,
+    Invalid,
+    LayerSpec,
+    Loc,
+    ObstacleSpec,
+    RegionSpec,
+    ScenarioSpec,
+    TargetSpec,
+    TaskSpec,
+)
 
 if TYPE_CHECKING:
     from ..core.grid import Grid
 
 GEOTIFF_SUFFIXES = (".tif", ".tiff")
+M = TypeVar("M", bound=BaseModel)
 
 
 def is_geotiff(name: str | None) -> bool:
@@ -295,3 +308,65 @@ def _level(
             f"{name}: {label(i)}: property {key!r} must be a finite number >= 0 (got {level:g})",
         )
     return level
+
+
+# --------------------------------------------------------------------------- the whole spec
+def resolve(spec: ScenarioSpec, frame: GeoFrame, grid: Grid, base: Path) -> ScenarioSpec:
+    """``spec`` in the mission's metres: every ``lonlat`` transformed, every layer's features
+    added as obstacles, regions and targets (GeoTIFF regions are read by the builder)."""
+
+    def each(tables: Sequence[M], loc: Loc) -> list[M]:
+        return [resolve_table(frame, t, (*loc, i)) for i, t in enumerate(tables)]
+
+    agents = each(spec.agents, ("agents",))
+    events: list[EventSpec] = []
+    for i, e in enumerate(spec.events):
+        add = None if e.add is None else resolve_table(frame, e.add, ("events", i, "add"))
+        events.append(replaced(e, add=add) if add is not e.add else e)
+    changes: dict[str, Any] = {"agents": agents, "events": events}
+    obstacles: list[ObstacleSpec] = each(spec.obstacles, ("obstacles",))
+    targets = None if spec.targets is None else each(spec.targets, ("targets",))
+    regions = None if spec.regions is None else each(spec.regions, ("regions",))
+    tasks = None
+    if spec.tasks is not None:
+        tasks = [
+            replaced(
+                t,
+                targets=each(t.targets, ("tasks", k, "targets")),
+                regions=each(t.regions, ("tasks", k, "regions")),
+            )
+            for k, t in enumerate(spec.tasks)
+        ]
+    for i, layer in enumerate(spec.layers):
+        loc: Loc = ("layers", i)
+        found: list[Any] = layer_tables(layer, frame, grid, base, loc, spec.footprints.keys())
+        if layer.role == "obstacle":
+            obstacles += found
+            continue
+        if tasks is None:
+            if layer.task is not None:
+                raise Invalid((*loc, "task"), "only for a file with [[tasks]]")
+            if layer.role == "demand":
+                regions = [*(regions or []), *found]
+            else:
+                targets = [*(targets or []), *found]
+            continue
+        k = _task_index(tasks, layer.task, loc)
+        key = "regions" if layer.role == "demand" else "targets"
+        tasks[k] = replaced(tasks[k], **{key: [*getattr(tasks[k], key), *found]})
+    changes.update(obstacles=obstacles, targets=targets, regions=regions, tasks=tasks)
+    out = spec.model_copy(update=changes)  # the given keys stay as the file set them
+    return out
+
+
+def _task_index(tasks: Sequence[TaskSpec], name: str | None, loc: Loc) -> int:
+    names = [t.name for t in tasks]
+    if name is None:
+        if len(tasks) == 1:
+            return 0
+        raise Invalid(
+            (*loc, "task"), f"missing required key (the file has tasks {', '.join(names)})"
+        )
+    if name not in names:
+        raise Invalid((*loc, "task"), f"unknown task {name!r} (known: {', '.join(names)})")
+    return names.index(name)

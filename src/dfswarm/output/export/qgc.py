@@ -31,6 +31,7 @@ def plan_document(run: RunData, plan: Plan) -> dict[str, Any]:
             "autoContinue": True,
             "doJumpId": i + 1,
             "AMSLAltAboveTerrain": None,
+            "AltitudeMode": 1,
             "Altitude": _number(it.params[6]),
         }
         for i, it in enumerate(plan.items)
