@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -204,8 +205,10 @@ def test_bad_map_files_are_one_line_and_exit_2(tmp_path, setup, expect):
 
         geom = shapely.box(lon, lat, lon + 0.001, lat + 0.001)
         crs = None if setup == "degrees_no_crs" else "EPSG:32632"  # states metres, holds degrees
-        pyogrio.raw.write(tmp_path / "z.gpkg", shapely.to_wkb([geom]), [], [], crs=crs,
-                          geometry_type="Polygon", driver="GPKG")  # fmt: skip
+        with warnings.catch_warnings():  # pyogrio warns of the missing CRS: that is the point
+            warnings.simplefilter("ignore")
+            pyogrio.raw.write(tmp_path / "z.gpkg", shapely.to_wkb([geom]), [], [], crs=crs,
+                              geometry_type="Polygon", driver="GPKG")  # fmt: skip
         extra = '[[layers]]\nfile = "z.gpkg"\nrole = "obstacle"\n'
     elif setup == "unknown_crs":
         domain = UTM.replace("EPSG:32632", "EPSG:999999")
