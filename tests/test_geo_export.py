@@ -122,7 +122,7 @@ def world(tmp_path_factory):
     sc = dfs.load_scenario(folder / "vienna.toml")
     res = dfs.simulate(sc)
     res.save(folder / "run", figure=False)
-    out, manifest = export_run(folder / "run", FORMATS)
+    out, manifest = export_run(folder / "run", FORMATS, scenario=sc)
     return {"folder": folder, "sc": sc, "res": res, "out": out, "manifest": manifest,
             "ds": load_trajectory(folder / "run")}  # fmt: skip
 
@@ -249,6 +249,7 @@ def test_bag_is_read_back_by_rosbags_and_poses_equal_the_trajectory(world):
         lat, lon = frame["origin_wgs84_lat_lon"]
         assert _to("EPSG:4326", UTM).transform(lon, lat) == pytest.approx((X0, Y0), abs=1e-6)
         counts: dict[str, int] = {}
+        grids: dict[str, list[np.ndarray]] = {}
         for conn, stamp, raw in r.messages():
             msg = r.deserialize(raw, conn.msgtype)
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
@@ -265,7 +266,9 @@ def test_bag_is_read_back_by_rosbags_and_poses_equal_the_trajectory(world):
                 assert p.z == pytest.approx(35.0)
             elif conn.topic == "/swarm/cost":
                 assert msg.data == ds["cost"].values[k]
-            elif conn.topic == "/swarm/desired":
+            if conn.topic in ("/swarm/desired", "/swarm/error"):
+                grids.setdefault(conn.topic, []).append(np.asarray(msg.data))
+            if conn.topic == "/swarm/desired":
                 assert (msg.info.width, msg.info.height) == world["sc"].grid.shape
                 assert msg.info.origin.position.x == 0.0 and len(msg.data) == world["sc"].grid.size
             elif conn.topic == "/swarm/footprints":
@@ -276,7 +279,12 @@ def test_bag_is_read_back_by_rosbags_and_poses_equal_the_trajectory(world):
     assert counts["/swarm/poses"] == T and counts["/swarm/cost"] == T
     assert counts["/swarm/footprints"] == T
     assert all(counts[f"/agent_{a}/odom"] == T for a in range(n_agents))
-    assert counts["/swarm/desired"] == counts["/swarm/error"] == 1
+    # the fields over the run: 100 frames recomputed from the mission, the last one the run's
+    assert counts["/swarm/desired"] == counts["/swarm/error"] == 100
+    scale = json.loads(custom["dfswarm.fields"])["tasks"]["task"]["scale"]
+    want = np.clip(np.rint(100 * np.maximum(ds["final_error"].values[0], 0) / scale), 0, 100)
+    assert np.array_equal(np.asarray(grids["/swarm/error"][-1]).reshape(want.shape[::-1]).T, want)
+    assert not np.array_equal(grids["/swarm/error"][0], grids["/swarm/error"][-1])
 
 
 def test_tracks_geojson_stays_outside_every_keep_out_zone(world):
@@ -316,7 +324,7 @@ def test_the_swarm_reaches_the_targets_given_in_another_crs(world):
 def test_a_failing_writer_leaves_no_export_directory(world, tmp_path, monkeypatch):
     from dfswarm.output.export import ros2bag
 
-    def broken(run, directory):
+    def broken(run, directory, scenario=None):
         (directory / "half-written").write_text("x")
         raise OSError(28, "No space left on device")
 
@@ -358,3 +366,13 @@ def test_the_bundled_survey_runs_and_exports_everything(tmp_path):
     assert len(list((tmp_path / "s" / "export" / "plans").glob("*.plan"))) == 8
     plan = json.loads((tmp_path / "s" / "export" / "plans" / "agent_0.plan").read_text())
     assert plan["mission"]["items"][-1]["command"] == 20  # finish = "return"
+    # dfswarm export reads the mission again for the bag's fields over time (checked against
+    # the run): 100 frames, as with run --export
+    p = _cli("export", "s", "--to", "ros2bag", "--out", "b", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    from ruamel.yaml import YAML
+
+    for bag in (tmp_path / "s" / "export" / "bag", tmp_path / "b" / "bag"):
+        info = YAML(typ="safe").load(bag / "metadata.yaml")["rosbag2_bagfile_information"]
+        fields = json.loads(info["custom_data"]["dfswarm.fields"])
+        assert len(fields["times_s"]) == 100 and fields["frames"].startswith("100 of 601")

@@ -158,7 +158,7 @@ def run(
             from ..output.export import read_run, write_exports
 
             (stage / "export").mkdir()
-            write_exports(read_run(stage), formats, stage / "export")
+            write_exports(read_run(stage), formats, stage / "export", sc)
     click.echo(
         f"{sc.name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "

@@ -31,11 +31,14 @@ def command() -> click.Command:
     @handled
     def export(run_dir: Path, to: str, out: Path | None, overwrite: bool) -> None:
         """Export the finished run in RUN_DIR (its trajectory.nc) for vehicles and GIS tools."""
+        from ..mission.load import load_scenario
         from ..output.export import ExportError, export_run, parse_formats
 
         try:
             formats = parse_formats(to)
-            target, manifest = export_run(run_dir, formats, out, overwrite=overwrite)
+            target, manifest = export_run(
+                run_dir, formats, out, overwrite=overwrite, load_scenario=load_scenario
+            )
         except ExportError as exc:
             raise BadInput(exc) from None
         files = sum(len(v["files"]) for v in manifest["formats"].values())

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -67,9 +67,12 @@ def check_formats(formats: Sequence[str], georeferenced: bool, where: str) -> No
             need(module, f"the {f} export")
 
 
-def write_exports(run: RunData, formats: Sequence[str], directory: Path) -> dict[str, Any]:
+def write_exports(
+    run: RunData, formats: Sequence[str], directory: Path, scenario: Any = None
+) -> dict[str, Any]:
     """Write ``formats`` of ``run`` into the existing, empty ``directory``; returns the
-    manifest (also written there as export.json)."""
+    manifest (also written there as export.json). ``scenario``, the run's own, lets the bag
+    carry the fields over time (:func:`dfswarm.output.export.ros2bag.field_frames`)."""
     from . import geojson, geotiff, qgc, ros2bag, wpl
 
     writers = {
@@ -77,7 +80,7 @@ def write_exports(run: RunData, formats: Sequence[str], directory: Path) -> dict
         "geotiff": lambda: geotiff.write(run, directory),
         "qgc": lambda: qgc.write(run, directory / "plans"),
         "wpl": lambda: wpl.write(run, directory / "wpl"),
-        "ros2bag": lambda: ros2bag.write(run, directory),
+        "ros2bag": lambda: ros2bag.write(run, directory, scenario),
     }
     manifest: dict[str, Any] = {
         "run": str(run.path),
@@ -99,14 +102,23 @@ def export_run(
     formats: Sequence[str],
     out: str | Path | None = None,
     overwrite: bool = False,
+    scenario: Any = None,
+    load_scenario: Callable[[str], Any] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Export the finished run in ``run_dir`` to ``out`` (default ``run_dir/export``): the
-    directory is complete or untouched. Returns it and its manifest."""
+    directory is complete or untouched. Returns it and its manifest. ``scenario`` (the run's),
+    or ``load_scenario`` to read it again from the file the run names, gives the bag the
+    fields over time."""
     run = read_run(run_dir)
     check_formats(formats, run.crs_wkt is not None, str(run_dir))
+    if scenario is None and load_scenario is not None and "ros2bag" in formats and run.source:
+        try:  # the mission file again, for the bag's fields over time (checked against the run)
+            scenario = load_scenario(run.source)
+        except Exception:  # moved, changed, or not loadable here: the final fields only
+            scenario = None
     target = Path(out) if out is not None else Path(run_dir) / EXPORT_DIR
     with run_directory(target, overwrite=overwrite) as stage:
-        manifest = write_exports(run, formats, stage)
+        manifest = write_exports(run, formats, stage, scenario)
     return target, manifest
 
 

@@ -7,8 +7,10 @@ simulated time (t = 0 is stamp 0), every message in the ``map`` frame:
   velocity from the recorded positions (finite differences, in the agent's own frame);
 - ``/swarm/cost`` (std_msgs/msg/Float64): the mission cost J;
 - ``/swarm/desired`` and ``/swarm/error`` (nav_msgs/msg/OccupancyGrid, ``/swarm/task_K/...``
-  with several tasks): the final time only (the run keeps the fields at its final time), cell
-  value = round(100 · value / scale), E clipped at 0 (the lack of resources), scale in metadata;
+  with several tasks): up to 100 frames over the run recomputed from the mission when the
+  exporter is given it and they provably are the run's (:func:`field_frames`), else the final
+  time only (a run directory keeps its fields at the final time); cell value =
+  round(100 · value / scale), E clipped at 0 (the lack of resources), scale in metadata;
 - ``/swarm/footprints`` (visualization_msgs/msg/MarkerArray): every recorded sample, a flat
   disk of the footprint's support radius at each present agent (a SPHERE_LIST marker per
   radius).
@@ -58,7 +60,9 @@ def stamp(t: float) -> int:
     return int(round(t * 1e9))
 
 
-def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
+def write(run: RunData, directory: Path, scenario: Any = None) -> list[dict[str, Any]]:
+    """Write ``bag/`` into ``directory``; with the run's ``scenario`` (optional), the
+    OccupancyGrids cover the run (:func:`field_frames`), else its final time."""
     rosbag2 = need("rosbags.rosbag2", "the ROS 2 bag export")
     from rosbags.typesys import Stores, get_typestore
 
@@ -151,7 +155,7 @@ def write(run: RunData, directory: Path) -> list[dict[str, Any]]:
                             twist=TwistCov(twist=twist, covariance=cov))  # fmt: skip
                 put(f"/agent_{a}/odom", odom_t, ns, odom)
             put("/swarm/footprints", markers_t, ns, _markers(T, h, run, agents, k, x, y, alt))
-        scales = _grids(T, put, header, run, ox, oy)
+        scales = _grids(T, put, header, run, ox, oy, scenario)
         meta["dfswarm.fields"] = json.dumps(scales)
         for key, value in meta.items():
             w.set_custom_data(key, value)
@@ -216,40 +220,70 @@ def _markers(
     return T["visualization_msgs/msg/MarkerArray"](markers=markers)
 
 
-def _grids(T: Any, put: Any, header: Any, run: RunData, ox: float, oy: float) -> dict[str, Any]:
-    """The final D* and max(0, E) of each task as OccupancyGrids; returns their scales."""
-    t = float(run.time[-1])
+MAX_GRID_FRAMES = 100  # OccupancyGrid frames at most, evenly spread over the recorded samples
+
+
+def field_frames(run: RunData, scenario: Any) -> dict[int, tuple[list[Any], list[Any]]] | None:
+    """D* and E per task at up to MAX_GRID_FRAMES recorded samples, recomputed from the run's
+    scenario (``Scenario.fields`` at the recorded positions, headings and times) — or None
+    when that cannot be the run's own fields: no scenario, agents lost, added or reassigned
+    (their DFs then differ from the first n agents'), or a recomputed final frame that does
+    not match ``trajectory.nc``'s (the scenario file changed since the run)."""
+    if scenario is None or scenario.events or scenario.random_losses is not None:
+        return None
+    n, T = run.n_agents, len(run.time)
+    if scenario.n_agents != n or tuple(scenario.grid.shape) != run.desired.shape[1:]:
+        return None
+    frames: dict[int, tuple[list[Any], list[Any]]] = {}
+    picks = np.unique(np.linspace(0, T - 1, min(T, MAX_GRID_FRAMES)).round().astype(int))
+    for k in picks.tolist():
+        fs = scenario.fields(run.positions[k], run.headings[k], float(run.time[k]))
+        frames[k] = ([np.array(d) for d in fs.desired], [np.array(e) for e in fs.error])
+    last = frames[T - 1]
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(run.desired))))
+    same = np.allclose(np.array(last[0]), run.desired, rtol=0, atol=tol) and np.allclose(
+        np.array(last[1]), run.error, rtol=0, atol=tol
+    )
+    return frames if same else None
+
+
+def _grids(
+    T: Any, put: Any, header: Any, run: RunData, ox: float, oy: float, scenario: Any = None
+) -> dict[str, Any]:
+    """D* and max(0, E) of each task as OccupancyGrids (recomputed frames, else the final
+    time only); returns what was published and the scales."""
     nx, ny = len(run.xs), len(run.ys)
     (x0, _), (y0, _) = run.bounds
-    info = T["nav_msgs/msg/MapMetaData"](
-        map_load_time=header(t).stamp,
-        resolution=float(run.dx),
-        width=nx,
-        height=ny,
-        origin=T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=x0 - ox, y=y0 - oy, z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-        ),
-    )
+    last = len(run.time) - 1
+    frames = field_frames(run, scenario)
+    if frames is None:
+        frames = {last: (list(run.desired), list(run.error))}
+        said = "the final time only (the run keeps its fields at the final time)"
+    else:
+        said = (f"{len(frames)} of {len(run.time)} recorded samples, evenly spread, recomputed "
+                "from the mission (checked: the final one equals trajectory.nc's)")  # fmt: skip
+
+    def info(t: float) -> Any:
+        return T["nav_msgs/msg/MapMetaData"](
+            map_load_time=header(t).stamp, resolution=float(run.dx), width=nx, height=ny,
+            origin=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=x0 - ox, y=y0 - oy, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+        )  # fmt: skip
+
     grid_t = "nav_msgs/msg/OccupancyGrid"
-    out: dict[str, Any] = {
-        "time_s": t,
-        "frames": "the final time only",
-        "cell": "round(100 * value / scale)",
-        "dx_dy": [run.dx, run.dy],
-        "tasks": {},
-    }
+    out: dict[str, Any] = {"frames": said, "times_s": [float(run.time[k]) for k in frames],
+                           "cell": "round(100 * value / scale), E clipped at 0",
+                           "dx_dy": [run.dx, run.dy], "tasks": {}}  # fmt: skip
     for k, name in enumerate(run.task_names):
-        scale = float(np.max(run.desired[k])) or 1.0
+        scale = max(float(np.max(d[k])) for d, _ in frames.values()) or 1.0
         prefix = "/swarm" if len(run.task_names) == 1 else f"/swarm/task_{k}"
-        for what, values in (("desired", run.desired[k]), ("error", np.maximum(run.error[k], 0.0))):
-            cells = np.clip(np.rint(100.0 * values / scale), 0, 100).astype(np.int8)
-            data = np.ascontiguousarray(cells.T).ravel()  # row-major, x fastest, from (x0, y0)
-            put(
-                f"{prefix}/{what}",
-                grid_t,
-                stamp(t),
-                T[grid_t](header=header(t), info=info, data=data),
-            )
+        for j, (desired, error) in frames.items():
+            t = float(run.time[j])
+            for what, values in (("desired", desired[k]), ("error", np.maximum(error[k], 0.0))):
+                cells = np.clip(np.rint(100.0 * values / scale), 0, 100).astype(np.int8)
+                data = np.ascontiguousarray(cells.T).ravel()  # row-major, x fastest, from (x0, y0)
+                put(f"{prefix}/{what}", grid_t, stamp(t),
+                    T[grid_t](header=header(t), info=info(t), data=data))  # fmt: skip
         out["tasks"][name] = {"topics": [f"{prefix}/desired", f"{prefix}/error"], "scale": scale}
     return out

@@ -50,6 +50,7 @@ class RunData:
 
     path: Path
     name: str
+    source: str  # the mission file the run came from (as the run recorded it)
     time: np.ndarray  # (T,) s
     positions: np.ndarray  # (T, N, 2); NaN before an agent joins
     headings: np.ndarray  # (T, N) rad
@@ -176,6 +177,7 @@ def read_run(path: str | Path) -> RunData:
     return RunData(
         path=p,
         name=str(a.get("scenario", p.name)),
+        source=str(a.get("source", "")),
         time=np.asarray(ds["time"].values, float),
         positions=pos[:, :, :2],
         headings=np.asarray(ds["headings"].values, float),
