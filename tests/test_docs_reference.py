@@ -80,7 +80,7 @@ def test_the_mission_reference_documents_every_key_the_schema_accepts():
         assert not missing, f"{model.__name__}: {missing} not in docs/reference/mission.md"
     # and each table's own section lists exactly its keys
     domain = next(s for s in sections if s.startswith("`[domain]`"))
-    assert re.findall(r"^\| `(\w+)` \|", domain, flags=re.M) == ["bounds", "spacing"]
+    assert re.findall(r"^\| `(\w+)` \|", domain, flags=re.M) == list(spec.DomainSpec.model_fields)
 
 
 def test_examples_are_cut_verbatim_from_the_files():

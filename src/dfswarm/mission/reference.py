@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 # the units a description may end with, in brackets: anything else is an error
-UNITS = ("length", "length/s", "length/s²", "s", "rad", "rad/s", "1/s", "steps")
+UNITS = ("length", "length/s", "length/s²", "s", "rad", "rad/s", "1/s", "steps", "m", "m/s", "deg")
 _UNIT = re.compile(r"\s*\[([^\[\]]+)\]\.?$")
 
 Example = Callable[[str], "tuple[str, str] | None"]  # header -> (TOML text, where it is from)

@@ -144,6 +144,8 @@ def mission_json_schema() -> dict[str, Any]:
     defs["VehicleSpec"]["allOf"] = _shape_conditions(
         "model", spec._VEHICLE_KEYS, needed, default=spec.VehicleSpec.model_fields["model"].default
     )
+    # a group's positions in the mission's frame, or as [lon, lat] on a map (dfswarm.mission.geo)
+    defs["AgentSpec"]["anyOf"] = [{"required": ["positions"]}, {"required": ["lonlat"]}]
     return out
 
 

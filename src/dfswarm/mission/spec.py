@@ -75,6 +75,11 @@ class DomainSpec(_Table):
     """The rectangle Q: [[xmin, xmax], [ymin, ymax]] [length]."""
     spacing: Positive
     """Grid cell size (the grid is cell-centred) [length]."""
+    # georeferencing (dfswarm.mission.geo): a projected CRS in metres, or a WGS 84 origin
+    crs: Name | None = None
+    """A projected CRS in metres that pyproj knows (e.g. "EPSG:32632"); bounds are in it."""
+    origin: Annotated[list[float], _exactly(2, "[lat, lon]")] | None = None
+    """[lat, lon] (WGS 84) of a local tangent plane; bounds are metres east/north of it [deg]."""
 
 
 class FootprintSpec(_Table):
@@ -166,6 +171,24 @@ class VehicleSpec(_Table):
     """Double integrator: the largest acceleration (required) [length/s²]."""
 
 
+class ExportSpec(_Table):
+    """``[agents.export]``: how the group's tracks become vehicle plans (dfswarm.output.export)."""
+
+    altitude: NonNegative | None = None
+    """Altitude above home of the plans, when the run has no altitude of its own [m]."""
+    speed: Positive | None = None
+    """Speed the vehicles fly the plan at [m/s]."""
+    tolerance: Positive | None = None
+    """The waypoints stay this close to the track [m]."""
+    finish: Literal["land", "return"] | None = None
+    """The plan's last item: land where the track ends, or return to launch."""
+
+
+# a georeferenced table's points as [lon, lat] (rows [t, lon, lat] for waypoints): checked and
+# turned into the mission's metres by dfswarm.mission.geo before anything is built
+LonLat = Annotated[list[Any], Field(min_length=1)]
+
+
 class AgentSpec(_Table):
     """``[[agents]]``: a group of agents with the same footprints, limits and law."""
 
@@ -178,8 +201,10 @@ class AgentSpec(_Table):
     weights: dict[str, NonNegative] | None = None
     """Task name → weight ω_ik of that task in this group's command (default: the tasks'
     weights)."""
-    positions: Points
-    """Initial positions, one [x, y] per agent [length]."""
+    positions: Points | None = None
+    """Initial positions, one [x, y] per agent (required unless lonlat is given) [length]."""
+    lonlat: LonLat | None = None
+    """On a map: initial positions as [lon, lat] (WGS 84) instead of positions [deg]."""
     headings: Any = Field(None, json_schema_extra={"anyOf": [{"type": "number"}, _NUMBERS]})
     # a number or one per agent: checked when the group is built
     """Initial heading: one number for the group or one per agent (default 0) [rad]."""
@@ -192,6 +217,8 @@ class AgentSpec(_Table):
     mission's."""
     vehicle: VehicleSpec | None = None
     """This group's vehicle model and its limits (default: the single integrator)."""
+    export: ExportSpec | None = None
+    """How this group's tracks become vehicle plans (dfswarm export)."""
 
 
 class TargetSpec(_Table):
@@ -212,6 +239,8 @@ class TargetSpec(_Table):
     """Time at which the targets appear (omitted: from the start) [s]."""
     vanish: Number | None = None
     """Time at which the targets vanish (omitted: never) [s]."""
+    lonlat: LonLat | None = None
+    """On a map: positions as [lon, lat], or waypoints as rows [t, lon, lat] [deg]."""
 
 
 class RegionSpec(_Table):
@@ -235,6 +264,15 @@ class RegionSpec(_Table):
     """Time at which the region appears (omitted: from the start) [s]."""
     vanish: Number | None = None
     """Time at which the region vanishes (omitted: never) [s]."""
+    lonlat: LonLat | None = None
+    """On a map: a disk's center as [lon, lat], or a polygon's vertices as [lon, lat] rows [deg]."""
+    # a GeoTIFF region in a georeferenced mission (dfswarm.mission.geo_files)
+    band: Annotated[int, Field(ge=1)] | None = None
+    """GeoTIFF: the band to read (default 1)."""
+    resampling: Literal["nearest", "bilinear", "cubic", "average", "max", "min"] | None = None
+    """GeoTIFF: how it is resampled onto the mission grid (default bilinear)."""
+    scale: NonNegative | None = None
+    """GeoTIFF: a factor on its values (after nodata → 0)."""
 
 
 class TaskSettings(_Table):
@@ -340,6 +378,30 @@ class ObstacleSpec(_Table):
     """Disk: the radius (required) [length]."""
     vertices: Annotated[list[Point], Field(min_length=3)] | None = None
     """Polygon: at least three [x, y] points; edges may not cross (required) [length]."""
+    lonlat: LonLat | None = None
+    """On a map: a disk's center as [lon, lat], or a polygon's vertices as [lon, lat] rows [deg]."""
+
+
+class LayerSpec(_Table):
+    """``[[layers]]``: a GIS vector file whose features become zones, regions or targets."""
+
+    file: Name
+    """A GeoJSON, GeoPackage or Shapefile, in any CRS (read with pyogrio)."""
+    role: Literal["obstacle", "demand", "targets"]
+    """What its features become: keep-out zones (polygons), demand regions (polygons) or targets
+    (points)."""
+    layer: Name | None = None
+    """Which layer of a multi-layer file (GeoPackage)."""
+    where: Name | None = None
+    """An OGR SQL condition on the features' properties, e.g. "kind = 'school'"."""
+    crs: Name | None = None
+    """The file's CRS, for a file that states none."""
+    level: NonNegative | Name | None = None
+    """Demand: the desired DF's value inside, a number or the name of a numeric property."""
+    footprint: Name | None = None
+    """Targets: the name of the targets' DF (a key of [footprints])."""
+    task: Name | None = None
+    """Demand and targets, in a file with several tasks: the task they belong to."""
 
 
 class CommunicationSpec(_Table):
@@ -396,6 +458,8 @@ class ScenarioSpec(_Table):
     """The safety filter's separation between agents (a control-barrier-function QP)."""
     obstacles: list[ObstacleSpec] = []
     """Keep-out zones no agent may enter (footprints still see into them)."""
+    layers: list[LayerSpec] = []
+    """GIS vector layers whose features become keep-out zones, demand regions or targets."""
 
     communication: CommunicationSpec | None = None
     """What each agent knows: global knowledge or a lossy communication graph."""
@@ -411,7 +475,7 @@ _FOOTPRINT_REQUIRED = {"gaussian": ("sigma",), "disk": ("radius",), "raster": ("
 _REGION_KEYS = {
     "disk": ("center", "radius"),
     "polygon": ("vertices",),
-    "raster": ("file", "bounds"),
+    "raster": ("file", "bounds", "band", "resampling", "scale"),
 }
 _REGION_COMMON = ("level", "appear", "vanish")
 _VEHICLE_KEYS = {
