@@ -12,6 +12,7 @@ import functools
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ import click
 EXIT_BAD_INPUT = 2
 EXIT_WRITE_FAILED = 1
 EXIT_RUN_FAILED = 3
+EXIT_CLUSTER = 4  # a Dask scheduler that does not answer, or went away (sweep)
 EXIT_INTERRUPTED = 130
 
 
@@ -32,6 +34,15 @@ class RunFailed(Exception):
     """Raised inside a command for a one-line ``error:`` and exit status 3."""
 
 
+class ClusterError(Exception):
+    """Raised inside a command for a one-line ``error:`` (then ``note``, one more line, if
+    any) and exit status 4: the cluster could not be reached or went away."""
+
+    def __init__(self, message: str, note: str = "") -> None:
+        super().__init__(message)
+        self.note = note
+
+
 def one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     return " ".join(text.split())
@@ -39,7 +50,8 @@ def one_line(exc: BaseException) -> str:
 
 def handled(func: Callable[..., Any]) -> Callable[..., Any]:
     """Bad input → ``error: ...`` (exit 2), a failed run → exit 3, an unwritable output →
-    exit 1, Ctrl-C → exit 130; never a traceback (``DFSWARM_DEBUG=1`` shows one)."""
+    exit 1, a cluster unreachable or lost → exit 4, Ctrl-C → exit 130; never a traceback
+    (``DFSWARM_DEBUG=1`` shows one)."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -57,6 +69,11 @@ def handled(func: Callable[..., Any]) -> Callable[..., Any]:
         except RunFailed as exc:
             click.echo(f"error: the run failed: {one_line(exc)}", err=True)
             sys.exit(EXIT_RUN_FAILED)
+        except ClusterError as exc:
+            click.echo(f"error: {one_line(exc)}", err=True)
+            if exc.note:
+                click.echo(" ".join(exc.note.split()), err=True)
+            sys.exit(EXIT_CLUSTER)
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(EXIT_INTERRUPTED)
@@ -149,7 +166,7 @@ class Progress:
 
     def __init__(self, label: str) -> None:
         self.label = label
-        self.bar = None
+        self.bar: Any = None  # a tqdm bar, made at the first step
 
     def __call__(self, step: int, steps: int) -> None:
         if self.bar is None:
@@ -168,6 +185,28 @@ class Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+class ProgressLines:
+    """Progress as plain lines on stderr, for when it is not a terminal (a log file, CI, a
+    batch job), where a bar would be noise: a line at the first call, at each further tenth
+    of the total (``parts``) or after ``every_s`` seconds, whichever comes first, and at the
+    end. Called as ``(done, total)``."""
+
+    def __init__(self, label: str, unit: str, parts: int = 10, every_s: float = 10.0) -> None:
+        self.label, self.unit, self.parts, self.every_s = label, unit, parts, every_s
+        self.start = time.monotonic()
+        self.part, self.next_t = -1, self.start + every_s
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        part = done * self.parts // total if total else self.parts
+        if done < total and part <= self.part and now < self.next_t:
+            return
+        pct = 100 * done // total if total else 100
+        click.echo(f"{self.label}: {done}/{total} {self.unit} ({pct} %), "
+                   f"{now - self.start:.0f} s", err=True)  # fmt: skip
+        self.part, self.next_t = part, now + self.every_s
 
 
 _interrupt_pending: list[bool] = []  # a Ctrl-C swallowed by a C callback, still to act on

@@ -20,7 +20,8 @@ A value is a list (the values to take), ``{range = N}`` or ``{range = [start, st
 ``seed``, the run's ``seed`` parameter), or one plain value (fixed for every run). ``seed`` is
 the one key that is not the scenario's. Every combination is applied to the base file's
 parsed TOML and validated by the scenario loader before anything runs; a problem is one line
-naming the sweep file and the key.
+naming the sweep file and the key. The number of runs is counted from the parameters before
+any is expanded, and a sweep of more than ``max_runs`` (default :data:`MAX_RUNS`) is refused.
 """
 
 from __future__ import annotations
@@ -29,9 +30,11 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import os
 import re
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,6 +46,10 @@ TOP_KEYS = ("base", "mode", "duration", "parameters", "plot")
 GENERATOR_KEYS = {"random", "seed", "range"}
 # tables a parameter may create when the base file leaves them out
 OPTIONAL_TABLES = ("controller", "simulation", "losses", "task")
+# a sweep past this many runs is refused unless asked for (``max_runs``, ``--max-runs``): every
+# run is validated first (about 0.6 ms each for fig4a) and gets a file and a Dask task
+MAX_RUNS = 10_000
+MAX_RANDOM_POINTS = 1_000_000  # {random = N}: N points per run, drawn for every run's check
 
 
 class SweepError(ScenarioError):
@@ -72,7 +79,7 @@ class Sweep:
     base_doc: dict[str, Any]
     mode: str
     duration: float | None
-    parameters: dict[str, list[Any]]  # dotted key -> the values it takes
+    parameters: dict[str, Sequence[Any]]  # dotted key -> the values it takes (a list, a range)
     metric: str
     x: str | None
     runs: tuple[dict[str, Any], ...]  # every combination: dotted key -> value
@@ -152,7 +159,9 @@ def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _values(file: str, key: str, spec: Any) -> list[Any]:
+def _values(file: str, key: str, spec: Any) -> Sequence[Any]:
+    """The values one parameter takes; ``{range = ...}`` stays a lazy ``range``."""
+
     def bad(problem: str) -> SweepError:
         return SweepError(file, f"parameters.{key}", problem)
 
@@ -170,11 +179,11 @@ def _values(file: str, key: str, spec: Any) -> list[Any]:
             if set(spec) != {"range"}:
                 raise bad("{range = ...} takes no other key")
             if isinstance(r, int) and not isinstance(r, bool) and r >= 1:
-                return list(range(r))
+                return range(r)
             if (isinstance(r, list) and len(r) == 2
                     and all(isinstance(x, int) and not isinstance(x, bool) for x in r)
                     and r[0] < r[1]):  # fmt: skip
-                return list(range(r[0], r[1]))
+                return range(r[0], r[1])
             raise bad(f"range must be an integer >= 1 or [start, stop] (got {r!r})")
         if "random" in spec:
             n, seed = spec["random"], spec.get("seed")
@@ -182,6 +191,8 @@ def _values(file: str, key: str, spec: Any) -> list[Any]:
             if not ns or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 1
                                  for x in ns):  # fmt: skip
                 raise bad(f"random must be a number of points >= 1 or a list of them (got {n!r})")
+            if max(ns) > MAX_RANDOM_POINTS:
+                raise bad(f"random = {max(ns)}: more than {MAX_RANDOM_POINTS:,} points per run")
             if seed is not None and not (isinstance(seed, int) and not isinstance(seed, bool)
                                          and seed >= 0):  # fmt: skip
                 raise bad(f"seed must be an integer >= 0 (got {seed!r})")
@@ -200,15 +211,48 @@ def _base_path(file: Path, base: Any) -> Path:
         return p
     if base in bundled_scenarios():
         return bundled_path(base)
+    if p.exists():  # a FIFO, a device, a directory: reading it could block or never end
+        raise SweepError(str(file), "base", f"{p}: not a file")
     raise SweepError(str(file), "base", f"no such scenario file or bundled scenario: {base!r}")
 
 
-def load_sweep(path: str | os.PathLike) -> Sweep:
-    """Read, expand and validate a sweep file (every combination); SweepError if it is bad."""
+def count(values: Sequence[Any]) -> int:
+    """How many values a parameter takes, by arithmetic (a range may hold 10^18 of them)."""
+    if isinstance(values, range):
+        return max(0, (values.stop - values.start + values.step - 1) // values.step)
+    return len(values)
+
+
+def _check_runs(label: str, values: dict[str, Sequence[Any]], mode: str, max_runs: int) -> int:
+    """The number of runs, counted before any is made; SweepError past ``max_runs``."""
+    sizes = {k: count(v) for k, v in values.items()}
+    n = math.prod(sizes.values()) if mode == "grid" else max(sizes.values())
+    if n > max_runs:
+        widest = max(sizes, key=lambda k: sizes[k])
+        many = [f"{sizes[k]:,}" for k in sizes if sizes[k] > 1]
+        how = f" ({' x '.join(many)})" if mode == "grid" and len(many) > 1 else ""
+        raise SweepError(label, f"parameters.{widest}",
+                         f"the sweep has {n:,} runs{how}, more than the limit of "
+                         f"{max_runs:,} (--max-runs raises it)")  # fmt: skip
+    return n
+
+
+def _readable(label: str, file: Path) -> None:
+    """A sweep file must be a regular file: /dev/zero never ends, a FIFO blocks (as validate)."""
+    if not file.exists():
+        raise SweepError(label, "", "no such file")
+    if not file.is_file():
+        raise SweepError(label, "", "not a file")
+
+
+def load_sweep(path: str | os.PathLike, max_runs: int = MAX_RUNS) -> Sweep:
+    """Read, expand and validate a sweep file (every combination); SweepError if it is bad,
+    including a sweep of more than ``max_runs`` runs (counted before any is expanded)."""
     from ..output.metrics import METRICS
 
     file = Path(path)
     label = str(path)
+    _readable(label, file)
     try:
         doc = tomllib.loads(file.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -245,19 +289,19 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             except ValueError as exc:
                 raise SweepError(label, f"parameters.{key}", str(exc)) from None
         values[key] = _values(label, key, spec)
-        if key == "seed" and not all(
-            isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values[key]
-        ):
+        if key == "seed" and not _seeds_ok(values[key]):
             raise SweepError(label, "parameters.seed", "seeds must be integers >= 0")
+    if mode == "list":
+        lengths = {k: count(v) for k, v in values.items() if count(v) > 1}
+        if len(set(lengths.values())) > 1:
+            k = max(lengths, key=lambda k: lengths[k])
+            raise SweepError(label, f"parameters.{k}",
+                             f"mode 'list' needs lists of one length (got {lengths})")  # fmt: skip
+    _check_runs(label, values, mode, max_runs)
     if mode == "grid":
         combos = [dict(zip(values, c, strict=True)) for c in itertools.product(*values.values())]
     else:
-        lengths = {k: len(v) for k, v in values.items() if len(v) > 1}
-        if len(set(lengths.values())) > 1:
-            k = max(lengths, key=lengths.get)
-            raise SweepError(label, f"parameters.{k}",
-                             f"mode 'list' needs lists of one length (got {lengths})")  # fmt: skip
-        n = max([len(v) for v in values.values()])
+        n = max(len(v) for v in values.values())
         combos = [{k: v[i if len(v) > 1 else 0] for k, v in values.items()} for i in range(n)]
     plot = doc.get("plot", {})
     if not isinstance(plot, dict) or set(plot) - {"metric", "x"}:
@@ -272,6 +316,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     for params in combos:
         scenario_doc(sweep, params, validate=True)
     return sweep
+
+
+def _seeds_ok(values: Sequence[Any]) -> bool:
+    if isinstance(values, range):  # a range holds integers: only its first can be negative
+        return values.start >= 0
+    return all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)
 
 
 def scenario_doc(sweep: Sweep, params: dict[str, Any], validate: bool = False) -> dict[str, Any]:
