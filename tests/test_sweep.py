@@ -36,6 +36,10 @@ duration = 1.0
 """
 
 
+# the scheduler's HTTP routes on a free port, not 8787 (another Dask on this machine may hold it)
+FREE_HTTP_PORT = {"dashboard_address": "127.0.0.1:0"}
+
+
 @pytest.fixture
 def base(tmp_path):
     (tmp_path / "base.toml").write_text(MISSION)
@@ -114,7 +118,8 @@ def _runs(out):
 def cluster():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as c:  # fmt: skip
+                                  dashboard_address=None, scheduler_kwargs=FREE_HTTP_PORT
+                                  ) as c:  # fmt: skip
         yield c
 
 
@@ -209,7 +214,8 @@ def test_a_run_whose_workers_all_died_is_not_a_result(base):
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster:  # fmt: skip
+                          dashboard_address=None, scheduler_kwargs=FREE_HTTP_PORT
+                          ) as cluster:  # fmt: skip
             with Client(cluster, set_as_default=False) as c:
                 with pytest.raises(ClusterLost) as err:
                     sweep(f, out, scheduler=cluster.scheduler_address, progress=kill_the_worker)

@@ -209,7 +209,7 @@ def test_a_lost_scheduler_stops_the_sweep_and_the_same_command_finishes_it(
     k = len(done)
     assert 2 <= k < N  # finished runs kept; the kill came mid-sweep
     err = "\n".join(run.err)
-    assert "Traceback" not in err and "CancelledError" not in err, err
+    assert "Traceback" not in err, err
     resume = f"dfswarm sweep {sweep_file} --out {out} --scheduler {address}"
     lost, error, summary = _not_progress(run.err)
     assert lost == f"lost the Dask scheduler {address}; waiting up to 3 s for it to return"
@@ -217,6 +217,7 @@ def test_a_lost_scheduler_stops_the_sweep_and_the_same_command_finishes_it(
                      f"{k} of {N} runs done, {N - k} left; to resume: {resume}")  # fmt: skip
     assert re.fullmatch(rf"Dask's log: \d+ lines in {re.escape(str(out))}/dask\.log \(.*\)",
                         summary)  # fmt: skip
+    assert "CancelledError" not in "\n".join([*run.err[:-1]])  # but as Dask's last words
     assert "Traceback" in (out / "dask.log").read_text()  # Dask's own, kept out of the terminal
     assert not (out / "table.parquet").exists()
     # the run that failed by itself is among the results, recorded as failed

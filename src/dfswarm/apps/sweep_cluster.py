@@ -104,6 +104,9 @@ def local_cluster(workers: int | None = None, processes: bool = True) -> Any:
             threads_per_worker=1,
             processes=processes,
             dashboard_address=None,
+            # no dashboard, but the scheduler's HTTP routes still listen: on a free port, not
+            # on 8787 (taken by any other Dask on the machine, which made a warning)
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
         )
 
 
@@ -169,9 +172,7 @@ class _Log(logging.Handler):
             if record.levelno >= logging.WARNING:
                 self.warnings += 1
                 said = " ".join(record.getMessage().split())
-                if not said and record.exc_info and record.exc_info[0] is not None:
-                    said = record.exc_info[0].__name__  # an empty line and a traceback
-                self.last = said[:160] or self.last
+                self.last = said[:160] or self.last  # some are an empty line and a traceback
         except Exception:  # a log line that cannot be written must not stop the sweep
             self.handleError(record)
 
