@@ -10,6 +10,10 @@ integral (Eq. 15). Two backends give the same answers:
 * ``"reference"`` — every agent over every cell, written plainly in NumPy (for tests and as
   the benchmark's dense baseline).
 
+A footprint without a compiled kernel (:func:`dfswarm.core.footprints.kernel_code`) is
+evaluated on the fast backend by its own ``evaluate`` over each agent's window
+(:mod:`dfswarm.core.window`), its group only: the others keep their kernels.
+
 Everything here is pure: arrays in, arrays out.
 """
 
@@ -20,10 +24,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import incremental, kernels, pf_kernels, splat
+from . import incremental, kernels, pf_kernels, splat, window
 from .binding import Local, Slot
 from .fieldpass import PassBuffers, error_fields, new_buffers, tiles_of
-from .footprints import Footprint
+from .footprints import GAUSSIAN, NO_KERNEL, Footprint, kernel_code
 from .grid import Grid
 from .jit import resolve_threads, use_threads
 from .pfkernel import pf_weight_masked
@@ -42,6 +46,7 @@ class _Group(NamedTuple):
     ras: np.ndarray
     agents: np.ndarray
     weights: np.ndarray
+    code: int  # the compiled kernel's code (footprints.GAUSSIAN, ...) or NO_KERNEL
 
 
 class Engine:
@@ -128,6 +133,7 @@ class Engine:
                     np.ascontiguousarray(fp.raster_values(), dtype=float),
                     np.array([s.agent for s in members], dtype=np.int64),
                     np.array([s.weight for s in members], dtype=float),
+                    kernel_code(fp),
                 )
             )
 
@@ -149,18 +155,20 @@ class Engine:
         fp = footprint.resolve(h)
         prm = np.ascontiguousarray(fp.params(h), dtype=float)
         ras = np.ascontiguousarray(fp.raster_values(), dtype=float)
-        return self._splat(fp, prm, ras, pos, np.ascontiguousarray(th), out)
+        return self._splat(fp, kernel_code(fp), prm, ras, pos, np.ascontiguousarray(th), out)
 
-    def _splat(self, fp: Footprint, prm, ras, pos, th, out) -> np.ndarray:
-        """out += Σ_i D_i for a resolved footprint and its kernel parameters."""
+    def _splat(self, fp: Footprint, code: int, prm, ras, pos, th, out) -> np.ndarray:
+        """out += Σ_i D_i for a resolved footprint, its kernel's code and parameters."""
         if self.backend == "reference":
             X, Y = self.mesh()
             for p, a in zip(pos, th, strict=True):
                 out += fp.evaluate(X - p[0], Y - p[1], a)[0]
             return out
+        if code == NO_KERNEL:
+            return window.splat(fp, self.grid, self.mesh(), pos, th, out)
         g = self.grid
         use_threads(self.threads, len(pos) * _window_cells(prm[3], g))
-        splat.splat(fp.kind, prm, ras, pos, th, *g.origin, g.dx, g.dy, out)
+        splat.splat(code, prm, ras, pos, th, *g.origin, g.dx, g.dy, out)
         return out
 
     def desired(self, k: int, t: float) -> np.ndarray:
@@ -204,7 +212,8 @@ class Engine:
         for grp in self.groups:
             a = grp.agents
             if mask is None:
-                self._splat(grp.footprint, grp.prm, grp.ras, pos[a], th[a], current[grp.task])
+                self._splat(grp.footprint, grp.code, grp.prm, grp.ras, pos[a], th[a],
+                            current[grp.task])  # fmt: skip
             else:
                 use_threads(self.threads, len(a) * _window_cells(grp.prm[3], g) * mask.mean())
                 splat.splat_tiles(grp.prm, np.ascontiguousarray(pos[a]), *g.origin, g.dx, g.dy,
@@ -222,7 +231,7 @@ class Engine:
             last is None
             or last[0].shape != pos.shape
             or not all(task.is_static for task in self.tasks)
-            or any(grp.footprint.kind != 0 for grp in self.groups)
+            or any(grp.code != GAUSSIAN for grp in self.groups)
         ):
             return None
         if self._reach is None or len(self._reach) != len(pos):
@@ -325,12 +334,13 @@ class Engine:
 
 
 class FieldState:
-    """The fields of one instant and the per-agent questions the laws ask of them."""
-
-    descent_optional = True  # local(descent=False) is cheaper than local()
+    """The fields of one instant and the per-agent questions the laws ask of them (the global
+    implementation of :class:`dfswarm.core.fields.Fields`)."""
 
     def __init__(self, engine: Engine, pos, th, t, current: list[np.ndarray], todo=None):
         self.engine = engine
+        # local(descent=False) is cheaper than local() on the kernels only
+        self.descent_optional = engine.backend == "fast"
         self.positions = pos
         self.headings = th
         self.time = t
@@ -418,14 +428,17 @@ class FieldState:
                 out = _local_dense(
                     eng, grp.footprint, self.positions[ids], self.headings[ids], w, e, radius
                 )
+            elif grp.code == NO_KERNEL:
+                out = window.local(grp.footprint, eng.grid, eng.mesh(), self.positions[ids],
+                                   self.headings[ids], w, e, float(radius))  # fmt: skip
             else:
                 out = np.zeros((len(ids), 5))
-                if not descent and grp.footprint.kind == 0:
+                if not descent and grp.code == GAUSSIAN:
                     w = np.zeros((0, 0))  # the kernel skips its dot products with W
                 g = eng.grid
                 use_threads(eng.threads, len(ids) * _window_cells(max(grp.prm[3], radius), g))
                 kernels.local(
-                    grp.footprint.kind, grp.prm, grp.ras,
+                    grp.code, grp.prm, grp.ras,
                     np.ascontiguousarray(self.positions[ids]),
                     np.ascontiguousarray(self.headings[ids]),
                     g.origin[0], g.origin[1], g.dx, g.dy, w, e, float(radius), out,

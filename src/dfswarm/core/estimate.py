@@ -28,18 +28,19 @@ import math
 import numba as nb
 import numpy as np
 
+from .footprints import GAUSSIAN, NO_KERNEL, kernel_code
 from .kernels import (
     _JIT,
     _PAR,
     _add_row,
     _blocks,
-    _cell,
     _chord,
     _gauss_lim,
     _local_gauss,
     _local_shape,
     _span,
     _turn,
+    _value,
 )
 
 # agents per parallel block: each block zeroes its own scratch grids (nx × ny), so blocks are
@@ -50,16 +51,6 @@ SCRATCH_BLOCKS = 128
 # Python-level kernels pick serial or parallel and cannot be called from compiled code)
 _local_gauss_serial = _local_gauss.serial
 _local_shape_serial = _local_shape.serial
-
-
-@nb.njit(**_JIT)
-def _value(kind, prm, ras, ox, oy, c, s):
-    if kind == 0:
-        lim, inv = _gauss_lim(prm)
-        d2 = ox * ox + oy * oy
-        return prm[0] * math.exp(-d2 * inv) if d2 < lim else 0.0
-    v, _, _, _ = _cell(kind, prm, ras, ox, oy, c, s)
-    return v
 
 
 @nb.njit(**_JIT)
@@ -99,7 +90,7 @@ def _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, 
     a0, a1 = _span(px, supp, x0, dx, out.shape[0])
     b0, b1 = _span(py, supp, y0, dy, out.shape[1])
     ja, jb = max(b0, j0), min(b1, j1)
-    if kind == 0:  # separable: a·e^(−ox²/σ²)·e^(−oy²/σ²) inside the cut d² < lim
+    if kind == GAUSSIAN:  # separable: a·e^(−ox²/σ²)·e^(−oy²/σ²) inside the cut d² < lim
         _gauss_rows(prm, px, py, sign, x0, y0, dx, dy, max(a0, i0), min(a1, i1), ja, jb, out)
         return
     for i in range(max(a0, i0), min(a1, i1)):
@@ -157,7 +148,7 @@ def _local_block(own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, 
                     W[i, j] = (2.0 * e if power == 2.0 else power * e ** (power - 1.0)) * sw
                 else:
                     W[i, j] = 0.0
-        if own_kind == 0:
+        if own_kind == GAUSSIAN:
             _local_gauss_serial(own_kind, own_prm, own_ras, pos[a : a + 1], th[a : a + 1],
                                 x0, y0, dx, dy, W, E, R, one, first)  # fmt: skip
         else:
@@ -328,14 +319,18 @@ def _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0, dx,
 
 
 def footprint_tables(footprints, spacing: float):
-    """(kinds, prms, ras, ras_shape) of resolved footprints, for the kernels above."""
+    """(kinds, prms, ras, ras_shape) of resolved footprints, for the kernels above; ValueError
+    for a footprint without a compiled kernel (these kernels splat every DF an agent knows)."""
     fps = [fp.resolve(spacing) for fp in footprints]
+    for fp in fps:
+        if kernel_code(fp) == NO_KERNEL:
+            raise ValueError(no_kernel_message(fp))
     prm = [np.asarray(fp.params(spacing), dtype=float) for fp in fps]
     rs = [np.asarray(fp.raster_values(), dtype=float) for fp in fps]
     P = max(len(p) for p in prm)
     m = max(r.shape[0] for r in rs)
     n = max(r.shape[1] for r in rs)
-    kinds = np.array([fp.kind for fp in fps], dtype=np.int64)
+    kinds = np.array([kernel_code(fp) for fp in fps], dtype=np.int64)
     prms = np.zeros((len(fps), P))
     ras = np.zeros((len(fps), m, n))
     shape = np.zeros((len(fps), 2), dtype=np.int64)
@@ -344,3 +339,11 @@ def footprint_tables(footprints, spacing: float):
         ras[f, : r.shape[0], : r.shape[1]] = r
         shape[f] = r.shape
     return kinds, prms, ras, shape
+
+
+def no_kernel_message(fp) -> str:
+    return (
+        f"footprint {type(fp).__name__} has no compiled kernel, and decentralised knowledge "
+        "(communication.knowledge = 'neighbors' or 'gossip') computes every agent's estimate "
+        "with the kernels: use gaussian, disk or raster footprints there, or global knowledge"
+    )

@@ -7,30 +7,50 @@ its *support*: the radius beyond which value and derivatives vanish. An untrunca
 no support in theory; numerically it is cut at 6.1 σ, where e^(−d²/σ²) < 1e−16 of the peak, so
 results are exact to double precision while work stays local.
 
-Each footprint carries a ``kind`` code and a flat ``params`` vector so the compiled kernels in
-:mod:`dfswarm.kernels` evaluate it without Python objects.
+The three built-in shapes have compiled kernels (:mod:`dfswarm.core.kernels`, ``splat`` and
+``estimate``), which read a flat ``params`` vector and dispatch on the named code ``kind``
+(:data:`GAUSSIAN`, :data:`DISK`, :data:`RASTER`). Any other footprint — a user's subclass, or
+a subclass of a built-in that changes what it computes — has no kernel (:func:`kernel_code`
+gives :data:`NO_KERNEL`) and the fast backend evaluates it with its own ``evaluate`` over each
+agent's window (:mod:`dfswarm.core.window`): never a kernel written for another shape.
+
+Shapes a mission file can name (``shape = "gaussian"``) are registered in :data:`FOOTPRINTS`
+with :func:`register_footprint`; a new shape is one class and one call (see
+docs/guide/extending.md).
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from .params import Bounds, Param, check_params, param, params_of
+from .registry import Registry
+
+# the compiled kernels' codes (core/kernels.py, splat.py, estimate.py dispatch on these names)
 GAUSSIAN, DISK, RASTER = 0, 1, 2
+NO_KERNEL = -1  # no compiled kernel: the fast backend evaluates the footprint in NumPy
 _GAUSS_CUT = 6.1  # e^(-6.1²) ≈ 4e-17: beyond this an untruncated Gaussian is zero in float64
 
 Derivatives = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 class Footprint(ABC):
-    """Interface of an agent descriptor function."""
+    """Interface of an agent descriptor function.
 
-    kind: ClassVar[int]
+    A subclass states its ``support`` and ``evaluate``s the DF and its pose derivatives at
+    offsets; ``params`` is what the compiled kernels read (a footprint without a kernel may
+    return any vector: its ``params(spacing)[3]`` is not read, ``support`` is). ``kind`` is the
+    compiled kernel's code, meaningful only for the built-in classes (:func:`kernel_code`).
+    """
+
+    kind: ClassVar[int] = NO_KERNEL
     oriented: bool = False
 
     @property
@@ -42,9 +62,10 @@ class Footprint(ABC):
     def evaluate(self, ox: np.ndarray, oy: np.ndarray, heading: float = 0.0) -> Derivatives:
         """Value and pose derivatives at offsets ``(ox, oy) = q − p``."""
 
-    @abstractmethod
     def params(self, spacing: float) -> np.ndarray:
-        """Flat parameter vector for the compiled kernels (``spacing``: the grid cell size)."""
+        """Flat parameter vector for the compiled kernels (``spacing``: the grid cell size);
+        entry 3 is the support on that grid."""
+        return np.array([0.0, 0.0, 0.0, self.resolve(spacing).support])
 
     def raster_values(self) -> np.ndarray:
         return np.zeros((1, 1))
@@ -68,16 +89,13 @@ class Footprint(ABC):
 class GaussianFootprint(Footprint):
     """``a·exp(−|q−p|²/σ²)`` for ``|q−p| < radius`` (Eq. 19; Eq. 22 is σ² → 1.8 σ²)."""
 
-    amplitude: float = 1.0
-    sigma: float = 1.0
-    radius: float | None = None
+    amplitude: float = param(1.0, gt=0)
+    sigma: float = param(1.0, gt=0, required=True)
+    radius: float | None = param(None, gt=0, doc="no radius: untruncated")
     kind: ClassVar[int] = GAUSSIAN
 
     def __post_init__(self) -> None:
-        _positive("amplitude", self.amplitude)
-        _positive("sigma", self.sigma)
-        if self.radius is not None:
-            _positive("radius", self.radius)
+        check_params(self)
 
     @property
     def support(self) -> float:
@@ -116,16 +134,13 @@ class DiskFootprint(Footprint):
     move a uniform footprint at all. ``edge=None`` uses the grid cell size.
     """
 
-    amplitude: float = 1.0
-    radius: float = 1.0
-    edge: float | None = None
+    amplitude: float = param(1.0, gt=0)
+    radius: float = param(1.0, gt=0, required=True)
+    edge: float | None = param(None, gt=0, doc="edge ramp width; none: one grid cell")
     kind: ClassVar[int] = DISK
 
     def __post_init__(self) -> None:
-        _positive("amplitude", self.amplitude)
-        _positive("radius", self.radius)
-        if self.edge is not None:
-            _positive("edge", self.edge)
+        check_params(self)
 
     def _edge(self) -> float:
         return self.edge if self.edge is not None else self.radius / 20.0
@@ -171,7 +186,7 @@ class RasterFootprint(Footprint):
     """
 
     values: np.ndarray
-    cell: float
+    cell: float = param(gt=0)
     oriented: bool = False
     source: str = field(default="<array>")
     kind: ClassVar[int] = RASTER
@@ -182,7 +197,7 @@ class RasterFootprint(Footprint):
             raise ValueError(f"raster must be a non-empty 2-D array (got shape {v.shape})")
         if not np.isfinite(v).all() or (v < 0).any():
             raise ValueError("raster values must be finite and >= 0")
-        _positive("cell", self.cell)
+        check_params(self)
         # store in field layout [ix, iy] (x to the right, y up), agent at the array centre
         object.__setattr__(self, "values", np.ascontiguousarray(v[::-1, :].T))
 
@@ -260,6 +275,89 @@ def load_raster(path: str | Path) -> np.ndarray:
     return arr / (255.0 if mode == "1" and arr.max() > 1 else scale)
 
 
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be > 0 (got {value})")
+# --------------------------------------------------------------------------- kernels
+_KERNEL_OWNERS: dict[int, type[Footprint]] = {
+    GAUSSIAN: GaussianFootprint,
+    DISK: DiskFootprint,
+    RASTER: RasterFootprint,
+}
+_COMPUTED = ("evaluate", "params", "raster_values", "resolve", "support")
+
+
+def kernel_code(fp: Footprint) -> int:
+    """The code of the compiled kernel that computes ``fp``, or :data:`NO_KERNEL`.
+
+    A kernel computes its own class's ``evaluate``: an instance of that class (or of a
+    subclass that overrides none of what the kernel reproduces) gets its code; any other
+    footprint gets NO_KERNEL, whatever ``kind`` it declares."""
+    cls = type(fp)
+    owner = _KERNEL_OWNERS.get(getattr(cls, "kind", NO_KERNEL))
+    if owner is None or not isinstance(fp, owner):
+        return NO_KERNEL
+    if any(getattr(cls, name) is not getattr(owner, name) for name in _COMPUTED):
+        return NO_KERNEL
+    return owner.kind
+
+
+# --------------------------------------------------------------------------- the registry
+class Files(Protocol):
+    """What a shape's builder may read from the mission's files (given by the mission layer)."""
+
+    def raster(self, key: str) -> tuple[np.ndarray, str]:
+        """The 2-D array (finite, >= 0) in the file the table's ``key`` names, and its path."""
+        ...
+
+
+Build = Callable[[Mapping[str, Any], Files], Footprint]
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A footprint shape a mission file can name: its class, the keys its table takes
+    (beyond ``shape``) and how a table becomes a footprint (the given keys only)."""
+
+    name: str
+    cls: type[Footprint]
+    params: tuple[Param, ...]
+    build: Build
+
+
+FOOTPRINTS: Registry[Shape] = Registry("footprint shape")
+
+
+def register_footprint(
+    name: str,
+    cls: type[Footprint],
+    *,
+    params: tuple[Param, ...] | None = None,
+    build: Build | None = None,
+    replace: bool = False,
+) -> type[Footprint]:
+    """Let mission files name ``cls`` as ``shape = name``. ``params``: the table's keys
+    (default: the dataclass's parameters, :func:`dfswarm.core.params.params_of`); ``build``:
+    ``(values, files) -> footprint`` (default: ``cls(**values)``). Returns ``cls``."""
+    keys = params_of(cls) if params is None else tuple(params)
+    make = build if build is not None else (lambda values, files: cls(**values))
+    FOOTPRINTS.register(name, Shape(name, cls, keys, make), replace=replace)
+    return cls
+
+
+def _raster_from_table(values: Mapping[str, Any], files: Files) -> Footprint:
+    arr, source = files.raster("file")
+    scale = values.get("scale", 1.0)
+    return RasterFootprint(arr * scale, values["cell"], values.get("oriented", False), source)
+
+
+register_footprint("gaussian", GaussianFootprint)
+register_footprint("disk", DiskFootprint)
+register_footprint(
+    "raster",
+    RasterFootprint,
+    params=(
+        Param("file", str, bounds=Bounds(doc=".npy array or greyscale PNG, seen from above")),
+        Param("cell", float, bounds=Bounds(gt=0, doc="pixel size in domain units")),
+        Param("oriented", bool, False, bounds=Bounds(doc="turns with the agent's heading")),
+        Param("scale", float, 1.0, bounds=Bounds(gt=0, doc="multiplies the values")),
+    ),
+    build=_raster_from_table,
+)

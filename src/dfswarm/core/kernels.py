@@ -23,7 +23,9 @@ compare the two).
 The potential-field kernels (Eq. 15 summed directly, its near part, the far field's
 interpolation and spreading) are in :mod:`dfswarm.core.pf_kernels`.
 
-Parameter vectors (see ``Footprint.params``):
+Parameter vectors (see ``Footprint.params``), by the footprint's kernel code ``kind``
+(:data:`dfswarm.core.footprints.GAUSSIAN`, ``DISK``, ``RASTER``; a footprint with another code
+never reaches these kernels, see :func:`dfswarm.core.footprints.kernel_code`):
   gaussian ``[a, σ, R, support]``; disk ``[a, r, edge, support]``;
   raster ``[m, n, cell, support, oriented]``.
 """
@@ -34,6 +36,7 @@ import math
 
 import numpy as np
 
+from .footprints import DISK, GAUSSIAN, RASTER
 from .jit import nb, njit_dual
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
@@ -153,15 +156,17 @@ def _raster_at(ras, cell, lu, lv):
 @nb.njit(**_JIT)
 def _turn(kind, prm, heading):
     """(cos θ, sin θ) for an oriented raster; a DF that does not turn ignores the heading."""
-    if kind == 2 and prm[4] != 0.0:
+    if kind == RASTER and prm[4] != 0.0:
         return math.cos(heading), math.sin(heading)
     return 1.0, 0.0
 
 
 @nb.njit(**_JIT)
 def _cell(kind, prm, ras, ox, oy, c, s):
-    """Value and pose derivatives (∂/∂px, ∂/∂py, ∂/∂θ) of a non-Gaussian DF at offset o."""
-    if kind == 1:  # disk with an edge ramp
+    """Value and pose derivatives (∂/∂px, ∂/∂py, ∂/∂θ) of a disk (``kind`` DISK) or raster
+    (RASTER) DF at offset o: the compiled copies of ``DiskFootprint.evaluate`` and
+    ``RasterFootprint.evaluate`` (tests/test_contracts.py compares them)."""
+    if kind == DISK:  # disk with an edge ramp
         a, r, w = prm[0], prm[1], prm[2]
         d = math.sqrt(ox * ox + oy * oy)
         v = a * min(1.0, max(0.0, (r - d) / w + 0.5))
@@ -175,6 +180,19 @@ def _cell(kind, prm, ras, ox, oy, c, s):
     v, vu, vv = _raster_at(ras, prm[2], lu, lv)
     dth = (vu * lv - vv * lu) if prm[4] != 0.0 else 0.0
     return v, -(c * vu - s * vv), -(s * vu + c * vv), dth
+
+
+@nb.njit(**_JIT)
+def _value(kind, prm, ras, ox, oy, c, s):
+    """The value alone of any compiled DF at offset o (the one per-cell definition the
+    splat-by-splat kernels of :mod:`dfswarm.core.estimate` use): a Gaussian's
+    a·e^(−d²/σ²) inside its cut, else :func:`_cell`'s."""
+    if kind == GAUSSIAN:
+        lim, inv = _gauss_lim(prm)
+        d2 = ox * ox + oy * oy
+        return prm[0] * math.exp(-d2 * inv) if d2 < lim else 0.0
+    v, _, _, _ = _cell(kind, prm, ras, ox, oy, c, s)
+    return v
 
 
 @nb.njit(**_JIT)
@@ -271,7 +289,7 @@ def _rsum(F, i, j0, ja, jb):
 def _flat_raster(kind, prm):
     """An unoriented raster: its values along a window row come from one interpolated
     raster row (:func:`_raster_row`), without the per-cell bilinear set-up."""
-    return kind == 2 and prm[4] == 0.0
+    return kind == RASTER and prm[4] == 0.0
 
 
 @nb.njit(**_JIT)
@@ -348,7 +366,7 @@ def _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2):
             con += a * max(0, min(fb, kb) - max(fa, ka))
             for lo, hi in ((ja, fa), (fb, jb)):  # the two stretches of the ramp
                 for j in range(lo, hi):
-                    v, vx, vy, _ = _cell(1, prm, W, ox, oy[j], 1.0, 0.0)
+                    v, vx, vy, _ = _cell(DISK, prm, W, ox, oy[j], 1.0, 0.0)
                     wt = W[i, j0 + j]
                     gx += vx * wt
                     gy += vy * wt
@@ -378,7 +396,7 @@ def local(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out):
     In parallel over blocks of agents (each agent's sums are its own: results do not depend
     on the number of threads); Gaussians and the other shapes are separate kernels.
     """
-    fn = _local_gauss if kind == 0 else _local_shape
+    fn = _local_gauss if kind == GAUSSIAN else _local_shape
     order = _order(pos, x0, y0, dx, dy, max(_width_py(max(prm[3], R), dx), 16))
     fn(kind, prm, ras, pos, th, x0, y0, dx, dy, W, E, R, out, order)
 
@@ -494,7 +512,7 @@ def _local_shape_agent(
     jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
     sq = oy2[:n]
     gx = gy = gt = cap = con = 0.0
-    if kind == 1:
+    if kind == DISK:
         gx, gy, cap, con = _disk_local(prm, W, E, i0, i1, x0, dx, px, j0, jc, oy, sq, ivy, R2)
     elif _flat_raster(kind, prm):
         lo, hi = _raster_cols(prm, oy, n, colb, colt)

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from .footprints import DISK, GAUSSIAN
 from .jit import nb, parallel_now
 from .kernels import (
     _JIT,
@@ -68,7 +69,7 @@ def splat(kind, prm, ras, pos, th, x0, y0, dx, dy, out):
     run compiles only the shapes it uses.
     """
     order = _order(pos, x0, y0, dx, dy, max(_width_py(prm[3], dx), 16))
-    if kind != 0:
+    if kind != GAUSSIAN:
         rows = _band_rows(pos, prm[3], x0, dx, out.shape[0])
         _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, rows)
     else:
@@ -172,7 +173,7 @@ def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, rows):
             j0, j1 = _span(py, supp, y0, dy, ny)
             jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
             sq = oy2[: j1 - j0]
-            if kind == 1:
+            if kind == DISK:
                 _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
             elif _flat_raster(kind, prm):
                 lo, hi = _raster_cols(prm, oy, j1 - j0, colb, colt)
@@ -214,11 +215,11 @@ def _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy):
         if kb <= ka:
             ka = kb = ja
         for j in range(ja, ka):
-            v, _, _, _ = _cell(1, prm, out, ox, oy[j], 1.0, 0.0)
+            v, _, _, _ = _cell(DISK, prm, out, ox, oy[j], 1.0, 0.0)
             out[i, j0 + j] += v
         _add_const(out, i, j0, ka, kb, a)
         for j in range(kb, jb):
-            v, _, _, _ = _cell(1, prm, out, ox, oy[j], 1.0, 0.0)
+            v, _, _, _ = _cell(DISK, prm, out, ox, oy[j], 1.0, 0.0)
             out[i, j0 + j] += v
 
 
