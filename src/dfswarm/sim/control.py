@@ -8,19 +8,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .state import Mode
-
-_INACTIVE = int(Mode.INACTIVE)
+from .state import INACTIVE
 
 if TYPE_CHECKING:
-    from ..core.engine import FieldState
+    from ..core.fields import Fields
     from .laws import Law
 
 
 def run_laws(
     laws: Sequence[Law],
     law_states: Sequence[Any],
-    fields: FieldState,
+    fields: Fields,
     members: Sequence[np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[Any, ...], list[str]]:
     """(u, heading rate, mode, new law states, potential-field methods used) for all agents.
@@ -31,7 +29,7 @@ def run_laws(
     n = len(fields.positions)
     u = np.zeros((n, 2))
     turn = np.zeros(n)
-    mode = np.full(n, _INACTIVE, dtype=np.int8)
+    mode = np.full(n, INACTIVE, dtype=np.int8)
     states = list(law_states)
     methods: list[str] = []
     engine = fields.engine

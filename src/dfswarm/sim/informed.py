@@ -15,17 +15,23 @@ import numpy as np
 from .communication import Tables, fit_tables
 
 if TYPE_CHECKING:
+    from ..core.binding import Local
     from ..core.engine import FieldState
+    from ..core.fields import Fields
     from .state import SimState
 
 
 class InformedFields:
     """The laws' view of one instant when each agent acts on its own estimate Ê_i.
 
-    It answers what :class:`dfswarm.core.engine.FieldState` answers (``local``, ``potential``)
-    for the agents asked, each on its own Ê_i; an agent whose estimate equals E where the
-    answer depends on it gets exactly the shared answer.
+    It implements :class:`dfswarm.core.fields.Fields` as :class:`dfswarm.core.engine.FieldState`
+    does (``local``, ``potential``) for the agents asked, each on its own Ê_i; an agent whose
+    estimate equals E where the answer depends on it gets exactly the shared answer. There is
+    no shared error field (``error`` is None): each agent has its own.
     """
+
+    error = None  # no agent knows E: a law that reads it declares requires_global()
+    descent_optional = False  # local(descent=False) computes the same as local()
 
     def __init__(self, fs: FieldState, tables: Tables, state: SimState) -> None:
         from ..core.estimate import footprint_tables
@@ -113,8 +119,9 @@ class InformedFields:
                            g.origin[1], g.dx, g.dy)  # fmt: skip
 
     # -------------------------------------------------------------- the laws' questions
-    def local(self, agents: np.ndarray, radius: float = 0.0):
-        """As :meth:`FieldState.local`, each agent on its own Ê_i."""
+    def local(self, agents: np.ndarray, radius: float = 0.0, descent: bool = True) -> Local:
+        """As :meth:`FieldState.local`, each agent on its own Ê_i (``descent`` is ignored:
+        the corrected kernels compute −∂J/∂p anyway)."""
         from ..core import kernels
         from ..core.binding import Local
         from ..core.estimate import local_corrected
@@ -131,7 +138,7 @@ class InformedFields:
             w, e = fs.descent_weight(k), fs.error[k]
             out = np.zeros((len(ids), 5))
             args = (g.origin[0], g.origin[1], g.dx, g.dy)
-            kernels.local(grp.footprint.kind, grp.prm, grp.ras,
+            kernels.local(grp.code, grp.prm, grp.ras,
                           np.ascontiguousarray(fs.positions[ids]),
                           np.ascontiguousarray(fs.headings[ids]), *args, w, e, float(radius),
                           out)  # fmt: skip
@@ -145,7 +152,7 @@ class InformedFields:
                 pp, ss = _subset(ptr, sp, pick)
                 o = np.zeros((pick.size, 5))
                 use_threads(eng.threads, self._work(ss))
-                local_corrected(grp.footprint.kind, grp.prm, grp.ras,
+                local_corrected(grp.code, grp.prm, grp.ras,
                                 np.ascontiguousarray(fs.positions[ids[pick]]),
                                 np.ascontiguousarray(fs.headings[ids[pick]]), pp, ss,
                                 *self._fp_tables, np.ascontiguousarray(base_field), fs.desired[k],
@@ -259,3 +266,9 @@ def _subset(ptr: np.ndarray, rows: np.ndarray, pick: np.ndarray):
     np.cumsum(lens, out=pp[1:])
     take = np.repeat(ptr[pick] - pp[:-1], lens) + np.arange(pp[-1])
     return pp, np.ascontiguousarray(rows[take])
+
+
+if TYPE_CHECKING:  # mypy checks that both views implement the laws' protocol
+
+    def _implements(informed: InformedFields, shared: FieldState) -> tuple[Fields, Fields]:
+        return informed, shared

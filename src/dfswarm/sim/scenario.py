@@ -20,7 +20,7 @@ from ..core.footprints import Footprint
 from ..core.grid import Grid
 from ..core.tasks import Task
 from .information import Communication
-from .laws import Law, SwitchingLaw, make_law
+from .laws import Law, SwitchingLaw, law_settings, make_law
 
 if TYPE_CHECKING:
     from ..core.engine import Engine, FieldState
@@ -114,6 +114,9 @@ class Scenario:
     source: str = ""
     notes: str = ""
     safety: Any = None  # a dfswarm.sim.safety.SafetyConfig: separation and keep-out zones
+    # the file's [controller] gains, every law's (each law reads its own keys; `law` reads
+    # those of its own law): what `dfswarm compare` gives each law it runs
+    controller: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))
@@ -242,5 +245,5 @@ def resolve_law(law: str | Law | None, group_law: Law) -> Law:
     if law is None:
         return group_law
     if isinstance(law, str):
-        return make_law(law, **group_law.gains())
+        return make_law(law, **law_settings(group_law))
     return law

@@ -18,11 +18,12 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .base import check_gain
+from ...core.params import check_params, param
+from .base import Gains
 from .baseline import baseline_modes, demand
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ def optimal_assignment(positions: np.ndarray, goals: np.ndarray) -> dict[int, in
     return {int(r): int(c) for r, c in zip(rows, cols, strict=True)}
 
 
-def _targets(field: FieldState) -> tuple[list[Any], np.ndarray]:
+def _targets(field: Fields) -> tuple[list[Any], np.ndarray]:
     """The active targets of every task with positive weight, and where they are now."""
     t = field.time
     live = [tg for task in field.engine.tasks if task.weight > 0 for tg in task.targets
@@ -53,7 +54,7 @@ def _targets(field: FieldState) -> tuple[list[Any], np.ndarray]:
     return live, pos
 
 
-def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
+def demand_peaks(field: Fields, agents: np.ndarray) -> np.ndarray:
     """One goal per agent: the cell of largest remaining demand, minus that agent's DF."""
     eng = field.engine
     left = demand(field, "desired").copy()
@@ -76,24 +77,19 @@ def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class AssignmentLaw:
-    assign_gain: float = 2.0  # 1/s near the goal
-    assign_speed: float | None = None  # m/s cap (None: the vehicle's limit only)
+class AssignmentLaw(Gains):
+    assign_gain: float = param(2.0, gt=0, doc="1/s near the goal")
+    assign_speed: float | None = param(None, gt=0, doc="m/s cap (none: the vehicle's limit)")
     name: ClassVar[str] = "assignment"
 
     def __post_init__(self) -> None:
-        check_gain("assign_gain", self.assign_gain)
-        if self.assign_speed is not None:
-            check_gain("assign_speed", self.assign_speed)
-
-    def gains(self) -> dict[str, float | None]:
-        return {"assign_gain": self.assign_gain, "assign_speed": self.assign_speed}
+        check_params(self)
 
     def init(self, n: int) -> AssignmentState:
         return AssignmentState(baseline_modes(n))
 
     def step(
-        self, state: AssignmentState, field: FieldState, agents: np.ndarray
+        self, state: AssignmentState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, AssignmentState]:
         agents = np.asarray(agents)
         p = field.positions[agents]

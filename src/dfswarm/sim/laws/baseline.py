@@ -9,15 +9,26 @@ import numpy as np
 from .base import BASELINE
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 DENSITIES = ("desired", "error")
 
 
-def demand(field: FieldState, kind: str = "desired") -> np.ndarray:
-    """φ = Σ_k w_k D*_k (``"desired"``) or Σ_k w_k max(0, E_k) (``"error"``) on the grid."""
+def demand(field: Fields, kind: str = "desired") -> np.ndarray:
+    """φ = Σ_k w_k D*_k (``"desired"``) or Σ_k w_k max(0, E_k) (``"error"``) on the grid.
+
+    ``"error"`` needs global fields (``field.error`` is None when each agent acts on its own
+    estimate; the simulator refuses such a mission before it starts: ``requires_global``)."""
     tasks = field.engine.tasks
-    src = field.desired if kind == "desired" else field.error
+    if kind == "desired":
+        src = field.desired
+    elif field.error is None:
+        raise ValueError(
+            "the error density max(0, E) needs global knowledge: each agent here acts on its "
+            "own estimate (use lloyd_density = 'desired', or communication.knowledge = 'global')"
+        )
+    else:
+        src = field.error
     phi = np.zeros(field.engine.grid.shape)
     for task, f in zip(tasks, src, strict=True):
         if task.weight > 0:

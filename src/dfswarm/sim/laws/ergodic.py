@@ -18,11 +18,12 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ...core.ergodic import CosineBasis
-from .base import check_gain
+from ...core.params import check_params, param
+from .base import Gains
 from .baseline import baseline_modes, demand
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 
 @dataclass(frozen=True)
@@ -38,30 +39,20 @@ class ErgodicState:
 
 
 @dataclass(frozen=True)
-class ErgodicLaw:
-    ergodic_coefficients: int = 10
-    ergodic_speed: float = 1.0  # u_max, m/s
+class ErgodicLaw(Gains):
+    ergodic_coefficients: int = param(10, ge=1, le=64, doc="cosine basis functions per axis")
+    ergodic_speed: float = param(1.0, gt=0, doc="u_max, m/s")
     name: ClassVar[str] = "ergodic"
 
     def __post_init__(self) -> None:
-        if int(self.ergodic_coefficients) != self.ergodic_coefficients or not (
-            self.ergodic_coefficients >= 1
-        ):
-            raise ValueError(
-                f"ergodic_coefficients must be an integer >= 1 (got {self.ergodic_coefficients})"
-            )
+        check_params(self)
         object.__setattr__(self, "ergodic_coefficients", int(self.ergodic_coefficients))
-        check_gain("ergodic_speed", self.ergodic_speed)
-
-    def gains(self) -> dict[str, float | None]:
-        return {"ergodic_coefficients": self.ergodic_coefficients,
-                "ergodic_speed": self.ergodic_speed}  # fmt: skip
 
     def init(self, n: int) -> ErgodicState:
         return ErgodicState(baseline_modes(n))
 
     def step(
-        self, state: ErgodicState, field: FieldState, agents: np.ndarray
+        self, state: ErgodicState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, ErgodicState]:
         agents = np.asarray(agents)
         basis = CosineBasis(field.engine.grid, self.ergodic_coefficients)

@@ -16,34 +16,36 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...core.params import check_params, param
 from ...core.voronoi import voronoi_cells
-from .base import LawState, check_gain
+from .base import Gains, LawState
 from .baseline import DENSITIES, baseline_modes, demand
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 
 @dataclass(frozen=True)
-class LloydLaw:
-    lloyd_gain: float = 1.0  # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
-    lloyd_density: str = "desired"
+class LloydLaw(Gains):
+    # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
+    lloyd_gain: float = param(1.0, gt=0)
+    lloyd_density: str = param("desired", choices=DENSITIES)
     name: ClassVar[str] = "lloyd"
 
     def __post_init__(self) -> None:
-        check_gain("lloyd_gain", self.lloyd_gain)
-        if self.lloyd_density not in DENSITIES:
-            raise ValueError(
-                f"lloyd_density must be one of {', '.join(DENSITIES)} (got {self.lloyd_density!r})"
-            )
+        check_params(self)
 
-    def gains(self) -> dict[str, float | None]:
-        return {"lloyd_gain": self.lloyd_gain}
+    def requires_global(self) -> str | None:
+        """The unmet density max(0, E) is the global error field: agents acting on their own
+        estimates (decentralised knowledge) have no such field."""
+        if self.lloyd_density == "error":
+            return "lloyd_density = 'error' reads the global error field E"
+        return None
 
     def init(self, n: int) -> LawState:
         return LawState(baseline_modes(n))
 
-    def cells(self, field: FieldState, agents: np.ndarray):
+    def cells(self, field: Fields, agents: np.ndarray):
         """The agents' Voronoi cells (on the cells where φ > 0) and φ itself."""
         phi = demand(field, self.lloyd_density)
         grid = field.engine.grid
@@ -54,7 +56,7 @@ class LloydLaw:
         return voronoi_cells(grid, p, phi.ravel()[support], centres), phi
 
     def step(
-        self, state: LawState, field: FieldState, agents: np.ndarray
+        self, state: LawState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
         agents = np.asarray(agents)
         cells, _ = self.cells(field, agents)

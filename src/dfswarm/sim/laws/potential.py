@@ -18,48 +18,48 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from .base import POTENTIAL, LawState, check_gain
+from ...core.params import check_params, param
+from .base import POTENTIAL, Gains, LawState
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 DEFAULT_BETA = 10.0
 
 
 @dataclass(frozen=True)
-class PotentialLaw:
-    beta: float = DEFAULT_BETA
-    gamma_pf: float = 1.0
-    gamma_d: float = 1e-6
-    turn_gain: float = 2.0
+class PotentialLaw(Gains):
+    beta: float = param(DEFAULT_BETA, gt=0, doc="potential-field gain (1 = the paper's law)")
+    gamma_pf: float = param(1.0, gt=0)
+    gamma_d: float = param(1e-6, gt=0)
+    turn_gain: float = param(2.0, ge=0, doc="1/s: how fast an agent faces where it moves")
     name: ClassVar[str] = "potential"
 
     def __post_init__(self) -> None:
-        check_gain("beta", self.beta)
-        check_gain("gamma_pf", self.gamma_pf)
-        check_gain("gamma_d", self.gamma_d)
-        check_gain("turn_gain", self.turn_gain, strict=False)
-
-    def gains(self) -> dict[str, float | None]:
-        return {
-            "beta": self.beta,
-            "gamma_pf": self.gamma_pf,
-            "gamma_d": self.gamma_d,
-            "turn_gain": self.turn_gain,
-        }
+        check_params(self)
 
     def init(self, n: int) -> LawState:
         return LawState(np.full(n, POTENTIAL, dtype=np.int8))
 
     def step(
-        self, state: LawState, field: FieldState, agents: np.ndarray
+        self, state: LawState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
         u = self.command(field, agents)
         turn = self.turn(field.headings[agents], u)
         return u, turn, LawState(np.full(len(agents), POTENTIAL, dtype=np.int8))
 
-    def command(self, field, agents) -> np.ndarray:
-        return self.beta * field.potential(agents, self.gamma_pf, self.gamma_d)
+    def command(self, field: Fields, agents: np.ndarray) -> np.ndarray:
+        return self.scale(field.potential(agents, self.gamma_pf, self.gamma_d))
+
+    def scale(self, pull: np.ndarray) -> np.ndarray:
+        """u = β·pull, pull = ∫ γ_PF (q − p)/d · max(0, E) σ / (γ_D + γ_PF² d²) dq (Eq. 15)."""
+        return self.beta * pull
+
+    def command_from(
+        self, loc, pull: np.ndarray, near: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(u, mode) from per-agent quantities (see :meth:`SwitchingLaw.command_from`)."""
+        return self.scale(pull), np.full(len(pull), POTENTIAL, dtype=np.int8)
 
     def turn(self, headings: np.ndarray, u: np.ndarray) -> np.ndarray:
         """An agent on the move faces where it goes: θ̇ = k·wrap(∠u − θ) (oriented DFs only

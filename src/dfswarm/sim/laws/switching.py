@@ -24,12 +24,14 @@ the paper's magnitude.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .base import GRADIENT, POTENTIAL, LawState, check_gain
+from ...core.params import check_params, param
+from .base import GRADIENT, POTENTIAL, Gains, LawState
 from .gradient import GradientLaw
 from .potential import PotentialLaw
 
@@ -37,45 +39,35 @@ DEFAULT_CRUISE_SPEED = 1.0  # units/s (see the module docstring)
 SPLIT_LOCAL = 64  # from this many agents, −∂J/∂p only for those in gradient mode
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.binding import Local
+    from ...core.fields import Fields
 
 
 @dataclass(frozen=True)
-class SwitchingLaw:
-    gamma: float = 0.4
-    neighborhood: float = 2.0
-    cruise_speed: float = DEFAULT_CRUISE_SPEED
+class SwitchingLaw(Gains):
+    gamma: float = param(0.4, ge=0, doc="switching threshold γ of Eq. 16")
+    neighborhood: float = param(2.0, gt=0, doc="switching neighbourhood R")
+    cruise_speed: float = param(DEFAULT_CRUISE_SPEED, ge=0, doc="units/s; 0: the paper's law")
     gradient: GradientLaw = field(default_factory=GradientLaw)
     potential: PotentialLaw = field(default_factory=PotentialLaw)
     name: ClassVar[str] = "switching"
 
     def __post_init__(self) -> None:
-        check_gain("gamma", self.gamma, strict=False)
-        check_gain("neighborhood", self.neighborhood)
-        check_gain("cruise_speed", self.cruise_speed, strict=False)
-
-    def gains(self) -> dict[str, float | None]:
-        return {
-            "gamma": self.gamma,
-            "neighborhood": self.neighborhood,
-            "cruise_speed": self.cruise_speed,
-            **self.gradient.gains(),
-            **self.potential.gains(),
-        }
+        check_params(self)
 
     def init(self, n: int) -> LawState:
         return LawState(np.full(n, GRADIENT, dtype=np.int8))
 
-    def modes(self, loc) -> np.ndarray:
+    def modes(self, loc: Local) -> np.ndarray:
         """POTENTIAL where C_i^R ≤ γ ∫ D_i dq, GRADIENT elsewhere."""
         weak = loc.contribution <= self.gamma * loc.capacity
         return np.where(weak, POTENTIAL, GRADIENT).astype(np.int8)
 
     def step(
-        self, state: LawState, field: FieldState, agents: np.ndarray
+        self, state: LawState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
         agents = np.asarray(agents)
-        if len(agents) >= SPLIT_LOCAL and getattr(field, "descent_optional", False):
+        if len(agents) >= SPLIT_LOCAL and field.descent_optional:
             # the rule needs C_i^R and ∫D_i of every agent, −∂J/∂p only of those it sends to
             # the gradient law (the same bits as computing them all at once; for a few agents
             # the second call costs more than it saves)
@@ -98,22 +90,46 @@ class SwitchingLaw:
             turn[pf] = self.potential.turn(field.headings[agents[pf]], u[pf])
         return u, turn, LawState(mode)
 
-    def cruise(self, u: np.ndarray, field: FieldState, agents: np.ndarray) -> np.ndarray:
+    def cruise(self, u: np.ndarray, field: Fields, agents: np.ndarray) -> np.ndarray:
         """Potential-field commands weaker than the cruise speed, raised to it, for agents with
         no demand (D* > 0) within R/2."""
+        r = self.neighborhood / 2
+        return self.raise_to_cruise(
+            u, lambda rows: ~demand_near(field, field.positions[agents[rows]], r)
+        )
+
+    def raise_to_cruise(
+        self, u: np.ndarray, free: Callable[[np.ndarray], np.ndarray]
+    ) -> np.ndarray:
+        """The cruise rule on potential-field commands ``u`` (changed in place and returned):
+        those weaker than the cruise speed, raised to it where ``free(rows)`` (asked only for
+        those rows) is True — no demand within R/2."""
         c = self.cruise_speed
         if c <= 0:
             return u  # the paper's law, bit for bit
         sp = np.hypot(u[:, 0], u[:, 1])
         weak = np.flatnonzero((sp > 0) & (sp < c))
         if weak.size:
-            free = ~demand_near(field, field.positions[agents[weak]], self.neighborhood / 2)
-            weak = weak[free]
+            weak = weak[free(weak)]
             u[weak] *= (c / sp[weak])[:, None]
         return u
 
+    def command_from(
+        self, loc: Local, pull: np.ndarray, near: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(u, mode) from per-agent quantities, as :meth:`step` computes them: ``loc`` the
+        agents' integrals (C_i^R over this law's neighbourhood), ``pull`` the potential-field
+        integral (Eq. 15 with β = 1, this law's γ_PF, γ_D), ``near`` whether demand lies within
+        R/2. For callers that have these already (the learning environments' expert)."""
+        mode = self.modes(loc)
+        u = self.gradient.command(loc)
+        pf = mode == POTENTIAL
+        u_pf = self.raise_to_cruise(self.potential.scale(pull[pf]), lambda r: ~near[pf][r])
+        u[pf] = u_pf
+        return u, mode
 
-def demand_near(field: FieldState, points: np.ndarray, radius: float) -> np.ndarray:
+
+def demand_near(field: Fields, points: np.ndarray, radius: float) -> np.ndarray:
     """(n,) True where some task's desired DF is > 0 at a cell centre within ``radius``."""
     out = np.zeros(len(points), dtype=bool)
     for dstar in field.desired:
