@@ -9,12 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.footprints import (
-    DiskFootprint,
-    Footprint,
-    GaussianFootprint,
-    RasterFootprint,
-)
+from ..core.footprints import FOOTPRINTS, Footprint
 from ..core.grid import Grid
 from ..core.tasks import (
     DiskRegion,
@@ -29,11 +24,10 @@ from ..sim.information import Communication
 from ..sim.laws import Law, make_law
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
-from .build_files import FileInputs
+from .build_files import FileInputs, TableFiles
 from .build_safety import SafetyInputs
+from .plugins import require, validate_params
 from .spec import (
-    _FOOTPRINT_KEYS,
-    _FOOTPRINT_REQUIRED,
     _REGION_COMMON,
     _REGION_KEYS,
     MAX_CELLS,
@@ -110,10 +104,22 @@ class Builder(FileInputs, SafetyInputs):
                 notes=s.description,
                 record_every=sim.record_every,
                 safety=safety,
+                controller=s.controller.gains(),
             )
         except ValueError as exc:
             raise Invalid((), str(exc)) from None
+        self._knowledge(sc)
         return sc
+
+    def _knowledge(self, sc: Scenario) -> None:
+        """Refuse laws or footprints the knowledge model cannot serve (as the simulator would)."""
+        from ..sim.information import knowledge_model
+
+        fps = [fp for g in sc.all_groups() for fp in g.task_footprints(sc.task_names[0]).values()]
+        try:
+            knowledge_model(sc.communication).check(sc.laws(), fps)
+        except ValueError as exc:
+            raise Invalid(("communication", "knowledge"), str(exc)) from None
 
     def _communication(self) -> Communication | None:
         c = self.spec.communication
@@ -162,31 +168,20 @@ class Builder(FileInputs, SafetyInputs):
 
     # ---------------------------------------------------------------- footprints
     def _footprint(self, name: str, f: FootprintSpec) -> Footprint:
+        """The registered shape's footprint from its table (keys, values, files checked)."""
         loc: Loc = ("footprints", name)
-        allowed = _FOOTPRINT_KEYS[f.shape]
-        for key in given(f):
-            if key != "shape" and key not in allowed:
-                raise Invalid(
-                    (*loc, key),
-                    f"unknown key for a {f.shape!r} footprint (keys: {', '.join(allowed)})",
-                )
-        for key in _FOOTPRINT_REQUIRED[f.shape]:
-            if getattr(f, key) is None:
-                raise Invalid((*loc, key), f"missing required key (for a {f.shape!r} footprint)")
-        self._within_domain(f.radius, (*loc, "radius"))
+        shape = FOOTPRINTS[f.shape]
+        what = f"a {f.shape!r} footprint"
+        values = validate_params(shape.params, f.params(), loc, what)
+        require(shape.params, values, loc, what)
+        self._within_domain(values.get("radius"), (*loc, "radius"))
+        files = TableFiles(self, values, loc)
         try:
-            if f.shape == "gaussian":
-                return GaussianFootprint(f.amplitude, f.sigma, f.radius)
-            if f.shape == "disk":
-                return DiskFootprint(f.amplitude, f.radius, f.edge)
+            return shape.build(values, files)
+        except Invalid:
+            raise
         except ValueError as exc:
-            raise Invalid(loc, str(exc)) from None
-        path = self._path(f.file, (*loc, "file"))
-        values = self._raster(path, (*loc, "file"))
-        try:
-            return RasterFootprint(values * f.scale, f.cell, f.oriented, source=str(path))
-        except ValueError as exc:
-            raise Invalid((*loc, "file"), str(exc)) from None
+            raise Invalid(files.failed or loc, str(exc)) from None
 
     def _finite_cost(self) -> None:
         """Refuse a task whose cost is infinite from the start: D* peaks at about the largest
@@ -283,7 +278,7 @@ class Builder(FileInputs, SafetyInputs):
                         (*loc, key), "cannot be combined with waypoints (they set the path)"
                     )
             w = np.asarray(t.waypoints, dtype=float)
-            self._inside(w[:, 1:], (*loc, "waypoints"))
+            self._inside(w[:, 1:].tolist(), (*loc, "waypoints"))
             bad = np.flatnonzero(np.diff(w[:, 0]) <= 0)
             if len(bad):
                 i = int(bad[0]) + 1
@@ -312,6 +307,7 @@ class Builder(FileInputs, SafetyInputs):
                 raise Invalid((*loc, key), f"missing required key (for a {r.shape!r} region)")
         sched = self._schedule(r, loc)
         if r.shape == "disk":
+            assert r.center is not None and r.radius is not None  # required just above
             return DiskRegion((r.center[0], r.center[1]), r.radius, r.level, sched)
         if r.shape == "polygon":
             return PolygonRegion(np.asarray(r.vertices, dtype=float), r.level, sched)
@@ -321,6 +317,7 @@ class Builder(FileInputs, SafetyInputs):
             if not (x0 < x1 and y0 < y1):
                 raise Invalid((*loc, "bounds"), f"min must be < max (got {_show(r.bounds)})")
             bounds = ((x0, x1), (y0, y1))
+        assert r.file is not None  # required just above
         img = self._image(r.file, (*loc, "file"))
         return RasterRegion(img, r.level, bounds, sched)
 
@@ -338,11 +335,11 @@ class Builder(FileInputs, SafetyInputs):
             )
 
     def _law(self, c: ControllerSpec, top: ControllerSpec | None, loc: Loc) -> Law:
-        self._within_domain(c.neighborhood, (*loc, "neighborhood"))
-        gains = {k: getattr(c, k) for k in type(c).model_fields if k != "law"}
+        gains = c.gains()
+        self._within_domain(gains.get("neighborhood"), (*loc, "neighborhood"))
         name = c.law
         if top is not None:  # a group's own gains, falling back to the mission's
-            gains = {k: v if v is not None else getattr(top, k) for k, v in gains.items()}
+            gains = {**top.gains(), **gains}
             name = name or top.law
         try:
             return make_law(name or "switching", **gains)

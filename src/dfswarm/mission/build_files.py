@@ -4,6 +4,7 @@ scenario file, their size and type checked from the header before they are read.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +56,8 @@ class FileInputs:
             except Image.DecompressionBombError:
                 raise Invalid(
                     loc,
-                    f"raster {path} is too large: over {2 * Image.MAX_IMAGE_PIXELS:,} pixels "
+                    f"raster {path} is too large: over {2 * (Image.MAX_IMAGE_PIXELS or 0):,} "
+                    "pixels "
                     f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
                 ) from None
             except (OSError, UnidentifiedImageError) as exc:
@@ -81,3 +83,23 @@ class FileInputs:
         if img.size == 0 or not np.isfinite(img).all() or (img < 0).any():
             raise Invalid(loc, f"raster {path} must be non-empty with finite values >= 0")
         return img
+
+
+class TableFiles:
+    """The files one plug-in table names, for its shape's builder
+    (:class:`dfswarm.core.footprints.Files`): paths relative to the scenario file, sizes and
+    values checked, problems reported at the table's key."""
+
+    def __init__(self, inputs: FileInputs, values: Mapping[str, Any], loc: Loc) -> None:
+        self.inputs, self.values, self.loc = inputs, values, loc
+        self.failed: Loc | None = None  # the key whose file the builder read last
+
+    def raster(self, key: str) -> tuple[np.ndarray, str]:
+        where = (*self.loc, key)
+        name = self.values.get(key)
+        if not isinstance(name, str):
+            raise Invalid(where, "missing required key")
+        path = self.inputs._path(name, where)
+        arr = self.inputs._raster(path, where)
+        self.failed = where  # a ValueError the footprint raises now is about this file
+        return arr, str(path)

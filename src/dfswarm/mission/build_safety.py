@@ -8,11 +8,13 @@ from typing import Any
 
 import numpy as np
 
+from ..core.params import params_of
 from ..core.zones import DiskZone, PolygonZone
-from ..sim.dynamics import Vehicle, make_vehicle
+from ..sim.dynamics import VEHICLES, Vehicle, make_vehicle
 from ..sim.safety import SafetyConfig
 from ..sim.scenario import AgentGroup, Event
-from .spec import _VEHICLE_KEYS, _VEHICLE_REQUIRED, Invalid, Loc, VehicleSpec, _show, given, key_at
+from .plugins import require, validate_params
+from .spec import Invalid, Loc, VehicleSpec, _show, given, key_at
 
 
 class SafetyInputs:
@@ -21,21 +23,16 @@ class SafetyInputs:
     spec: Any
 
     def _vehicle(self, v: VehicleSpec, group_speed: float | None, loc: Loc) -> Vehicle:
-        allowed = _VEHICLE_KEYS[v.model]
-        for key in given(v):
-            if key != "model" and key not in allowed:
-                raise Invalid(
-                    (*loc, key),
-                    f"unknown key for a {v.model!r} vehicle (keys: {', '.join(allowed)})",
-                )
-        if group_speed is not None and v.max_speed is not None:
+        params = params_of(VEHICLES[v.model])
+        what = f"a {v.model!r} vehicle"
+        limits = validate_params(params, v.params(), loc, what)
+        if group_speed is not None and limits.get("max_speed") is not None:
             raise Invalid((*loc, "max_speed"), "give max_speed here or in the group, not both")
-        limits = {k: getattr(v, k) for k in allowed}
-        if limits.get("max_speed") is None:
+        if group_speed is not None:
+            if not any(p.name == "max_speed" for p in params):
+                raise Invalid((*loc, "model"), f"{what} has no max_speed (the group gives one)")
             limits["max_speed"] = group_speed
-        for key in _VEHICLE_REQUIRED[v.model]:
-            if limits.get(key) is None:
-                raise Invalid((*loc, key), f"missing required key (for a {v.model!r} vehicle)")
+        require(params, limits, loc, what)
         try:
             return make_vehicle(v.model, **limits)
         except ValueError as exc:
@@ -49,11 +46,14 @@ class SafetyInputs:
         cfg = s.safety
         d = cfg.min_separation if cfg is not None else None
         # every agent must start safe: the filter keeps a safe state safe
-        starts = [(("agents", i, "positions"), g) for i, g in enumerate(groups)]
+        starts: list[tuple[Loc, AgentGroup]] = [
+            (("agents", i, "positions"), g) for i, g in enumerate(groups)
+        ]
         order = sorted(range(len(s.events)), key=lambda i: s.events[i].time)
         added = [k for k in order if s.events[k].add is not None]
-        starts += [(("events", k, "add", "positions"), e.add) for k, e in
-                   zip(added, (e for e in events if e.add is not None), strict=True)]  # fmt: skip
+        joined = [e.add for e in events if e.add is not None]
+        starts += [(("events", k, "add", "positions"), g)
+                   for k, g in zip(added, joined, strict=True)]  # fmt: skip
         for loc, g in starts:
             for z, zone in enumerate(zones):
                 inside = np.flatnonzero(zone.contains(g.positions))
@@ -79,7 +79,8 @@ class SafetyInputs:
                     f"(distance {dist:.4g})",
                 )
         try:
-            extra = {} if cfg is None else {"decay": cfg.decay, "hold_time": cfg.hold_time}
+            extra = {} if cfg is None else {"decay": cfg.decay, "hold_time": cfg.hold_time,
+                                            "filter": cfg.filter}  # fmt: skip
             return SafetyConfig(d, tuple(zones), **extra)
         except ValueError as exc:
             raise Invalid(("safety",), str(exc)) from None

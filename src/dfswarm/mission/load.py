@@ -73,22 +73,37 @@ def _not_found(source: str) -> str:
     )
 
 
+def scenario_path(source: str | os.PathLike) -> Path:
+    """The TOML file ``source`` names: a path to a file, else a bundled scenario's name (a file
+    of that name wins); :class:`ScenarioError` if it is neither."""
+    path = Path(source)
+    if path.is_file():
+        return path
+    if isinstance(source, str) and source in bundled_scenarios():
+        return bundled_path(source)
+    if path.exists():
+        raise ScenarioError(str(source), "", "not a file")
+    raise ScenarioError("", "", _not_found(str(source)))
+
+
+def resolve_scenario(source: str | os.PathLike | Scenario) -> Scenario:
+    """The one way every entry point turns what a user names into a :class:`Scenario`: a
+    Scenario is itself, anything else is loaded by :func:`load_scenario`."""
+    if isinstance(source, Scenario):
+        return source
+    if not isinstance(source, str | os.PathLike):
+        raise TypeError(f"scenario: expected a name, a path or a Scenario (got {source!r})")
+    return load_scenario(source)
+
+
 def load_scenario(source: str | os.PathLike) -> Scenario:
     """Load a scenario from a TOML file or by the name of a bundled scenario.
 
     Relative file names inside the file (raster footprints and regions, σ images) are read
     relative to the scenario file. Raises :class:`ScenarioError` for any bad input.
     """
-    path = Path(source)
-    label = str(source)
-    if not path.is_file():
-        if isinstance(source, str) and source in bundled_scenarios():
-            path = bundled_path(source)
-            label = str(path)
-        elif path.exists():
-            raise ScenarioError(label, "", "not a file")
-        else:
-            raise ScenarioError("", "", _not_found(str(source)))
+    path = scenario_path(source)
+    label = str(source) if Path(source).is_file() else str(path)
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)
@@ -174,8 +189,9 @@ def _first_error(errors: list[Any]) -> Any:
 
 def _known_keys() -> set[str]:
     from . import spec as _spec
+    from .plugins import plugin_keys
 
-    keys: set[str] = set()
+    keys: set[str] = plugin_keys()
     for obj in vars(_spec).values():
         if isinstance(obj, type) and issubclass(obj, _spec._Table):
             keys.update(obj.model_fields)
@@ -196,5 +212,7 @@ __all__ = [
     "bundled_scenarios",
     "key_path",
     "load_scenario",
+    "resolve_scenario",
     "scenario_from_dict",
+    "scenario_path",
 ]

@@ -3,18 +3,37 @@
 Every table refuses unknown keys, numbers must be finite and a string is never read as a
 number. What needs the whole file (names exist, points in the domain, events within the run)
 is checked while building, in :mod:`dfswarm.build`. The format is documented in the README.
+
+The plug-in tables take their keys from the registries (:mod:`dfswarm.mission.plugins`):
+``[controller]`` the registered laws' gains (checked here, against :func:`gains_model`),
+``[footprints.NAME]`` and ``[agents.vehicle]`` their shape's or model's parameters (checked
+by the builder, which knows the shape).
 """
 
 from __future__ import annotations
 
 import datetime
+import functools
 import re
 from collections.abc import Mapping
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ModelWrapValidatorHandler,
+    create_model,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
+
+if TYPE_CHECKING:
+    from ..core.params import Param
+    from ..core.registry import Registry
 
 MAX_CELLS = 100_000_000  # 800 MB per float field: past this a run cannot fit in memory
 
@@ -60,50 +79,110 @@ class DomainSpec(_Table):
     spacing: Positive
 
 
+# --------------------------------------------------------------------------- plug-in tables
+def field_type(p: Param) -> Any:
+    """The pydantic type of one declared parameter in a file (optional: absent = default)."""
+    b = p.bounds
+    if p.kind is bool:
+        t: Any = bool
+    elif p.kind is str:
+        t = Literal[b.choices] if b.choices else Annotated[str, Field(min_length=1)]
+    else:
+        t = Annotated[p.kind, Field(gt=b.gt, ge=b.ge, lt=b.lt, le=b.le)]
+    return t | None
+
+
+def params_model(title: str, params: tuple[Param, ...]) -> type[BaseModel]:
+    """A strict pydantic model whose fields are the declared ``params`` (each optional)."""
+    try:
+        return _params_model(title, params)
+    except TypeError:  # a parameter with an unhashable default: not cached
+        return _params_model.__wrapped__(title, params)
+
+
+@functools.lru_cache(maxsize=256)
+def _params_model(title: str, params: tuple[Param, ...]) -> type[BaseModel]:
+    fields: dict[str, Any] = {p.name: (field_type(p), None) for p in params}
+    config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+    return create_model(title, __config__=config, **fields)
+
+
+def gains_model() -> type[BaseModel]:
+    """Every registered law's gains: the ``[controller]`` keys besides ``law``."""
+    from ..sim.laws import gain_params
+
+    return params_model("controller", tuple(gain_params().values()))
+
+
+def _registered(registry: Registry, value: str) -> str:
+    if value not in registry:
+        raise PydanticCustomError("literal_error", "unknown name", {"expected": registry.listing()})
+    return value
+
+
 class FootprintSpec(_Table):
-    shape: Literal["gaussian", "disk", "raster"]
-    amplitude: Positive = 1.0
-    sigma: Positive | None = None
-    radius: Positive | None = None
-    edge: Positive | None = None
-    file: Name | None = None
-    cell: Positive | None = None
-    oriented: bool = False
-    scale: Positive = 1.0
+    """``[footprints.NAME]``: ``shape`` names a registered footprint shape
+    (:data:`dfswarm.core.footprints.FOOTPRINTS`); the other keys are that shape's parameters
+    (:meth:`params`, checked by the builder)."""
+
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+    shape: Name
+
+    @field_validator("shape")
+    @classmethod
+    def _shape(cls, v: str) -> str:
+        from ..core.footprints import FOOTPRINTS
+
+        return _registered(FOOTPRINTS, v)
+
+    def params(self) -> dict[str, Any]:
+        return dict(self.model_extra or {})
 
 
 class ControllerSpec(_Table):
-    law: Literal["gradient", "potential", "switching", "lloyd", "assignment", "ergodic"] | None = (
-        None
-    )
-    alpha: Positive | None = None
-    alpha_heading: NonNegative | None = None
-    beta: Positive | None = None
-    gamma_pf: Positive | None = None
-    gamma_d: Positive | None = None
-    turn_gain: NonNegative | None = None
-    gamma: NonNegative | None = None
-    neighborhood: Positive | None = None
-    cruise_speed: NonNegative | None = None
+    """``[controller]``: ``law`` names a registered law (:data:`dfswarm.sim.laws.LAWS`); the
+    other keys are gains of the registered laws, each law reading its own (:meth:`gains`)."""
 
-    # the classical baselines' gains (see dfswarm.sim.laws.lloyd, assignment, ergodic)
-    lloyd_gain: Positive | None = None
-    lloyd_density: Literal["desired", "error"] | None = None
-    assign_gain: Positive | None = None
-    assign_speed: Positive | None = None
-    ergodic_coefficients: Annotated[int, Field(ge=1, le=64)] | None = None
-    ergodic_speed: Positive | None = None
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+    law: Name | None = None
+
+    @field_validator("law")
+    @classmethod
+    def _law(cls, v: str | None) -> str | None:
+        from ..sim.laws import LAWS
+
+        return None if v is None else _registered(LAWS, v)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _gains(cls, data: Any, handler: ModelWrapValidatorHandler[Any]) -> Any:
+        if isinstance(data, Mapping):  # the keys that are not this model's own are gains
+            gains_model().model_validate({k: v for k, v in data.items()
+                                          if k not in cls.model_fields})  # fmt: skip
+        return handler(data)
+
+    def gains(self) -> dict[str, Any]:
+        """The gains the table gives (key → value)."""
+        return dict(self.model_extra or {})
 
 
 class VehicleSpec(_Table):
-    """``[agents.vehicle]``: the group's vehicle model and its limits (units/s, rad/s, units/s²)."""
+    """``[agents.vehicle]``: ``model`` names a registered vehicle model
+    (:data:`dfswarm.sim.dynamics.VEHICLES`); the other keys are its limits (:meth:`params`,
+    checked by the builder)."""
 
-    model: Literal["single_integrator", "unicycle", "double_integrator"] = "single_integrator"
-    max_speed: Positive | None = None
-    min_speed: NonNegative | None = None
-    max_turn_rate: Positive | None = None
-    heading_gain: Positive | None = None
-    max_accel: Positive | None = None
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+    model: Name = "single_integrator"
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        from ..sim.dynamics import VEHICLES
+
+        return _registered(VEHICLES, v)
+
+    def params(self) -> dict[str, Any]:
+        return dict(self.model_extra or {})
 
 
 class AgentSpec(_Table):
@@ -187,6 +266,14 @@ class SafetySpec(_Table):
     min_separation: Positive | None = None
     decay: Annotated[float, Field(gt=0, le=1)] = 0.5  # CBF rate: h' >= (1 - decay) h per step
     hold_time: Positive = 5.0  # s: an agent held still this long is reported (deadlock)
+    filter: Name = "cbf"  # a registered safety filter (dfswarm.sim.safety.SAFETY_FILTERS)
+
+    @field_validator("filter")
+    @classmethod
+    def _filter(cls, v: str) -> str:
+        from ..sim.safety import SAFETY_FILTERS
+
+        return _registered(SAFETY_FILTERS, v)
 
 
 class ObstacleSpec(_Table):
@@ -199,13 +286,20 @@ class ObstacleSpec(_Table):
 
 
 class CommunicationSpec(_Table):
-    knowledge: Literal["global", "neighbors", "gossip"] = "global"
+    knowledge: Name = "global"  # a registered knowledge model (dfswarm.sim.information)
     range: NonNegative | None = None  # length units; omitted: everyone hears everyone
     loss: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability a message is dropped
     delay: Annotated[int, Field(ge=0)] = 0  # steps
     period: Annotated[int, Field(ge=1)] = 1  # steps between broadcasts
     max_age: NonNegative | None = None  # s; omitted: never forgotten
     seed: Index = 0
+
+    @field_validator("knowledge")
+    @classmethod
+    def _knowledge(cls, v: str) -> str:
+        from ..sim.information import KNOWLEDGE
+
+        return _registered(KNOWLEDGE, v)
 
 
 class ScenarioSpec(_Table):
@@ -228,29 +322,12 @@ class ScenarioSpec(_Table):
     communication: CommunicationSpec | None = None
 
 
-# keys that belong to each shape (beyond `shape`); the others are refused for that shape
-_FOOTPRINT_KEYS = {
-    "gaussian": ("amplitude", "sigma", "radius"),
-    "disk": ("amplitude", "radius", "edge"),
-    "raster": ("file", "cell", "oriented", "scale"),
-}
-_FOOTPRINT_REQUIRED = {"gaussian": ("sigma",), "disk": ("radius",), "raster": ("file", "cell")}
 _REGION_KEYS = {
     "disk": ("center", "radius"),
     "polygon": ("vertices",),
     "raster": ("file", "bounds"),
 }
 _REGION_COMMON = ("level", "appear", "vanish")
-_VEHICLE_KEYS = {
-    "single_integrator": ("max_speed",),
-    "unicycle": ("max_speed", "min_speed", "max_turn_rate", "heading_gain"),
-    "double_integrator": ("max_accel", "max_speed"),
-}
-_VEHICLE_REQUIRED = {
-    "single_integrator": (),
-    "unicycle": ("max_speed", "max_turn_rate"),
-    "double_integrator": ("max_accel",),
-}
 
 
 # --------------------------------------------------------------------------- messages
