@@ -22,10 +22,26 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from .core.version import __version__
 
 _EXPORTS = {
     "Grid": "core.grid",
+    "Fields": "core.fields",
+    "param": "core.params",
+    "check_params": "core.params",
+    "FOOTPRINTS": "core.footprints",
+    "register_footprint": "core.footprints",
+    "LAWS": "sim.laws",
+    "register_law": "sim.laws",
+    "law_gains": "sim.laws",
+    "VEHICLES": "sim.dynamics",
+    "register_vehicle": "sim.dynamics",
+    "KNOWLEDGE": "sim.information",
+    "Knowledge": "sim.information",
+    "register_knowledge": "sim.information",
+    "SAFETY_FILTERS": "sim.safety",
+    "register_safety_filter": "sim.safety",
+    "Context": "sim.context",
     "DiskFootprint": "core.footprints",
     "Footprint": "core.footprints",
     "GaussianFootprint": "core.footprints",
@@ -86,10 +102,16 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "FOOTPRINTS",
+    "KNOWLEDGE",
+    "LAWS",
+    "SAFETY_FILTERS",
+    "VEHICLES",
     "AgentGroup",
     "AssignmentLaw",
     "CommandError",
     "Communication",
+    "Context",
     "DiskFootprint",
     "DiskRegion",
     "DiskZone",
@@ -99,11 +121,13 @@ __all__ = [
     "Evaluation",
     "Event",
     "FieldState",
+    "Fields",
     "Footprint",
     "GaussianFootprint",
     "GradientLaw",
     "Grid",
     "HingePenalty",
+    "Knowledge",
     "Law",
     "LawState",
     "LloydLaw",
@@ -136,11 +160,19 @@ __all__ = [
     "Vehicle",
     "__version__",
     "bundled_scenarios",
+    "check_params",
     "compare",
+    "law_gains",
     "load_raster",
     "load_scenario",
     "load_trajectory",
     "make_law",
+    "param",
+    "register_footprint",
+    "register_knowledge",
+    "register_law",
+    "register_safety_filter",
+    "register_vehicle",
     "run_metrics",
     "scenario_from_dict",
     "simulate",
@@ -166,14 +198,18 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
     from .apps.sweep import sweep
     from .core.binding import Local, Slot
     from .core.engine import Engine, FieldState
+    from .core.fields import Fields
     from .core.footprints import (
+        FOOTPRINTS,
         DiskFootprint,
         Footprint,
         GaussianFootprint,
         RasterFootprint,
         load_raster,
+        register_footprint,
     )
     from .core.grid import Grid
+    from .core.params import check_params, param
     from .core.tasks import (
         DiskRegion,
         HingePenalty,
@@ -187,9 +223,18 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
     from .mission.load import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
     from .output.io import load_trajectory
     from .output.metrics import run_metrics
-    from .sim.dynamics import DoubleIntegrator, SingleIntegrator, Unicycle, Vehicle
-    from .sim.information import Communication
+    from .sim.context import Context
+    from .sim.dynamics import (
+        VEHICLES,
+        DoubleIntegrator,
+        SingleIntegrator,
+        Unicycle,
+        Vehicle,
+        register_vehicle,
+    )
+    from .sim.information import KNOWLEDGE, Communication, Knowledge, register_knowledge
     from .sim.laws import (
+        LAWS,
         AssignmentLaw,
         ErgodicLaw,
         GradientLaw,
@@ -198,11 +243,13 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
         LloydLaw,
         PotentialLaw,
         SwitchingLaw,
+        law_gains,
         make_law,
+        register_law,
     )
     from .sim.recorder import Recorder
     from .sim.result import Result
-    from .sim.safety import SafetyConfig, SafetyFilter
+    from .sim.safety import SAFETY_FILTERS, SafetyConfig, SafetyFilter, register_safety_filter
     from .sim.scenario import AgentGroup, Event, RandomLosses, Scenario
     from .sim.simulate import simulate
     from .sim.simulator import (

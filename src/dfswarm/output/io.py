@@ -39,7 +39,7 @@ LENGTH_UNITS = "domain length unit"
 
 
 def _version() -> str:
-    from .. import __version__
+    from ..core.version import __version__
 
     return __version__
 

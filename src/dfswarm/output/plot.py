@@ -374,7 +374,7 @@ def render_png(fig: Figure, path: str | Path, dpi: int = _DPI) -> None:
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = _DPI) -> Path:
     """Save ``fig`` atomically; the format follows the suffix of ``path`` (default PNG)."""
-    from .io import write_atomic
+    from .rundir import write_atomic
 
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower() or "png"

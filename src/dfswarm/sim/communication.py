@@ -18,10 +18,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core.registry import Registry
+
 if TYPE_CHECKING:
     from .state import SimState
 
-KNOWLEDGE = ("global", "neighbors", "gossip")
+KNOWLEDGE_NAMES = ("global", "neighbors", "gossip")  # the built-in knowledge models
+# name -> factory(Communication) -> knowledge model; filled by dfswarm.sim.information
+KNOWLEDGE: Registry[Any] = Registry("knowledge model")
 ENTRY_BYTES = 36  # one table entry on the wire: agent id (int32), x, y, θ, stamp (float64)
 
 
@@ -39,9 +43,10 @@ class Communication:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.knowledge not in KNOWLEDGE:
+        if self.knowledge not in KNOWLEDGE and self.knowledge not in KNOWLEDGE_NAMES:
+            known = dict.fromkeys((*KNOWLEDGE_NAMES, *KNOWLEDGE))
             raise ValueError(
-                f"communication.knowledge: must be one of {', '.join(map(repr, KNOWLEDGE))} "
+                f"communication.knowledge: must be one of {', '.join(map(repr, known))} "
                 f"(got {self.knowledge!r})"
             )
         if not (self.range >= 0):

@@ -3,16 +3,24 @@
 A vehicle model maps the commanded velocity u (what the laws and outside commands give) and
 heading rate to the next poses. Every model keeps Q closed: a step that would leave the domain
 ends on its edge. ``SingleIntegrator`` is the paper's ṗ = u with an optional speed limit.
+
+A model is a frozen dataclass whose limits are its parameters (:func:`dfswarm.core.params.param`,
+declared once for the constructor's check and the ``[agents.vehicle]`` table's schema);
+:func:`register_vehicle` lets mission files name it (``model = "..."``). A model must be pure
+(new arrays out, its inputs untouched) and keep every agent in Q;
+:func:`dfswarm.testing.check_vehicle` checks both.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..core.grid import Grid
+from ..core.params import check_params, param
+from ..core.registry import Registry
 
 
 @runtime_checkable
@@ -43,12 +51,11 @@ class Vehicle(Protocol):
 class SingleIntegrator:
     """ṗ = u (Eq. 1), |u| clipped to ``max_speed``; θ̇ = the law's heading rate."""
 
-    max_speed: float | None = None
+    max_speed: float | None = param(None, gt=0, doc="units/s")
     name: ClassVar[str] = "single_integrator"
 
     def __post_init__(self) -> None:
-        if self.max_speed is not None and not (self.max_speed > 0 and np.isfinite(self.max_speed)):
-            raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
+        check_params(self)
 
     def move(self, grid, positions, headings, velocities, command, turn, dt):
         speed = np.inf if self.max_speed is None else self.max_speed
@@ -79,17 +86,14 @@ class Unicycle:
     exactly (a step that would leave Q ends on its edge, shorter).
     """
 
-    max_speed: float
-    max_turn_rate: float
-    min_speed: float = 0.0
-    heading_gain: float = 2.0
+    max_speed: float = param(gt=0, doc="units/s")
+    max_turn_rate: float = param(gt=0, doc="rad/s")
+    min_speed: float = param(0.0, ge=0, doc="units/s")
+    heading_gain: float = param(2.0, gt=0, doc="1/s")
     name: ClassVar[str] = "unicycle"
 
     def __post_init__(self) -> None:
-        for key in ("max_speed", "max_turn_rate", "heading_gain"):
-            v = getattr(self, key)
-            if not (v > 0 and np.isfinite(v)):
-                raise ValueError(f"{key} must be > 0 (got {v})")
+        check_params(self)
         if not (0 <= self.min_speed <= self.max_speed):
             raise ValueError(
                 f"min_speed must lie in [0, max_speed = {self.max_speed:g}] (got {self.min_speed})"
@@ -114,15 +118,12 @@ class DoubleIntegrator:
     max_speed), p' = p + dt v' (semi-implicit Euler). ``SimState.velocities`` is v. The
     heading follows the law's heading rate, as for the single integrator."""
 
-    max_accel: float
-    max_speed: float | None = None
+    max_accel: float = param(gt=0, doc="units/s²")
+    max_speed: float | None = param(None, gt=0, doc="units/s")
     name: ClassVar[str] = "double_integrator"
 
     def __post_init__(self) -> None:
-        if not (self.max_accel > 0 and np.isfinite(self.max_accel)):
-            raise ValueError(f"max_accel must be > 0 (got {self.max_accel})")
-        if self.max_speed is not None and not (self.max_speed > 0 and np.isfinite(self.max_speed)):
-            raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
+        check_params(self)
 
     def move(self, grid, positions, headings, velocities, command, turn, dt):
         dv = command - velocities
@@ -140,16 +141,32 @@ class DoubleIntegrator:
         return new, headings + dt * turn, vel
 
 
-VEHICLES = ("single_integrator", "unicycle", "double_integrator")
+VEHICLES: Registry[type] = Registry("vehicle model")
 
 
-def make_vehicle(model: str, **limits: float | None) -> Vehicle:
-    """A vehicle model by name from flat limits (the keys of ``[agents.vehicle]``)."""
-    kw = {k: v for k, v in limits.items() if v is not None}
-    if model == "single_integrator":
-        return SingleIntegrator(**kw)
-    if model == "unicycle":
-        return Unicycle(**kw)
-    if model == "double_integrator":
-        return DoubleIntegrator(**kw)
-    raise ValueError(f"unknown vehicle model {model!r} (choose one of {', '.join(VEHICLES)})")
+def register_vehicle(cls: type, name: str | None = None, *, replace: bool = False) -> type:
+    """Let mission files name the vehicle class ``cls`` (``[agents.vehicle] model = name``,
+    by default its ``name``); its parameters are the table's keys. Returns ``cls``."""
+    if not callable(getattr(cls, "move", None)):
+        raise TypeError(f"register_vehicle: {cls.__name__} has no move() method")
+    key = name or getattr(cls, "name", None)
+    if not isinstance(key, str):
+        raise TypeError(f"register_vehicle: {cls.__name__} needs a name (class attribute or name=)")
+    VEHICLES.register(key, cls, replace=replace)
+    return cls
+
+
+for _cls in (SingleIntegrator, Unicycle, DoubleIntegrator):
+    register_vehicle(_cls)
+
+
+def group_vehicle(group: Any) -> Vehicle:
+    """An agent group's vehicle model: its own, or the single integrator with its speed limit."""
+    v = getattr(group, "vehicle", None)
+    return v if v is not None else SingleIntegrator(group.max_speed)
+
+
+def make_vehicle(model: str, **limits: Any) -> Vehicle:
+    """A vehicle model by name from flat limits (the keys of ``[agents.vehicle]``; None: the
+    model's default)."""
+    return VEHICLES[model](**{k: v for k, v in limits.items() if v is not None})

@@ -33,6 +33,10 @@ class MissionEdits:
     version: int
     engine: Any
     scenario: Any
+    knowledge: Any
+
+    def _check_plugins(self) -> None:
+        """Refuse what the simulator's knowledge model cannot serve (Simulator defines it)."""
 
     # ------------------------------------------------------------------ bookkeeping
     def _init_target_ids(self) -> None:
@@ -116,19 +120,25 @@ class MissionEdits:
         from .scenario import resolve_law
 
         groups = range(len(self.laws)) if group is None else [_group_index(group, self.laws)]
+        old = list(self.laws)
         for gi in groups:
             self.laws[gi] = resolve_law(law, self.laws[gi])
+        try:
+            self._check_plugins()
+        except ValueError:
+            self.laws[:] = old
+            raise
         self.version += 1
         self._reset_law_states = set(groups)
 
     def set_gains(self, group: int | None = None, **gains: float) -> None:
         """Change gains (the ``[controller]`` keys) of ``group``'s law (None: every group)."""
-        from .laws import make_law
+        from .laws.base import build_law, law_settings
 
         groups = range(len(self.laws)) if group is None else [_group_index(group, self.laws)]
         for gi in groups:
             lw = self.laws[gi]
-            self.laws[gi] = make_law(lw.name, **{**lw.gains(), **gains})
+            self.laws[gi] = build_law(type(lw), {**law_settings(lw), **gains})
         self.version += 1
 
     def law_states_for(self, state: SimState) -> tuple[Any, ...]:
@@ -158,8 +168,8 @@ class MissionEdits:
     ) -> SimState:
         """Agents that join now, as a new group (DF ``footprint`` for a single-task mission,
         or ``tasks``: task name → DF); returns the state with them active."""
+        from .dynamics import group_vehicle
         from .scenario import AgentGroup
-        from .simulator import _vehicle
 
         if (footprint is None) == (tasks is None):
             raise ValueError("add_agents: give either footprint or tasks")
@@ -169,12 +179,13 @@ class MissionEdits:
             _point("positions", p, self.scenario.grid)
         g = AgentGroup(pos, fps, law=law, max_speed=max_speed, headings=headings,
                        vehicle=vehicle, name=name)  # fmt: skip
+        task0 = self.tasks[0].name
+        self.knowledge.check([law or self.scenario.law], list(g.task_footprints(task0).values()))
         self.groups.append(g)
         self.laws.append(law or self.scenario.law)
-        self.vehicles.append(_vehicle(g))
+        self.vehicles.append(group_vehicle(g))
         gi = len(self.groups) - 1
         m = len(g)
-        task0 = self.tasks[0].name
         return state.replace(
             positions=np.concatenate([state.positions, g.positions]),
             headings=np.concatenate([state.headings, g.headings]),

@@ -38,6 +38,7 @@ class Recorder:
         if not (force or self.due(state)):
             return
         t = state.time
+        ctx = sim.context  # what the probes read (grid, dt, vehicles), not the simulator
         targets = {}
         for i, k, tg in sim.targets():
             if tg.schedule.active(t):
@@ -53,7 +54,7 @@ class Recorder:
                 "status": np.array(state.status),
                 "membership": np.array(ev.membership),
                 "targets": targets,
-                "extra": {name: f(sim, state, ev) for name, f in sim.probes.items()},
+                "extra": {name: f(ctx, state, ev) for name, f in sim.probes.items()},
             }
         )
         self.last = ev

@@ -43,13 +43,16 @@ counted; ``held_s`` (a probe) is each agent's current stretch of being held, in 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core.registry import Registry
+
 if TYPE_CHECKING:
-    from .simulator import Evaluation, Simulator
+    from .context import Context, Probe, SafetyFilterLike
     from .state import SimState
 
 TOL = 1e-9  # relative slack of the final exact check (solver round-off)
@@ -67,6 +70,7 @@ class SafetyConfig:
     zones: tuple[Any, ...] = ()
     decay: float = 0.5
     hold_time: float = 5.0
+    filter: str = "cbf"  # the registered filter that keeps them (SAFETY_FILTERS)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "zones", tuple(self.zones))
@@ -77,18 +81,15 @@ class SafetyConfig:
             raise ValueError(f"decay must lie in (0, 1] (got {self.decay})")
         if not self.hold_time > 0:
             raise ValueError(f"hold_time must be > 0 (got {self.hold_time})")
+        SAFETY_FILTERS[self.filter]  # "unknown safety filter 'x' (choose one of 'cbf')"
 
 
-def attach(sim: Simulator) -> SafetyFilter:
-    """Give ``sim`` the filter its scenario asks for, and the probes that report on it."""
-    f = SafetyFilter(sim.scenario.safety)
-    sim.safety = f
-    sim.probes["safety_held_s"] = f.held_s
-    sim.probes["safety_min_distance"] = min_distance
-    return f
+def make_filter(config: SafetyConfig) -> SafetyFilterLike:
+    """The registered filter ``config.filter`` for these settings."""
+    return SAFETY_FILTERS[config.filter](config)
 
 
-def min_distance(sim: Simulator, state: SimState, ev: Evaluation | None = None) -> float:
+def min_distance(ctx: Context, state: SimState, ev: Any = None) -> float:
     """The smallest distance between two active agents (inf with fewer than two)."""
     from scipy.spatial import cKDTree
 
@@ -100,7 +101,7 @@ def min_distance(sim: Simulator, state: SimState, ev: Evaluation | None = None) 
 
 
 class SafetyFilter:
-    """The simulator's ``safety`` hook: ``filter(sim, state, u) -> u`` (see module doc).
+    """The simulator's ``safety`` hook: ``filter(context, state, u) -> u`` (see module doc).
 
     It keeps one piece of memory, how long each agent has been held, which starts again
     whenever the state it gets is not the successor of the last one (a reset, a branch)."""
@@ -114,7 +115,12 @@ class SafetyFilter:
         self.qp_agents = 0  # agents in the last QP (0: no constraint could bind)
 
     # ------------------------------------------------------------------ the hook
-    def __call__(self, sim: Simulator, state: SimState, u: np.ndarray) -> np.ndarray:
+    @property
+    def probes(self) -> Mapping[str, Probe]:
+        """What the recorder keeps of the filter: each agent's held time, the smallest gap."""
+        return {"safety_held_s": self.held_s, "safety_min_distance": min_distance}
+
+    def __call__(self, sim: Context, state: SimState, u: np.ndarray) -> np.ndarray:
         act = np.flatnonzero(state.active)
         out = np.array(u, dtype=float)
         if act.size:
@@ -329,7 +335,7 @@ class SafetyFilter:
         self._held = np.where(held, self._held + 1, 0)
         self._last_step = state.step
 
-    def held_s(self, sim: Simulator, state: SimState, ev: Evaluation | None = None) -> np.ndarray:
+    def held_s(self, sim: Context, state: SimState, ev: Any = None) -> np.ndarray:
         """Per agent: how long (s) the filter has held it still, up to ``state``."""
         h = np.zeros(state.n_agents)
         if state.step == self._last_step + 1:
@@ -386,3 +392,15 @@ def _accel(vehicle) -> float:
 def _max_speed(vehicle) -> float:
     v = getattr(vehicle, "max_speed", None)
     return np.inf if v is None else float(v)
+
+
+# name -> factory(SafetyConfig) -> filter: what ``[safety] filter = "..."`` names
+SAFETY_FILTERS: Registry[Callable[[SafetyConfig], Any]] = Registry("safety filter")
+SAFETY_FILTERS.register("cbf", SafetyFilter)
+
+
+def register_safety_filter(
+    name: str, factory: Callable[[SafetyConfig], Any], *, replace: bool = False
+) -> None:
+    """Let ``[safety] filter = name`` select ``factory(settings)`` (a ``SafetyFilterLike``)."""
+    SAFETY_FILTERS.register(name, factory, replace=replace)

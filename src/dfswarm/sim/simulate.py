@@ -8,13 +8,11 @@ from typing import TYPE_CHECKING
 from .recorder import Recorder
 from .result import Result, last_valid
 from .simulator import MAX_STEPS, Simulator
-from .state import STATUS_NAMES, Status
+from .state import ACTIVE, LOST, PENDING, STATUS_NAMES
 
 if TYPE_CHECKING:
     from .laws import Law
     from .scenario import Scenario
-
-PENDING, ACTIVE, LOST = int(Status.PENDING), int(Status.ACTIVE), int(Status.LOST)
 
 __all__ = ["ACTIVE", "LOST", "MAX_STEPS", "PENDING", "STATUS_NAMES", "Result", "last_valid",
            "simulate"]  # fmt: skip

@@ -17,18 +17,17 @@ cached, so evaluating and then stepping the same state computes the fields once.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .context import Context, Probe, SafetyFilterLike
 from .control import run_laws
-from .dynamics import SingleIntegrator, Vehicle
+from .dynamics import Vehicle, group_vehicle
 from .edits import MissionEdits
-from .information import KEY as COMM_KEY
-from .information import PROBES as COMM_PROBES
-from .information import Communication, communicate, empty_tables, informed
+from .information import Communication, Knowledge, knowledge_model
 from .state import Mode, SimState, Status
 
 if TYPE_CHECKING:
@@ -92,8 +91,8 @@ class StepInfo:
         return self.evaluation.cost
 
 
-# Plug-in hooks: each gets the simulator, the state and the evaluation and returns new values.
-SafetyFilter = Callable[["Simulator", SimState, np.ndarray], np.ndarray]
+# Plug-in hooks get a narrow context (:mod:`.context`), the state and what they act on.
+SafetyFilter = SafetyFilterLike
 
 
 class Simulator(MissionEdits):
@@ -139,22 +138,24 @@ class Simulator(MissionEdits):
         self.tasks = list(sc.tasks)
         self.groups: list[AgentGroup] = sc.all_groups()
         self.laws: list[Law] = [resolve_law(law, lw) for lw in sc.laws()]
-        self.vehicles: list[Vehicle] = [_vehicle(g) for g in self.groups]
+        self.vehicles: list[Vehicle] = [group_vehicle(g) for g in self.groups]
         self.events = list(sc.events)
-        self.safety = safety
         # what each agent knows (None or "global": the error field itself)
         self.communication = (
             getattr(sc, "communication", None) if communication is None else communication
         )
-        # plug-ins: per-sample quantities the Recorder keeps (name -> f(sim, state, ev) -> array
-        # with one row per agent, or a number); they land in Result.extra[name]
-        self.probes: dict[str, Callable[[Simulator, SimState, Evaluation], Any]] = {}
+        self.knowledge: Knowledge = knowledge_model(self.communication)
+        self._check_plugins()
+        # plug-ins: per-sample quantities the Recorder keeps (name -> f(context, state, ev) ->
+        # array with one row per agent, or a number); they land in Result.extra[name]
+        self.probes: dict[str, Probe] = {}
         if safety is None and getattr(sc, "safety", None) is not None:
-            from .safety import attach
+            from .safety import make_filter
 
-            attach(self)  # the scenario's [safety] / [[obstacles]]: filter and its probes
-        if self.communication is not None and not self.communication.is_global:
-            self.probes.update(COMM_PROBES)
+            safety = make_filter(sc.safety)  # the scenario's [safety] / [[obstacles]]
+        self.safety = safety
+        self.probes.update(getattr(safety, "probes", None) or {})
+        self.probes.update(self.knowledge.probes)
         self.engine = Engine(sc.grid, self.tasks, backend=backend, pf_method=pf_method,
                              reuse_buffers=True, threads=threads)  # fmt: skip
         self.pf_counts: dict[str, int] = {}
@@ -163,6 +164,16 @@ class Simulator(MissionEdits):
         self._serving = np.zeros((0, len(self.tasks)), dtype=bool)
         self._cache: tuple[SimState, int, Evaluation] | None = None
         self._init_target_ids()
+
+    @property
+    def context(self) -> Context:
+        """What the plug-ins (safety filter, probes) read: grid, dt, vehicles."""
+        return Context(self.grid, self.dt, tuple(self.vehicles))
+
+    def _check_plugins(self) -> None:
+        """Refuse (one-line ValueError) laws or footprints the knowledge model cannot serve."""
+        fps = [fp for g in self.groups for fp in g.task_footprints(self.tasks[0].name).values()]
+        self.knowledge.check(self.laws, fps)
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None) -> SimState:
@@ -205,7 +216,7 @@ class Simulator(MissionEdits):
         pos = np.where(np.isnan(state.positions), 0.0, state.positions)
         fs = self.engine.evaluate(pos, state.headings, state.time)
         members = self.members(state)
-        view = informed(self, state, fs)
+        view = self.knowledge.fields(fs, state)
         u, turn, mode, law_states, methods = run_laws(
             self.laws, self.law_states_for(state), view, members
         )
@@ -288,7 +299,7 @@ class Simulator(MissionEdits):
             u[idx] = cmd
             mode[idx] = Mode.EXTERNAL
         if self.safety is not None:
-            u = self.safety(self, state, u)
+            u = self.safety(self.context, state, u)
         act = state.active
         if not np.isfinite(u[act]).all():
             bad = int(np.flatnonzero(act & ~np.isfinite(u).all(axis=1))[0])
@@ -318,14 +329,7 @@ class Simulator(MissionEdits):
 
     def _communicate(self, state: SimState, before: SimState | None) -> SimState:
         """One communication round on the new poses (nothing with global knowledge)."""
-        comm = self.communication
-        if comm is None or comm.is_global:
-            return state
-        prev = None if before is None else before.extra.get(COMM_KEY)
-        if prev is None:
-            prev = empty_tables(comm, state.n_agents)
-        tables = communicate(comm, state, prev)
-        return state.replace(extra={**state.extra, COMM_KEY: tables})
+        return self.knowledge.round(state, before)
 
     def finished(self, state: SimState) -> bool:
         """True once the run's duration is reached."""
@@ -417,11 +421,6 @@ class Simulator(MissionEdits):
                 return a
             a += len(g)
         raise KeyError("group not in this simulator")
-
-
-def _vehicle(group: AgentGroup) -> Vehicle:
-    v = getattr(group, "vehicle", None)
-    return v if v is not None else SingleIntegrator(group.max_speed)
 
 
 class _ScenarioView:

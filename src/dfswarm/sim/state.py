@@ -35,8 +35,11 @@ class Mode(IntEnum):
     BASELINE = 3  # a classical baseline law (Lloyd, assignment, ergodic)
 
 
-# plain ints for per-step array comparisons (an IntEnum operand costs NumPy attribute look-ups)
+# plain ints for per-step array comparisons (an IntEnum operand costs NumPy attribute look-ups):
+# every module takes them from here
 PENDING, ACTIVE, LOST = int(Status.PENDING), int(Status.ACTIVE), int(Status.LOST)
+INACTIVE, GRADIENT, POTENTIAL = int(Mode.INACTIVE), int(Mode.GRADIENT), int(Mode.POTENTIAL)
+EXTERNAL, BASELINE = int(Mode.EXTERNAL), int(Mode.BASELINE)
 
 STATUS_NAMES = {int(s): s.name.lower() for s in Status}
 MODE_NAMES = {int(m): m.name.lower() for m in Mode}
