@@ -6,7 +6,8 @@ and J, run the law for every agent, integrate (Eq. 1, clipped to Q). dfswarm's s
 :func:`dfswarm.simulate` runs; the profiles time its pieces (Engine.evaluate, the local
 integrals, the potential field, run_laws). The
 dense reference step (:func:`dense_step`) does the same arithmetic the plain way: every agent
-over every cell of the grid, in NumPy. Both start from the same seeded configuration in every
+over every cell of the grid, in NumPy (the engine's reference backend), under the law's own
+``step``. Both start from the same seeded configuration in every
 repetition, and their commands are compared (the check column).
 
 Timing: ``time.perf_counter``, compiled kernels warmed up first, the median of several
@@ -34,10 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from ..core.binding import Slot
+from ..core.engine import Engine
 from ..core.footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint
 from ..core.grid import Grid
 from ..core.jit import resolve_threads
-from ..core.pfkernel import pf_weight_masked
 from ..core.tasks import RasterRegion, Target, Task
 from ..sim.control import run_laws
 from ..sim.laws import DF_LAWS, GRADIENT, POTENTIAL, make_law
@@ -175,7 +177,7 @@ def footprint_case(name: str, shape: str, n: int, seed: int) -> Case:
         u = np.linspace(-1.0, 1.0, 41)
         U, V = np.meshgrid(u, u[::-1])
         fp = RasterFootprint(np.exp(-(U**2 + V**2) * 2.0) * (U * U + V * V < 1.0), cell=0.1)
-    task = Task("targets", [Target(fp, tuple(t.position)) for t in base.task.targets])
+    task = Task("targets", [Target(fp, (t.position[0], t.position[1])) for t in base.task.targets])
     return Case(name, "gradient", base.grid, fp, base.positions, task, 2.0, True, "footprint")
 
 
@@ -239,61 +241,23 @@ class FastStep:
 
 
 # ------------------------------------------------------------------ the dense reference step
-def dense_step(case: Case, dstar: np.ndarray, mesh, pos: np.ndarray, th: np.ndarray):
-    """One control step, every agent over every cell, in plain NumPy.
+def dense_engine(case: Case, n: int | None = None) -> Engine:
+    """The engine's reference backend (every agent over every cell, plain NumPy) bound to the
+    case's first ``n`` agents (all by default)."""
+    eng = Engine(case.grid, [case.task], backend="reference")
+    eng.bind([Slot(a, 0, case.footprint) for a in range(case.n if n is None else n)])
+    return eng
 
-    Same arithmetic as the fast path: D = Σ_i D_i, E = D* − D, J = Σ max(0, E)²ΔA,
-    W = 2 max(0, E)ΔA; the gradient law u = α Σ W ∂D_i/∂p; C_i^R and ∫D_i for the switching
-    rule; the potential field u = β Σ K(q − p) max(0, E)ΔA where needed (Eq. 15 through the
-    one kernel definition, :func:`dfswarm.core.pfkernel.pf_weight_masked`), raised to the
-    switching law's cruise speed where no demand is within R/2.
-    """
-    X, Y = mesh
-    g = case.grid
-    fp = case.footprint.resolve(min(g.dx, g.dy))  # the DF on this grid (a disk's edge width)
-    area = g.cell_area
+
+def dense_step(case: Case, eng: Engine, pos: np.ndarray, th: np.ndarray):
+    """One control step the plain way: the fields, J and the laws' integrals from the
+    reference backend (D = Σ_i D_i and −∂J/∂p, C_i^R, ∫D_i, Eq. 15 summed over every cell for
+    every agent that needs them), then the law's own ``step`` — the law is not copied here,
+    only the arithmetic under it is done densely."""
+    fs = eng.evaluate(pos, th, 0.0)
     law = case.law()
-
-    def df(p):
-        ox, oy = X - p[0], Y - p[1]
-        v, vx, vy, _ = fp.evaluate(ox, oy, 0.0)
-        return v, vx, vy, ox, oy, ox * ox + oy * oy
-
-    D = np.zeros(g.shape)
-    for p in pos:
-        D += df(p)[0]
-    E = dstar - D
-    Ep = np.maximum(E, 0.0)
-    cost = float(np.sum(Ep * Ep) * area)
-    W = 2.0 * Ep * area
-    rho = Ep * area
-    n = len(pos)
-    u = np.zeros((n, 2))
-    mode = np.full(n, POTENTIAL, dtype=np.int8)
-    if case.law_name != "potential":
-        grad = law if case.law_name == "gradient" else law.gradient
-        R2 = case.neighborhood**2
-        for i, p in enumerate(pos):
-            v, vx, vy, ox, oy, d2 = df(p)
-            u[i] = grad.alpha * np.array([np.sum(vx * W), np.sum(vy * W)])
-            if case.law_name == "switching":
-                contribution = np.sum(np.where(d2 <= R2, E + v, 0.0)) * area
-                weak = contribution <= law.gamma * np.sum(v) * area
-                mode[i] = POTENTIAL if weak else GRADIENT
-            else:
-                mode[i] = GRADIENT
-    pot = law if case.law_name == "potential" else getattr(law, "potential", None)
-    cruise = getattr(law, "cruise_speed", 0.0) if case.law_name == "switching" else 0.0
-    for i in np.flatnonzero(mode == POTENTIAL):
-        ox, oy = X - pos[i, 0], Y - pos[i, 1]
-        kk = pf_weight_masked(rho, ox * ox + oy * oy, pot.gamma_pf, pot.gamma_d)
-        u[i] = pot.beta * np.array([np.sum(kk * ox), np.sum(kk * oy)])
-        speed = float(np.hypot(*u[i]))
-        if 0.0 < speed < cruise:  # the switching law's cruise rule: no demand within R/2
-            r = case.neighborhood / 2 * (1 + 1e-12)
-            if not np.any((dstar > 0.0) & (ox * ox + oy * oy < r * r)):
-                u[i] *= cruise / speed
-    return u, mode, cost
+    u, _, st = law.step(law.init(len(pos)), fs, np.arange(len(pos)))
+    return u, st.mode, fs.cost
 
 
 # ------------------------------------------------------------------ timing helpers
@@ -399,20 +363,22 @@ def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], lo
         row.update(dense_s=None, dense_skipped=reason, ratio=None)
         log(f"  {case.name}: dense reference skipped — {reason}")
     else:
-        mesh = case.grid.mesh()
-        dstar = one.engine.desired(0, 0.0).copy()
+        eng = dense_engine(case)
+        eng.desired(0, 0.0)  # the static D* is cached, as the fast step's is
         pos0 = one.state0.positions.copy()
         th0 = np.zeros(case.n)
         last: list = []
 
         def dense():
-            last[:] = [dense_step(case, dstar, mesh, pos0, th0)]
+            last[:] = [dense_step(case, eng, pos0, th0)]
 
         dt_ = _times(dense, reps=3, min_total=0.0, max_total=max(dense_budget_s / 5, 1.0))
         u_ref, mode_ref, cost_ref = last[0]
         dense_s = statistics.median(dt_)
         few = min(case.n, 2)  # the dense step's memory is O(G) whatever N: measured on 2 agents
-        mem_dense = _peak_traced(lambda: dense_step(case, dstar, mesh, pos0[:few], th0[:few]))
+        eng_few = dense_engine(case, few)
+        eng_few.desired(0, 0.0)
+        mem_dense = _peak_traced(lambda: dense_step(case, eng_few, pos0[:few], th0[:few]))
         dense_cost[case.law_name] = max(dense_cost.get(case.law_name, 0.0), dense_s / case.n / G)
         scale = max(float(np.max(np.abs(u_ref))), 1e-300)
         row.update(
@@ -551,7 +517,7 @@ def fig4a_wall(quick: bool, threads: int = 1) -> dict[str, Any]:
     source = "bundled fig4a scenario"
     simulate(sc, duration=10 * sc.dt, threads=threads)  # warm up
     reps = 3 if quick else 7
-    runs, res = [], None
+    runs = []
     for _ in range(reps):
         t0 = time.perf_counter()
         res = simulate(sc, threads=threads)

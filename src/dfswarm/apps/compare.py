@@ -14,23 +14,9 @@ if TYPE_CHECKING:
     from ..sim.scenario import Scenario
 
 
-def _controller_gains(mission: str | os.PathLike) -> dict[str, Any]:
-    """The flat gains of the file's [controller] table (every law reads its own keys)."""
-    import tomllib
-
-    from ..mission.load import bundled_path, bundled_scenarios
-
-    path = Path(mission)
-    if not path.is_file() and isinstance(mission, str) and mission in bundled_scenarios():
-        path = bundled_path(mission)
-    with path.open("rb") as fh:
-        table = tomllib.load(fh).get("controller", {})
-    return {k: v for k, v in table.items() if k != "law"}
-
-
 def compare(
     mission: str | os.PathLike | Scenario,
-    laws: Sequence[str] = LAWS,
+    laws: Sequence[str] | None = None,
     *,
     out: str | os.PathLike | None = None,
     duration: float | None = None,
@@ -40,25 +26,23 @@ def compare(
     row of measures per law; with ``out``, write comparison.md/.json/.png there.
 
     Each law takes its gains from the mission's [controller] table (keys it does not read are
-    ignored); the groups' own laws are overridden.
+    ignored); the groups' own laws are overridden. ``laws``: default every registered law.
     """
-    from ..mission.load import load_scenario
+    from ..mission.load import resolve_scenario
     from ..output.comparison import write_comparison
     from ..output.metrics import run_metrics
-    from ..sim.laws import make_law
-    from ..sim.scenario import Scenario
+    from ..sim.laws import law_settings, make_law
     from ..sim.simulate import simulate
 
-    laws = list(laws)
+    laws = list(LAWS if laws is None else laws)
     if not laws:
         raise ValueError("laws: name at least one law")
     unknown = [name for name in laws if name not in LAWS]
     if unknown:
         raise ValueError(f"laws: unknown law {unknown[0]!r} (choose from {', '.join(LAWS)})")
-    if isinstance(mission, Scenario):
-        sc, gains = mission, dict(mission.law.gains())
-    else:
-        sc, gains = load_scenario(mission), _controller_gains(mission)
+    sc = resolve_scenario(mission)
+    # the mission law's settings, then every gain the file gave (each law reads its own)
+    gains = {**law_settings(sc.law), **sc.controller}
     rows, results = [], {}
     for name in laws:
         if progress is not None:

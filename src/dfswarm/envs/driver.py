@@ -6,7 +6,6 @@ evaluation becomes observations and rewards. It never steps time itself: every s
 from __future__ import annotations
 
 import dataclasses
-import os
 from typing import Any
 
 import numpy as np
@@ -38,15 +37,11 @@ def require_rl() -> None:
 
 
 def resolve_scenario(scenario, spacing: float | None = None):
-    """A Scenario from a bundled name, a path or a Scenario; ``spacing`` re-grids it."""
-    from ..sim.scenario import Scenario
+    """A Scenario from a bundled name, a path or a Scenario
+    (:func:`dfswarm.mission.load.resolve_scenario`); ``spacing`` re-grids it."""
+    from ..mission.load import resolve_scenario
 
-    if isinstance(scenario, str | os.PathLike):
-        from ..mission.load import load_scenario
-
-        scenario = load_scenario(scenario)
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario: expected a name, a path or a Scenario (got {scenario!r})")
+    scenario = resolve_scenario(scenario)
     if spacing is not None:
         from ..core.grid import Grid
 

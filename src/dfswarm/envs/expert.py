@@ -1,10 +1,10 @@
-"""The paper's switching law (Eq. 16) as a policy that reads the observations only.
+"""The paper's laws (Eq. 8, 15, 16) as a policy that reads the observations only.
 
-Per agent, from its own observation: C_i^R and ∫D_i (``coverage``) choose the mode; the
-gradient mode commands α·``descent`` (Eq. 8), the potential-field mode β·``pull`` (Eq. 15),
-raised to the law's cruise speed when weak and no demand is near (``demand_near``).
-Only the law's gains are taken from the mission (they are the policy's parameters, not its
-state). A pure gradient or potential-field law is followed likewise.
+Per agent, from its own observation: ``descent`` (−∂J/∂p), ``coverage`` (C_i^R, ∫D_i),
+``pull`` (Eq. 15 with β = 1) and ``demand_near`` are the quantities the law's own
+``command_from`` turns into its command — the same function its ``step`` uses, so the expert
+is the law, not a copy of it (the switching rule, the gains, the cruise speed). Only the law's
+gains are taken from the mission (they are the policy's parameters, not its state).
 """
 
 from __future__ import annotations
@@ -13,27 +13,18 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..sim.laws import GradientLaw, PotentialLaw, SwitchingLaw
+from ..core.binding import Local
 
 SENSED = ("descent", "coverage", "pull", "demand_near")  # the only observations it reads
 
 
 def _law_command(law, descent, coverage, pull, near) -> np.ndarray:
     """(n, 2) commands of ``law`` for rows of observations."""
-    if isinstance(law, GradientLaw):
-        return law.alpha * descent
-    if isinstance(law, PotentialLaw):
-        return law.beta * pull
-    if isinstance(law, SwitchingLaw):
-        weak = coverage[:, 0] <= law.gamma * coverage[:, 1]
-        u_pf = law.potential.beta * pull
-        c = law.cruise_speed
-        if c > 0:  # the law's cruise rule: weak pulls far from any demand raised to c
-            sp = np.hypot(u_pf[:, 0], u_pf[:, 1])
-            slow = np.flatnonzero((sp > 0) & (sp < c) & (near[:, 0] == 0))
-            u_pf[slow] *= (c / sp[slow])[:, None]
-        return np.where(weak[:, None], u_pf, law.gradient.alpha * descent)
-    raise ValueError(f"expert_policy: no expert for law {getattr(law, 'name', law)!r}")
+    command_from = getattr(law, "command_from", None)
+    if command_from is None:
+        raise ValueError(f"expert_policy: no expert for law {getattr(law, 'name', law)!r}")
+    loc = Local(descent, np.zeros(len(descent)), coverage[:, 1], coverage[:, 0])
+    return command_from(loc, pull, near[:, 0] != 0)[0]
 
 
 def expert_policy(env) -> Callable:
