@@ -389,9 +389,9 @@ def test_the_file_schema_is_the_registries(plugins, tmp_path):
 
     ControllerSpec.model_validate({"law": "steepest-test", "speed": 2.0, "alpha": 1.0})
     dfs.LAWS.unregister("steepest-test")
-    with pytest.raises(dfs.ScenarioError, match="controller.law: must be 'gradient', "):
+    with pytest.raises(dfs.ScenarioError, match=r"controller\.law: must be 'gradient', "):
         dfs.load_scenario(_mission(tmp_path, controller=""))
-    with pytest.raises(dfs.ScenarioError, match="controller.speed: unknown key 'speed'"):
+    with pytest.raises(dfs.ScenarioError, match=r"controller\.speed: unknown key 'speed'"):
         dfs.load_scenario(_rewrite(tmp_path, "speed = 0.5"))
     dfs.load_scenario(_rewrite(tmp_path, ""))  # the footprint is still known
     dfs.FOOTPRINTS.unregister("soft-square")
@@ -562,3 +562,89 @@ def test_the_cli_validates_a_mission_whose_law_needs_what_gossip_lacks(tmp_path)
     res = CliRunner().invoke(main, ["validate", str(path)])
     assert res.exit_code == 2 and len(res.stderr.strip().splitlines()) == 1, res.output
     assert "communication.knowledge: law 'lloyd'" in res.stderr
+
+
+PLUGIN = '''\
+"""A plug-in package's module: a footprint shape registered on import."""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+import dfswarm as dfs
+
+
+@dataclass(frozen=True)
+class Tile(dfs.Footprint):
+    half: float = dfs.param(1.0, gt=0, required=True)
+    edge: float = dfs.param(0.2, gt=0)
+
+    @property
+    def support(self):
+        return math.sqrt(2.0) * (self.half + self.edge / 2)
+
+    def evaluate(self, ox, oy, heading=0.0):
+        s = [np.clip((self.half - np.abs(np.asarray(t, float))) / self.edge + 0.5, 0, 1)
+             for t in (ox, oy)]
+        z = np.zeros_like(s[0])
+        return s[0] * s[1], z, z, z
+
+
+dfs.register_footprint("tile", Tile)
+'''
+
+
+def _site(tmp_path, source):
+    """A directory that Python sees as an installed distribution with one dfswarm plug-in."""
+    site = tmp_path / "site"
+    site.mkdir(parents=True)
+    (site / "tile_plugin.py").write_text(source)
+    dist = site / "tile_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: tile-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[dfswarm.plugins]\ntile = tile_plugin\n")
+    return site
+
+
+@pytest.mark.slow
+def test_an_installed_plugin_is_found_by_the_command_line(tmp_path):
+    """A package that declares a `dfswarm.plugins` entry point (read by importlib.metadata
+    from its dist-info) registers its shape before the CLI reads a mission file."""
+    import os
+    import subprocess
+    import sys
+
+    mission = tmp_path / "tile.toml"
+    mission.write_text(MISSION.format(camera="half = 0.8", controller="")
+                       .replace('"soft-square"', '"tile"').replace('"steepest-test"',
+                                                                   '"gradient"'))  # fmt: skip
+
+    def validate(site):
+        env = {**os.environ, "PYTHONPATH": str(site)} if site else dict(os.environ)
+        cmd = [sys.executable, "-m", "dfswarm", "validate", str(mission)]
+        return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+
+    ok = validate(_site(tmp_path, PLUGIN))
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.strip() == f"{mission}: ok (3 agents, 1 task, grid 100 x 100)"
+    plain = validate(None)
+    assert plain.returncode == 2 and len(plain.stderr.strip().splitlines()) == 1
+    assert "footprints.camera.shape: must be 'gaussian', 'disk' or 'raster' (got 'tile')" in (
+        plain.stderr
+    )
+    broken = validate(_site(tmp_path / "b", "raise RuntimeError('no licence')\n"))
+    assert broken.returncode == 2 and len(broken.stderr.strip().splitlines()) == 1
+    assert "plug-in 'tile' (tile_plugin, entry point group 'dfswarm.plugins') failed to load: " \
+           "RuntimeError: no licence" in broken.stderr  # fmt: skip
+
+
+def test_the_cli_law_option_takes_a_registered_law(plugins, tmp_path):
+    res = CliRunner().invoke(main, ["run", "fig4a", "--out", str(tmp_path / "o"), "--law",
+                                    "steepest-test", "--duration", "0.2"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    doc = __import__("json").loads((tmp_path / "o" / "summary.json").read_text())
+    assert doc["law"] == "steepest-test"
+    dfs.LAWS.unregister("steepest-test")
+    res = CliRunner().invoke(main, ["run", "fig4a", "--out", str(tmp_path / "p"), "--law",
+                                    "steepest-test"])  # fmt: skip
+    assert res.exit_code == 2 and "'steepest-test' is not a registered law" in res.stderr

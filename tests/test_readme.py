@@ -23,4 +23,8 @@ def test_readme_python_block_runs(index, tmp_path, monkeypatch):
     code = BLOCKS[index]
     if "import dfswarm as dfs" not in code:
         code = "import dfswarm as dfs\nimport numpy as np\n" + code
-    exec(compile(code, f"README.md block {index}", "exec"), scope)
+    from dfswarm.testing import isolated_registries
+
+    with isolated_registries():  # a block that registers a plug-in leaves none behind
+        # as a user's script runs it: without this module's `from __future__` flags
+        exec(compile(code, f"README.md block {index}", "exec", dont_inherit=True), scope)

@@ -47,6 +47,26 @@ from .common import (  # noqa: E402
 def main() -> None:
     """Cooperative control of swarms with descriptor functions."""
     sys.unraisablehook = interrupt_in_callback
+    _plugins()
+
+
+def _registered_law(value: str | None) -> str | None:
+    """``--law``: a registered law (the registry is read now, after the plug-ins loaded)."""
+    if value is not None and value not in LAWS:
+        raise click.BadParameter(f"{value!r} is not a registered law ({LAWS.choices()})")
+    return value
+
+
+def _plugins() -> None:
+    """Installed plug-ins (entry points ``dfswarm.plugins``) before any option is read, so
+    that ``--law`` knows their laws; a plug-in that fails to load is bad input (exit 2)."""
+    from ..core.registry import load_entry_points
+
+    try:
+        load_entry_points()
+    except ValueError as exc:
+        click.echo(f"error: {exc}", err=True)
+        raise SystemExit(2) from None
 
 
 @main.command()
@@ -60,9 +80,10 @@ def main() -> None:
 )
 @click.option(
     "--law",
-    type=click.Choice(LAWS),
     default=None,
-    help="Override every group's control law (keeping its gains).",
+    callback=lambda ctx, param, value: _registered_law(value),
+    help=f"Override every group's control law (keeping its gains): {', '.join(LAWS)} or a "
+    "law an installed plug-in registers.",
 )
 @click.option(
     "--duration",

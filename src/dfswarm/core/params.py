@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import types
 import typing
 from collections.abc import Sequence
@@ -97,15 +98,34 @@ def params_of(cls: type) -> tuple[Param, ...]:
     return _PARAMS[cls]
 
 
+def field_hint(cls: type, f: dataclasses.Field) -> Any:
+    """A dataclass field's type, resolved (``from __future__ import annotations`` leaves a
+    string): in the class's module, else the plain names float, int, bool, str (``| None``);
+    None when it cannot be resolved."""
+    hint = f.type
+    if not isinstance(hint, str):
+        return hint
+    module = sys.modules.get(cls.__module__)
+    try:
+        return eval(hint, dict(vars(module)) if module else {}, dict(vars(cls)))
+    except Exception:
+        parts = {p.strip() for p in hint.split("|")}
+        base = parts - {"None"}
+        names = {"float": float, "int": int, "bool": bool, "str": str}
+        if len(base) == 1 and next(iter(base)) in names:
+            kind = names[next(iter(base))]
+            return kind | None if "None" in parts else kind
+        return None
+
+
 def _read_params(cls: type) -> tuple[Param, ...]:
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls.__name__} is not a dataclass: its parameters cannot be read")
-    hints = typing.get_type_hints(cls)
     out = []
     for f in dataclasses.fields(cls):
         if not f.init:
             continue
-        kind, optional = _kind(hints.get(f.name))
+        kind, optional = _kind(field_hint(cls, f))
         if kind is None:
             continue
         default = f.default

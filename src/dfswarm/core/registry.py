@@ -5,6 +5,10 @@ A :class:`Registry` maps names to entries, keeps them in registration order (the
 error messages and ``dfswarm --help`` list them in) and refuses, in one line, a name it does
 not hold or one registered twice. The mission builder, the CLI and the checks in
 :mod:`dfswarm.testing` read the registries; nothing else lists the built-ins again.
+
+Installed packages can ship plug-ins: every module named in the ``dfswarm.plugins``
+entry-point group is imported, once, before the first mission file is read and when the
+command line starts (:func:`load_entry_points`), so that its ``register_*`` calls have run.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ from typing import Generic, TypeVar
 
 T = TypeVar("T")
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]*\Z")
+ENTRY_POINTS = "dfswarm.plugins"  # the entry-point group of installed plug-in modules
+_loaded: list[str] | None = None
 
 
 class UnknownName(ValueError, KeyError):
@@ -99,3 +105,25 @@ class Registry(Generic[T]):
 
     def __repr__(self) -> str:
         return f"Registry({self.kind!r}: {', '.join(self._items)})"
+
+
+def load_entry_points() -> list[str]:
+    """Import the modules of the ``dfswarm.plugins`` entry points (once per process) and
+    return their names; a module that fails to import is a one-line ValueError naming it."""
+    global _loaded
+    if _loaded is not None:
+        return _loaded
+    from importlib.metadata import entry_points
+
+    names = []
+    for ep in sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name):
+        try:
+            ep.load()
+        except Exception as exc:
+            raise ValueError(
+                f"plug-in {ep.name!r} ({ep.value}, entry point group {ENTRY_POINTS!r}) "
+                f"failed to load: {type(exc).__name__}: {' '.join(str(exc).split())}"
+            ) from None
+        names.append(ep.name)
+    _loaded = names
+    return names

@@ -23,6 +23,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from ..core.registry import load_entry_points
 from ..sim.scenario import Scenario
 from .build import Builder
 from .spec import Invalid, ScenarioSpec, _problem, key_path
@@ -141,6 +142,10 @@ def scenario_from_dict(
     ``source`` names the file in error messages and becomes ``Scenario.source``; relative file
     names are resolved against ``base_dir`` (default: the current directory).
     """
+    try:
+        load_entry_points()  # installed plug-ins register their shapes, laws, ... first
+    except ValueError as exc:
+        raise ScenarioError(source, "", str(exc)) from None
     where = _too_deep(data)
     if where is not None:
         raise ScenarioError(source, key_path(where), f"nested more than {MAX_DEPTH} levels deep")

@@ -19,14 +19,13 @@ mission file's schema of ``[controller]``. :func:`register_law` lets files name 
 from __future__ import annotations
 
 import dataclasses
-import typing
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from ...core.params import Param, params_of
+from ...core.params import Param, field_hint, params_of
 from ...core.registry import Registry
 from ..state import BASELINE, GRADIENT, INACTIVE, POTENTIAL
 
@@ -71,20 +70,11 @@ class Gains:
         return law_gains(self)
 
 
-def check_gain(name: str, value: float, *, strict: bool = True) -> float:
-    value = float(value)
-    ok = np.isfinite(value) and (value > 0 if strict else value >= 0)
-    if not ok:
-        raise ValueError(f"{name} must be {'> 0' if strict else '>= 0'} (got {value})")
-    return value
-
-
 # --------------------------------------------------------------------------- declared gains
 def _nested(cls: type) -> Iterator[tuple[str, type]]:
     """(field, law class) of the fields of ``cls`` that hold another law."""
-    hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        hint = hints.get(f.name)
+        hint = field_hint(cls, f)
         if isinstance(hint, type) and dataclasses.is_dataclass(hint) and hasattr(hint, "step"):
             yield f.name, hint
 
