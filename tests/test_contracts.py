@@ -648,3 +648,13 @@ def test_the_cli_law_option_takes_a_registered_law(plugins, tmp_path):
     res = CliRunner().invoke(main, ["run", "fig4a", "--out", str(tmp_path / "p"), "--law",
                                     "steepest-test"])  # fmt: skip
     assert res.exit_code == 2 and "'steepest-test' is not a registered law" in res.stderr
+
+
+def test_the_live_page_refuses_a_law_the_agents_knowledge_cannot_serve():
+    from dfswarm.apps.live.session import LiveError, LiveMission
+
+    m = LiveMission(dfs.load_scenario("relay"), max_agents=100)
+    m.set_law({"law": "lloyd", "lloyd_density": "desired"})
+    with pytest.raises(LiveError, match="law: law 'lloyd': lloyd_density = 'error' reads"):
+        m.set_law({"lloyd_density": "error"})
+    assert m.sim.laws[0] == dfs.LloydLaw()  # the refused edit changed nothing

@@ -336,6 +336,9 @@ def register_footprint(
     """Let mission files name ``cls`` as ``shape = name``. ``params``: the table's keys
     (default: the dataclass's parameters, :func:`dfswarm.core.params.params_of`); ``build``:
     ``(values, files) -> footprint`` (default: ``cls(**values)``). Returns ``cls``."""
+    old = FOOTPRINTS.get(name)
+    if old is not None and old.cls is cls and params is None and build is None:
+        return cls  # the same registration again (a module imported twice): nothing to do
     keys = params_of(cls) if params is None else tuple(params)
     make = build if build is not None else (lambda values, files: cls(**values))
     FOOTPRINTS.register(name, Shape(name, cls, keys, make), replace=replace)

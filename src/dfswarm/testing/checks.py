@@ -13,6 +13,7 @@ import numpy as np
 from ..core.footprints import Footprint, GaussianFootprint
 from ..core.grid import Grid
 from ..core.params import params_of, problem
+from ..core.registry import Registry
 from ..core.tasks import Target, Task
 from ..sim.scenario import AgentGroup, Scenario
 
@@ -65,15 +66,16 @@ def refuses_bad_values(cls: type, obj: Any, checks: Checks, check: str) -> None:
         return
     for p in params_of(cls):
         b = p.bounds
-        bad = None
-        if b.gt is not None or b.ge is not None:
-            bad = (b.gt if b.gt is not None else b.ge) - 1.0  # type: ignore[operator]
+        lower = b.gt if b.gt is not None else b.ge
+        bad: float | str | None = None
+        if lower is not None:
+            bad = lower - 1.0
         elif b.choices:
             bad = "\0not-a-choice"
         if bad is None or problem(p, bad) is None:
             continue
         try:
-            dataclasses.replace(obj, **{p.name: bad})
+            dataclasses.replace(obj, **{p.name: bad})  # type: ignore[type-var]
         except ValueError:
             continue
         except TypeError as exc:
@@ -104,7 +106,8 @@ def isolated_registries() -> Iterator[None]:
     from ..sim.laws import LAWS
     from ..sim.safety import SAFETY_FILTERS
 
-    registries = (FOOTPRINTS, LAWS, VEHICLES, KNOWLEDGE, SAFETY_FILTERS)
+    registries: tuple[Registry[Any], ...] = (FOOTPRINTS, LAWS, VEHICLES, KNOWLEDGE,
+                                             SAFETY_FILTERS)  # fmt: skip
     saved = [r.snapshot() for r in registries]
     try:
         yield

@@ -191,7 +191,7 @@ def _fast_is_reference(fp: Footprint, grid: Grid, rng, checks: Checks) -> None:
     pos = np.concatenate([inside, edge])
     th = rng.uniform(-np.pi, np.pi, len(pos))
     target = GaussianFootprint(2.0 * fp.peak, supp, None)
-    out = []
+    out: list[tuple] = []
     for backend in ("fast", "reference"):
         eng = _engine(fp, grid, backend, target, len(pos))
         fs = eng.evaluate(pos, th, 0.0)

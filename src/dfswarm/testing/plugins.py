@@ -51,8 +51,8 @@ def check_safety_filter(safety: Any, *, seed: int = 0, steps: int = 3) -> list[s
     state = sim.reset()
     for _ in range(steps):
         state, _ = sim.step(state)
-    ok = np.isfinite(state.positions).all() and sim.grid.contains(state.positions).all()
-    checks.that("run", ok, "positions left the domain or are not finite in a run")
+    ran = bool(np.isfinite(state.positions).all() and sim.grid.contains(state.positions).all())
+    checks.that("run", ran, "positions left the domain or are not finite in a run")
     checks.ok("run")
     return checks.passed
 

@@ -61,8 +61,8 @@ def check_vehicle(vehicle: Any, *, seed: int = 0, dt: float = 0.05) -> list[str]
     checks.ok(c)
     out_of_q = np.flatnonzero(~grid.contains(p))
     if out_of_q.size:
-        a = int(out_of_q[0])
-        checks.fail("stays in Q", f"agent {a} went from {pos[a]} to {p[a]}, outside {BOX}")
+        i = int(out_of_q[0])
+        checks.fail("stays in Q", f"agent {i} went from {pos[i]} to {p[i]}, outside {BOX}")
     checks.ok("stays in Q")
     vmax = vehicle.max_speed
     if vmax is not None:

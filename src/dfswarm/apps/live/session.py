@@ -337,9 +337,9 @@ class LiveMission:
 
     # ------------------------------------------------------------------ laws
     def _law(self, c: ControllerSpec, base, where: str):
-        from ...sim.laws import make_law
+        from ...sim.laws import law_settings, make_law
 
-        gains = {k: v for k, v in base.gains().items() if v is not None}
+        gains = {k: v for k, v in law_settings(base).items() if v is not None}
         gains.update({k: getattr(c, k) for k in c.model_fields_set if k not in ("law", "group")})
         try:
             return make_law(c.law or base.name, **gains)
@@ -355,7 +355,13 @@ class LiveMission:
                 raise LiveError(f"law: group: no group {c.group} ({len(sim.laws)} groups)")
             old = list(sim.laws)
             for gi in groups:
-                sim.set_law(self._law(c, sim.laws[gi], "law"), group=gi)
+                try:
+                    sim.set_law(self._law(c, sim.laws[gi], "law"), group=gi)
+                except ValueError as exc:  # a law what the agents know cannot serve
+                    for gj, lw in enumerate(old):
+                        if sim.laws[gj] is not lw:
+                            sim.set_law(lw, group=gj)
+                    raise LiveError(f"law: {exc}") from None
 
             def undo() -> None:
                 for gi, lw in enumerate(old[: len(sim.laws)]):
