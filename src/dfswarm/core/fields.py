@@ -29,7 +29,10 @@ class Fields(Protocol):
 
     @property
     def positions(self) -> np.ndarray:
-        """(n, 2) every agent's true position (a law runs on board: it knows its own)."""
+        """(n, 2) every agent's true position. An agent knows its own; under decentralised
+        knowledge the others' reach it only through ``local``/``potential`` (its estimate):
+        a law that reads other agents' rows here (Lloyd's cells, the assignment) uses more
+        than the agents know."""
         ...
 
     @property
