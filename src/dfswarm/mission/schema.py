@@ -6,10 +6,11 @@ Better TOML and taplo read a ``#:schema`` line or a taplo configuration), and th
 TOML files, with nothing written twice:
 
 * TOML has no null: ``X | None`` keys become plain ``X`` (omitting the key is the ``None``);
-* the effective defaults of keys left ``None`` in the schema are read from the laws' and the
-  vehicles' own dataclasses (``alpha = 1`` is :class:`~dfswarm.sim.laws.GradientLaw`'s);
-* the keys each footprint shape, region shape and vehicle model takes (and those it needs) come
-  from the tables the builder checks them with, as ``if``/``then`` conditions.
+* the plug-in tables (``[footprints.NAME]``, ``[controller]``, ``[agents.vehicle]``) list the
+  parameters their registered shapes, laws and vehicle models declare
+  (:mod:`dfswarm.core.params`: type, bounds, default and description, declared once), and the
+  keys each footprint shape, region shape and vehicle model takes (and those it needs) are
+  ``if``/``then`` conditions.
 
 What needs the whole file (names that exist, points inside the domain, events within the run)
 is only checked by ``dfswarm validate``; the schema accepts every file the loader accepts.
@@ -18,7 +19,6 @@ is only checked by ``dfswarm validate``; the schema accepts every file the loade
 from __future__ import annotations
 
 import copy
-import dataclasses
 from typing import Any
 
 from . import spec
@@ -69,22 +69,6 @@ def _walk(node: Any) -> None:
                 _walk(p)
 
 
-def _dataclass_defaults(*classes: type) -> dict[str, Any]:
-    """Field name -> default of the given dataclasses (the first class that has one wins)."""
-    out: dict[str, Any] = {}
-    for cls in classes:
-        for f in dataclasses.fields(cls):
-            if f.name not in out and f.default is not dataclasses.MISSING and f.default is not None:
-                out[f.name] = f.default
-    return out
-
-
-def _set_defaults(definition: dict[str, Any], defaults: dict[str, Any]) -> None:
-    for key, prop in definition["properties"].items():
-        if key in defaults and "default" not in prop:
-            prop["default"] = defaults[key]
-
-
 def _shape_conditions(
     discriminator: str,
     keys: dict[str, tuple[str, ...]],
@@ -107,17 +91,77 @@ def _shape_conditions(
     return out
 
 
-def mission_json_schema() -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) of a scenario file, as ``dfswarm schema`` writes it."""
-    from ..sim import dynamics
-    from ..sim.laws import (
-        AssignmentLaw,
-        ErgodicLaw,
-        GradientLaw,
-        LloydLaw,
-        PotentialLaw,
-        SwitchingLaw,
+def _param_schema(p: Any) -> dict[str, Any]:
+    """One declared plug-in parameter (:class:`dfswarm.core.params.Param`) as a JSON Schema
+    property: its type, bounds, default and description."""
+    b = p.bounds
+    out: dict[str, Any] = {
+        "type": {float: "number", int: "integer", bool: "boolean", str: "string"}[p.kind]
+    }
+    for key, value in (("exclusiveMinimum", b.gt), ("minimum", b.ge),
+                       ("exclusiveMaximum", b.lt), ("maximum", b.le)):  # fmt: skip
+        if value is not None:
+            out[key] = value
+    if b.choices:
+        out["enum"] = list(b.choices)
+    elif p.kind is str:
+        out["minLength"] = 1
+    if not p.required and p.default is not None:
+        out["default"] = p.default
+    if b.doc:
+        out["description"] = " ".join(b.doc.split())
+    return out
+
+
+def _plugin_table(
+    definition: dict[str, Any], key: str, entries: dict[str, tuple[Any, ...]], default: str | None
+) -> None:
+    """Fill a plug-in table (``[footprints.NAME]``, ``[agents.vehicle]``): ``key`` names a
+    registered entry (``shape``, ``model``), whose declared parameters are the other keys."""
+    props = definition.setdefault("properties", {})
+    props[key]["enum"] = list(entries)
+    props[key].pop("minLength", None)
+    docs: dict[str, dict[str, str]] = {}  # key -> entry -> its description there
+    for name, params in entries.items():
+        for p in params:
+            props.setdefault(p.name, _param_schema(p))
+            docs.setdefault(p.name, {})[name] = " ".join(p.bounds.doc.split())
+    for pname, by_entry in docs.items():  # a key that means something else in another entry
+        if len(set(by_entry.values())) > 1:
+            props[pname]["description"] = _joined(by_entry)
+    definition["additionalProperties"] = False
+    keys = {name: tuple(p.name for p in params) for name, params in entries.items()}
+    needed = {
+        name: tuple(p.name for p in params if p.required and p.name != "max_speed")
+        for name, params in entries.items()
+    }  # a vehicle's max_speed may come from its group's instead: never required here
+    definition["allOf"] = _shape_conditions(key, keys, needed, default=default)
+
+
+def _joined(by_entry: dict[str, str]) -> str:
+    """``"gaussian: Truncation radius. disk: The disk's radius [length]."``: one description
+    per entry, the unit once at the end where they share it."""
+    from .reference import split_unit
+
+    parts = [split_unit(doc) for doc in by_entry.values()]
+    units = {u for _, u in parts}
+    unit = units.pop() if len(units) == 1 else ""
+    text = " ".join(
+        f"{name}: {doc if unit else doc_with}"
+        for name, (doc, _), doc_with in zip(by_entry, parts, by_entry.values(), strict=True)
     )
+    return f"{text[:-1] if text.endswith('.') else text} [{unit}]." if unit else text
+
+
+def mission_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a scenario file, as ``dfswarm schema`` writes it.
+
+    The plug-in tables follow the registries: the footprint shapes, vehicle models and laws
+    registered when it is called (a user's registered shape is in it too)."""
+    from ..core.footprints import FOOTPRINTS
+    from ..core.params import params_of
+    from ..sim.dynamics import VEHICLES
+    from ..sim.laws import LAWS, gain_params
 
     raw = spec.ScenarioSpec.model_json_schema()
     out = tidy_schema(
@@ -127,22 +171,24 @@ def mission_json_schema() -> dict[str, Any]:
         "points inside the domain and event times are checked by `dfswarm validate` only.",
     )
     defs = out["$defs"]
-    laws = (GradientLaw, PotentialLaw, SwitchingLaw, LloydLaw, AssignmentLaw, ErgodicLaw)
-    _set_defaults(defs["ControllerSpec"], {"law": "switching", **_dataclass_defaults(*laws)})
-    vehicles = (dynamics.SingleIntegrator, dynamics.Unicycle, dynamics.DoubleIntegrator)
-    _set_defaults(defs["VehicleSpec"], _dataclass_defaults(*vehicles))
-    defs["FootprintSpec"]["allOf"] = _shape_conditions(
-        "shape", spec._FOOTPRINT_KEYS, spec._FOOTPRINT_REQUIRED
+    _plugin_table(
+        defs["FootprintSpec"], "shape", {n: shape.params for n, shape in FOOTPRINTS.items()}, None
     )
+    _plugin_table(
+        defs["VehicleSpec"],
+        "model",
+        {n: params_of(cls) for n, cls in VEHICLES.items()},
+        spec.VehicleSpec.model_fields["model"].default,
+    )
+    ctl = defs["ControllerSpec"]
+    ctl["properties"]["law"]["enum"] = list(LAWS.names())
+    ctl["properties"]["law"].pop("minLength", None)
+    ctl["properties"]["law"]["default"] = "switching"
+    for name, prm in gain_params().items():
+        ctl["properties"][name] = _param_schema(prm)
+    ctl["additionalProperties"] = False
     defs["RegionSpec"]["allOf"] = _shape_conditions(
         "shape", spec._REGION_KEYS, common=spec._REGION_COMMON
-    )
-    # a vehicle's max_speed may come from its group's instead: never required here
-    needed = {
-        m: tuple(k for k in keys if k != "max_speed") for m, keys in spec._VEHICLE_REQUIRED.items()
-    }
-    defs["VehicleSpec"]["allOf"] = _shape_conditions(
-        "model", spec._VEHICLE_KEYS, needed, default=spec.VehicleSpec.model_fields["model"].default
     )
     # a group's positions in the mission's frame, or as [lon, lat] on a map (dfswarm.mission.geo)
     defs["AgentSpec"]["anyOf"] = [{"required": ["positions"]}, {"required": ["lonlat"]}]

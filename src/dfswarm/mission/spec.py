@@ -3,18 +3,37 @@
 Every table refuses unknown keys, numbers must be finite and a string is never read as a
 number. What needs the whole file (names exist, points in the domain, events within the run)
 is checked while building, in :mod:`dfswarm.build`. The format is documented in the README.
+
+The plug-in tables take their keys from the registries (:mod:`dfswarm.mission.plugins`):
+``[controller]`` the registered laws' gains (checked here, against :func:`gains_model`),
+``[footprints.NAME]`` and ``[agents.vehicle]`` their shape's or model's parameters (checked
+by the builder, which knows the shape).
 """
 
 from __future__ import annotations
 
 import datetime
+import functools
 import re
 from collections.abc import Mapping
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ModelWrapValidatorHandler,
+    create_model,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
+
+if TYPE_CHECKING:
+    from ..core.params import Param
+    from ..core.registry import Registry
 
 MAX_CELLS = 100_000_000  # 800 MB per float field: past this a run cannot fit in memory
 
@@ -82,93 +101,116 @@ class DomainSpec(_Table):
     """[lat, lon] (WGS 84) of a local tangent plane; bounds are metres east/north of it [deg]."""
 
 
-class FootprintSpec(_Table):
-    """``[footprints.NAME]``: a descriptor function (an agent's capability, a target's demand)."""
+# --------------------------------------------------------------------------- plug-in tables
+def field_type(p: Param) -> Any:
+    """The pydantic type of one declared parameter in a file (optional: absent = default)."""
+    b = p.bounds
+    if p.kind is bool:
+        t: Any = bool
+    elif p.kind is str:
+        t = Literal[b.choices] if b.choices else Annotated[str, Field(min_length=1)]
+    else:
+        t = Annotated[p.kind, Field(gt=b.gt, ge=b.ge, lt=b.lt, le=b.le)]
+    return t | None
 
-    shape: Literal["gaussian", "disk", "raster"]
-    """The DF's form: a truncated Gaussian (Eq. 19), a disk with an edge ramp, or a raster image
-    (Eq. 22)."""
-    amplitude: Positive = 1.0
-    """Peak value of the DF (gaussian, disk)."""
-    sigma: Positive | None = None
-    """Standard deviation of the Gaussian (gaussian, required) [length]."""
-    radius: Positive | None = None
-    """The Gaussian's truncation radius (omitted: untruncated) or the disk's radius (required)
-    [length]."""
-    edge: Positive | None = None
-    """Width of the disk's edge ramp, which gives a uniform disk a gradient (default: one grid
-    cell) [length]."""
-    file: Name | None = None
-    """Raster: a .npy array or a greyscale PNG, relative to the scenario file, seen from above with
-    the agent at the centre heading +x."""
-    cell: Positive | None = None
-    """Raster: the size of one pixel (required) [length]."""
-    oriented: bool = False
-    """Raster: the picture turns with the agent's heading."""
-    scale: Positive = 1.0
-    """Raster: a factor on the image's values."""
+
+def params_model(title: str, params: tuple[Param, ...]) -> type[BaseModel]:
+    """A strict pydantic model whose fields are the declared ``params`` (each optional)."""
+    try:
+        return _params_model(title, params)
+    except TypeError:  # a parameter with an unhashable default: not cached
+        return _params_model.__wrapped__(title, params)
+
+
+@functools.lru_cache(maxsize=256)
+def _params_model(title: str, params: tuple[Param, ...]) -> type[BaseModel]:
+    fields: dict[str, Any] = {p.name: (field_type(p), None) for p in params}
+    config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+    return create_model(title, __config__=config, **fields)
+
+
+def gains_model() -> type[BaseModel]:
+    """Every registered law's gains: the ``[controller]`` keys besides ``law``."""
+    from ..sim.laws import gain_params
+
+    return params_model("controller", tuple(gain_params().values()))
+
+
+def _registered(registry: Registry, value: str) -> str:
+    if value not in registry:
+        raise PydanticCustomError("literal_error", "unknown name", {"expected": registry.listing()})
+    return value
+
+
+class FootprintSpec(_Table):
+    """``[footprints.NAME]``: ``shape`` names a registered footprint shape
+    (:data:`dfswarm.core.footprints.FOOTPRINTS`); the other keys are that shape's parameters
+    (:meth:`params`, checked by the builder)."""
+
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+    shape: Name
+    """The DF's form: a registered shape (built in: gaussian, Eq. 19; disk with an edge ramp;
+    raster, Eq. 22)."""
+
+    @field_validator("shape")
+    @classmethod
+    def _shape(cls, v: str) -> str:
+        from ..core.footprints import FOOTPRINTS
+
+        return _registered(FOOTPRINTS, v)
+
+    def params(self) -> dict[str, Any]:
+        return dict(self.model_extra or {})
 
 
 class ControllerSpec(_Table):
-    """``[controller]`` (and ``[agents.controller]``): the control law and its gains."""
+    """``[controller]``: ``law`` names a registered law (:data:`dfswarm.sim.laws.LAWS`); the
+    other keys are gains of the registered laws, each law reading its own (:meth:`gains`)."""
 
-    law: Literal["gradient", "potential", "switching", "lloyd", "assignment", "ergodic"] | None = (
-        None
-    )
-    """The control law: gradient (Eq. 8), potential field (Eq. 15), switching (Eq. 16), or a
-    classical baseline (lloyd, assignment, ergodic)."""
-    alpha: Positive | None = None
-    """Gain α of the gradient law u = −α ∂J/∂p (Eq. 8)."""
-    alpha_heading: NonNegative | None = None
-    """Gain α_θ of an oriented footprint's heading under the gradient law (default: alpha)."""
-    beta: Positive | None = None
-    """Overall gain β of the potential-field law (β = 1 is the paper's Eq. 15)."""
-    gamma_pf: Positive | None = None
-    """γ_PF of the potential-field kernel γ_PF ρ / (d (γ_D + γ_PF² d²)) (Eq. 15)."""
-    gamma_d: Positive | None = None
-    """γ_D of the potential-field kernel: keeps it finite near the agent (Eq. 15)."""
-    turn_gain: NonNegative | None = None
-    """Under the potential field, how fast an oriented agent turns to face where it moves [1/s]."""
-    gamma: NonNegative | None = None
-    """Switching threshold γ: potential field when C_i^R ≤ γ ∫ D_i dq, gradient otherwise
-    (Eq. 16)."""
-    neighborhood: Positive | None = None
-    """Switching neighbourhood R over which C_i^R is integrated (Eq. 16) [length]."""
-    cruise_speed: NonNegative | None = None
-    """Switching law: the least speed of a potential-field agent with no demand within R/2, towards
-    the error (0: the paper's law) [length/s]."""
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+    law: Name | None = None
+    """The control law: a registered law (built in: gradient, Eq. 8; potential, Eq. 15;
+    switching, Eq. 16; the baselines lloyd, assignment, ergodic)."""
 
-    # the classical baselines' gains (see dfswarm.sim.laws.lloyd, assignment, ergodic)
-    lloyd_gain: Positive | None = None
-    """Lloyd: gain towards the centroid of the agent's Voronoi cell [1/s]."""
-    lloyd_density: Literal["desired", "error"] | None = None
-    """Lloyd: the density φ of the cells: D* (desired) or max(0, E) (error)."""
-    assign_gain: Positive | None = None
-    """Assignment: go-to-goal gain towards the assigned target [1/s]."""
-    assign_speed: Positive | None = None
-    """Assignment: speed cap (default: the vehicle's) [length/s]."""
-    ergodic_coefficients: Annotated[int, Field(ge=1, le=64)] | None = None
-    """Ergodic: cosine basis functions per axis."""
-    ergodic_speed: Positive | None = None
-    """Ergodic: the agents' speed [length/s]."""
+    @field_validator("law")
+    @classmethod
+    def _law(cls, v: str | None) -> str | None:
+        from ..sim.laws import LAWS
+
+        return None if v is None else _registered(LAWS, v)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _gains(cls, data: Any, handler: ModelWrapValidatorHandler[Any]) -> Any:
+        if isinstance(data, Mapping):  # the keys that are not this model's own are gains
+            gains_model().model_validate({k: v for k, v in data.items()
+                                          if k not in cls.model_fields})  # fmt: skip
+        return handler(data)
+
+    def gains(self) -> dict[str, Any]:
+        """The gains the table gives (key → value)."""
+        return dict(self.model_extra or {})
 
 
 class VehicleSpec(_Table):
-    """``[agents.vehicle]``: the group's vehicle model and its limits (units/s, rad/s, units/s²)."""
+    """``[agents.vehicle]``: ``model`` names a registered vehicle model
+    (:data:`dfswarm.sim.dynamics.VEHICLES`); the other keys are its limits (:meth:`params`,
+    checked by the builder)."""
 
-    model: Literal["single_integrator", "unicycle", "double_integrator"] = "single_integrator"
-    """The vehicle: single integrator ṗ = u (the paper's), unicycle, or double integrator."""
-    max_speed: Positive | None = None
-    """Speed limit (unicycle: the forward speed's; required unless the group sets max_speed)
-    [length/s]."""
-    min_speed: NonNegative | None = None
-    """Unicycle: the least forward speed [length/s]."""
-    max_turn_rate: Positive | None = None
-    """Unicycle: the largest turn rate (required) [rad/s]."""
-    heading_gain: Positive | None = None
-    """Unicycle: ω = clip(heading_gain · wrap(∠u − θ), ±max_turn_rate) [1/s]."""
-    max_accel: Positive | None = None
-    """Double integrator: the largest acceleration (required) [length/s²]."""
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
+    model: Name = "single_integrator"
+    """The vehicle: a registered model (built in: single_integrator ṗ = u, the paper's;
+    unicycle; double_integrator)."""
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        from ..sim.dynamics import VEHICLES
+
+        return _registered(VEHICLES, v)
+
+    def params(self) -> dict[str, Any]:
+        return dict(self.model_extra or {})
 
 
 class ExportSpec(_Table):
@@ -365,6 +407,15 @@ class SafetySpec(_Table):
     """Barrier rate γ of the filter: h(next) ≥ (1 − γ) h(now), in (0, 1]."""
     hold_time: Positive = 5.0  # s: an agent held still this long is reported (deadlock)
     """Agents the filter holds still this long are reported as deadlocked [s]."""
+    filter: Name = "cbf"  # a registered safety filter (dfswarm.sim.safety.SAFETY_FILTERS)
+    """The safety filter: a registered one (built in: cbf, a control-barrier-function QP)."""
+
+    @field_validator("filter")
+    @classmethod
+    def _filter(cls, v: str) -> str:
+        from ..sim.safety import SAFETY_FILTERS
+
+        return _registered(SAFETY_FILTERS, v)
 
 
 class ObstacleSpec(_Table):
@@ -407,9 +458,9 @@ class LayerSpec(_Table):
 class CommunicationSpec(_Table):
     """``[communication]``: what each agent knows, and over which graph it learns it."""
 
-    knowledge: Literal["global", "neighbors", "gossip"] = "global"
+    knowledge: Name = "global"  # a registered knowledge model (dfswarm.sim.information)
     """What each agent acts on: the true error (global), its one-hop neighbours' poses (neighbors),
-    or relayed tables (gossip)."""
+    relayed tables (gossip), or another registered knowledge model."""
     range: NonNegative | None = None  # length units; omitted: everyone hears everyone
     """Disk graph: i hears j when |p_i − p_j| ≤ range (omitted: unlimited) [length]."""
     loss: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability a message is dropped
@@ -422,6 +473,13 @@ class CommunicationSpec(_Table):
     """An entry older than this is forgotten (omitted: never) [s]."""
     seed: Index = 0
     """Seed of the message losses."""
+
+    @field_validator("knowledge")
+    @classmethod
+    def _knowledge(cls, v: str) -> str:
+        from ..sim.information import KNOWLEDGE
+
+        return _registered(KNOWLEDGE, v)
 
 
 class ScenarioSpec(_Table):
@@ -465,29 +523,12 @@ class ScenarioSpec(_Table):
     """What each agent knows: global knowledge or a lossy communication graph."""
 
 
-# keys that belong to each shape (beyond `shape`); the others are refused for that shape
-_FOOTPRINT_KEYS = {
-    "gaussian": ("amplitude", "sigma", "radius"),
-    "disk": ("amplitude", "radius", "edge"),
-    "raster": ("file", "cell", "oriented", "scale"),
-}
-_FOOTPRINT_REQUIRED = {"gaussian": ("sigma",), "disk": ("radius",), "raster": ("file", "cell")}
 _REGION_KEYS = {
     "disk": ("center", "radius"),
     "polygon": ("vertices",),
     "raster": ("file", "bounds", "band", "resampling", "scale"),
 }
 _REGION_COMMON = ("level", "appear", "vanish")
-_VEHICLE_KEYS = {
-    "single_integrator": ("max_speed",),
-    "unicycle": ("max_speed", "min_speed", "max_turn_rate", "heading_gain"),
-    "double_integrator": ("max_accel", "max_speed"),
-}
-_VEHICLE_REQUIRED = {
-    "single_integrator": (),
-    "unicycle": ("max_speed", "max_turn_rate"),
-    "double_integrator": ("max_accel",),
-}
 
 
 # --------------------------------------------------------------------------- messages

@@ -20,7 +20,7 @@ from ..core.footprints import Footprint
 from ..core.grid import Grid
 from ..core.tasks import Task
 from .information import Communication
-from .laws import Law, SwitchingLaw, make_law
+from .laws import Law, SwitchingLaw, law_settings, make_law
 
 if TYPE_CHECKING:
     from ..core.engine import Engine, FieldState
@@ -119,6 +119,9 @@ class Scenario:
     # the mission's place on the Earth and its vehicle-plan settings, as plain data for the run's
     # files (dfswarm.mission.geo writes it, dfswarm.output.export reads it; never simulated)
     geo: Mapping[str, Any] | None = None
+    # the file's [controller] gains, every law's (each law reads its own keys; `law` reads
+    # those of its own law): what `dfswarm compare` gives each law it runs
+    controller: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))
@@ -255,5 +258,5 @@ def resolve_law(law: str | Law | None, group_law: Law) -> Law:
     if law is None:
         return group_law
     if isinstance(law, str):
-        return make_law(law, **group_law.gains())
+        return make_law(law, **law_settings(group_law))
     return law

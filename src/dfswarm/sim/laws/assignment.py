@@ -18,11 +18,12 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .base import check_gain
+from ...core.params import check_params, param
+from .base import Gains
 from .baseline import baseline_modes, demand
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ def optimal_assignment(positions: np.ndarray, goals: np.ndarray) -> dict[int, in
     return {int(r): int(c) for r, c in zip(rows, cols, strict=True)}
 
 
-def _targets(field: FieldState) -> tuple[list[Any], np.ndarray]:
+def _targets(field: Fields) -> tuple[list[Any], np.ndarray]:
     """The active targets of every task with positive weight, and where they are now."""
     t = field.time
     live = [tg for task in field.engine.tasks if task.weight > 0 for tg in task.targets
@@ -55,7 +56,7 @@ def _targets(field: FieldState) -> tuple[list[Any], np.ndarray]:
     return live, pos
 
 
-def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
+def demand_peaks(field: Fields, agents: np.ndarray) -> np.ndarray:
     """One goal per agent: the cell of largest remaining demand, minus that agent's DF."""
     eng = field.engine
     left = demand(field, "desired").copy()
@@ -78,31 +79,29 @@ def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class AssignmentLaw:
+class AssignmentLaw(Gains):
     """Optimal assignment (Hungarian matching, total distance) to the targets, then go-to-goal.
 
     Without targets, the goals are greedy peaks of the demand. The matching is redone when the
     agents or the goals change."""
 
-    assign_gain: float = 2.0  # 1/s near the goal
-    assign_speed: float | None = None  # m/s cap (None: the vehicle's limit only)
+    assign_gain: float = param(
+        2.0, gt=0, doc="Assignment: go-to-goal gain towards the assigned goal [1/s]."
+    )
+    assign_speed: float | None = param(
+        None, gt=0, doc="Assignment: speed cap (default: the vehicle's) [length/s]."
+    )
     name: ClassVar[str] = "assignment"
 
     def __post_init__(self) -> None:
-        check_gain("assign_gain", self.assign_gain)
-        if self.assign_speed is not None:
-            check_gain("assign_speed", self.assign_speed)
-
-    def gains(self) -> dict[str, float | None]:
-        """The law's gains, by their ``[controller]`` keys."""
-        return {"assign_gain": self.assign_gain, "assign_speed": self.assign_speed}
+        check_params(self)
 
     def init(self, n: int) -> AssignmentState:
         """The initial state for ``n`` agents (every mode ``baseline``)."""
         return AssignmentState(baseline_modes(n))
 
     def step(
-        self, state: AssignmentState, field: FieldState, agents: np.ndarray
+        self, state: AssignmentState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, AssignmentState]:
         """One step of the law for ``agents`` (indices) on the field ``field``: returns their
         commands (n, 2), heading rates (n,) and the next state."""

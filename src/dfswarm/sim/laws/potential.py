@@ -18,45 +18,46 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from .base import POTENTIAL, LawState, check_gain
+from ...core.params import check_params, param
+from .base import POTENTIAL, Gains, LawState
 
 if TYPE_CHECKING:
-    from ...core.engine import FieldState
+    from ...core.fields import Fields
 
 DEFAULT_BETA = 10.0
 
 
 @dataclass(frozen=True)
-class PotentialLaw:
+class PotentialLaw(Gains):
     """The potential-field law (Eq. 15) with an overall gain β (β = 1 is the paper's law)."""
 
-    beta: float = DEFAULT_BETA
-    gamma_pf: float = 1.0
-    gamma_d: float = 1e-6
-    turn_gain: float = 2.0
+    beta: float = param(
+        DEFAULT_BETA,
+        gt=0,
+        doc="Overall gain β of the potential-field law (β = 1 is the paper's Eq. 15).",
+    )
+    gamma_pf: float = param(
+        1.0, gt=0, doc="γ_PF of the potential-field kernel γ_PF ρ / (d (γ_D + γ_PF² d²)) (Eq. 15)."
+    )
+    gamma_d: float = param(
+        1e-6,
+        gt=0,
+        doc="γ_D of the potential-field kernel: keeps it finite near the agent (Eq. 15).",
+    )
+    turn_gain: float = param(
+        2.0, ge=0, doc="How fast an oriented agent turns to face where it moves [1/s]."
+    )
     name: ClassVar[str] = "potential"
 
     def __post_init__(self) -> None:
-        check_gain("beta", self.beta)
-        check_gain("gamma_pf", self.gamma_pf)
-        check_gain("gamma_d", self.gamma_d)
-        check_gain("turn_gain", self.turn_gain, strict=False)
-
-    def gains(self) -> dict[str, float | None]:
-        """The law's gains, by their ``[controller]`` keys."""
-        return {
-            "beta": self.beta,
-            "gamma_pf": self.gamma_pf,
-            "gamma_d": self.gamma_d,
-            "turn_gain": self.turn_gain,
-        }
+        check_params(self)
 
     def init(self, n: int) -> LawState:
         """The initial state for ``n`` agents (every mode ``potential``)."""
         return LawState(np.full(n, POTENTIAL, dtype=np.int8))
 
     def step(
-        self, state: LawState, field: FieldState, agents: np.ndarray
+        self, state: LawState, field: Fields, agents: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, LawState]:
         """One step of the law for ``agents`` (indices) on the field ``field``: returns their
         commands (n, 2), heading rates (n,) and the next state."""
@@ -64,9 +65,19 @@ class PotentialLaw:
         turn = self.turn(field.headings[agents], u)
         return u, turn, LawState(np.full(len(agents), POTENTIAL, dtype=np.int8))
 
-    def command(self, field, agents) -> np.ndarray:
+    def command(self, field: Fields, agents: np.ndarray) -> np.ndarray:
         """u = β Σ_q K(q − p) max(0, E)_q for ``agents`` (Eq. 15), (n, 2)."""
-        return self.beta * field.potential(agents, self.gamma_pf, self.gamma_d)
+        return self.scale(field.potential(agents, self.gamma_pf, self.gamma_d))
+
+    def scale(self, pull: np.ndarray) -> np.ndarray:
+        """u = β·pull, pull = ∫ γ_PF (q − p)/d · max(0, E) σ / (γ_D + γ_PF² d²) dq (Eq. 15)."""
+        return self.beta * pull
+
+    def command_from(
+        self, loc, pull: np.ndarray, near: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(u, mode) from per-agent quantities (see :meth:`SwitchingLaw.command_from`)."""
+        return self.scale(pull), np.full(len(pull), POTENTIAL, dtype=np.int8)
 
     def turn(self, headings: np.ndarray, u: np.ndarray) -> np.ndarray:
         """An agent on the move faces where it goes: θ̇ = k·wrap(∠u − θ) (oriented DFs only
