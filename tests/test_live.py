@@ -294,12 +294,31 @@ def test_save_and_recording_endpoints(server, tmp_path):
     assert load_scenario(tmp_path / "saved" / "mine.toml").n_agents == 5
     r = httpx.post(server.url("/api/save"), json={"name": "../escape"})
     assert r.status_code == 400 and "name" in r.json()["error"]
-    r = httpx.get(server.url("/api/recording"))
+    r = httpx.get(server.url("/api/recording"), timeout=60)  # NetCDF: seconds on a busy machine
     names = zipfile.ZipFile(io.BytesIO(r.content)).namelist()
     assert sorted(names) == ["summary.json", "trajectory.nc"]
-    r = httpx.post(server.url("/api/recording"), json={"name": "rec"})
+    r = httpx.post(server.url("/api/recording"), json={"name": "rec"}, timeout=60)
     assert r.status_code == 200 and (tmp_path / "saved" / "rec" / "summary.json").is_file()
     assert not list((tmp_path / "saved").glob(".*.tmp"))  # nothing half-written
+
+
+def test_recording_after_adding_an_agent_moving_a_target_and_undoing(server, tmp_path):
+    """The documented API sequence that answered 400 "zip() argument 2 is longer than
+    argument 1": the recording now lists the group added while running."""
+    import json
+
+    post = lambda path, body: httpx.post(server.url(path), json=body, timeout=60)  # noqa: E731
+    assert post("/api/run", {"action": "pause"}).status_code == 200
+    assert post("/api/agents", {"op": "add", "positions": [[1.0, 1.0]]}).status_code == 200
+    assert post("/api/run", {"action": "step", "steps": 3}).status_code == 200
+    r = post("/api/targets", {"op": "move", "task": 0, "index": 0, "position": [2.0, 2.0]})
+    assert r.status_code == 200
+    assert post("/api/undo", {}).json()["undone"] == "move target"
+    r = post("/api/recording", {"name": "after-edits"})
+    assert r.status_code == 200, r.text
+    summary = json.loads((tmp_path / "saved" / "after-edits" / "summary.json").read_text())
+    groups = [(g["group"], g["n_agents"]) for g in summary["groups"]]
+    assert groups == [("north", 3), ("south", 2), ("added", 1)]
 
 
 # --------------------------------------------------------------------------- the command

@@ -112,6 +112,7 @@ class Recorder:
             wall_time_s=_time.perf_counter() - self.started,
             stopped_early=stopped_early,
             laws=list(sim.laws),
+            groups=list(sim.groups),
             dt=sim.dt,
             duration=sim.duration,
             record_every=self.every,

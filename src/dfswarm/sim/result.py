@@ -14,7 +14,7 @@ from .state import STATUS_NAMES
 
 if TYPE_CHECKING:
     from .laws import Law
-    from .scenario import Scenario
+    from .scenario import AgentGroup, Scenario
 
 
 @dataclass(eq=False)
@@ -38,6 +38,8 @@ class Result:
     wall_time_s: float = 0.0
     stopped_early: bool = False
     laws: list[Law] = field(default_factory=list)  # the law each group ran (all_groups order)
+    # the groups that ran: all_groups(), then any added while running (Simulator.add_agents)
+    groups: list[AgentGroup] = field(default_factory=list)
     dt: float = 0.0  # the step and duration that actually ran (they may override the scenario's)
     duration: float = 0.0
     record_every: int = 1
@@ -64,7 +66,7 @@ class Result:
 
     def gains(self) -> list[dict[str, Any]]:
         """Per group: its name, size, the law it ran and that law's gains."""
-        groups = self.scenario.all_groups()
+        groups = self.groups or self.scenario.all_groups()
         laws = self.laws or [g.law or self.scenario.law for g in groups]
         return [
             {"group": g.name or f"group {i}", "n_agents": len(g), "law": lw.name,
