@@ -389,28 +389,54 @@ def test_two_runs_racing_leave_one_consistent_run(tmp_path):
     assert _consistent_run(out) == ("alpha", "beta")[codes.index(0)]
 
 
-def test_sigint_sigterm_at_many_points_leave_old_or_new_run(tmp_path):
+def _staging(tmp_path: Path) -> list[Path]:
+    return [q for q in tmp_path.iterdir() if q.name.endswith(".staging")]
+
+
+def _reached(phase: str, tmp_path: Path) -> bool:
+    """Whether a ``run --out tmp_path/run`` has reached ``phase``: ``simulating`` (its
+    staging directory exists, still empty) or ``saving`` (a file is being written in it)."""
+    try:
+        files = [f for d in _staging(tmp_path) for f in d.iterdir()]
+    except FileNotFoundError:  # the staging directory was just renamed into place
+        return False
+    return bool(_staging(tmp_path)) and (bool(files) if phase == "saving" else not files)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "phase, sig",
+    [("starting", signal.SIGINT), ("simulating", signal.SIGTERM), ("saving", signal.SIGINT),
+     ("saving", signal.SIGTERM)],
+    ids=["starting-INT", "simulating-TERM", "saving-INT", "saving-TERM"],
+)  # fmt: skip
+def test_sigint_sigterm_at_each_phase_leave_old_or_new_run(tmp_path, phase, sig):
     out = tmp_path / "run"
     assert _invoke("run", _mission(tmp_path, name="old"), "--out", out).exit_code == 0
     new = _mission(tmp_path, "n.toml", name="new", duration=10.0, spacing=0.1)
-    seen = set()
-    delays = (0.5, 2.0, 3.5, 5.0)  # Python starting, simulating, saving
-    for delay, sig in zip(delays, [signal.SIGINT, signal.SIGTERM] * 2, strict=True):
-        p = subprocess.Popen(_dfswarm("run", new, "--out", out, "--overwrite", "-q"),
-                             stderr=subprocess.PIPE, text=True)  # fmt: skip
-        time.sleep(delay)
+    p = subprocess.Popen(_dfswarm("run", new, "--out", out, "--overwrite", "-q"),
+                         stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        end = time.monotonic() + 120
+        while phase != "starting" and not _reached(phase, tmp_path):  # wait for the phase
+            assert p.poll() is None, f"the run ended before {phase}: {p.stderr.read()}"
+            assert time.monotonic() < end, f"the run never reached {phase}"
+            time.sleep(0.002)
         p.send_signal(sig)
         code = p.wait(120)
-        err = p.stderr.read()
-        # -sig: while Python itself was starting (or exiting), outside dfswarm's handlers
-        assert code in (0, 130, -sig) and "Traceback" not in err, err
-        name = _consistent_run(out)
-        # interrupted: the old run, or the new one if Ctrl-C came during the final renames
-        # (held until the new run is in place) or while Python was exiting
+    finally:
+        p.kill()
+    err = p.stderr.read()
+    assert "Traceback" not in err, err
+    name = _consistent_run(out)
+    if phase == "starting":  # before dfswarm's handlers (-sig) or just after them (130)
+        assert code in (130, -sig) and name == "old", (code, err)
+    elif phase == "simulating":  # interrupted: the old run stays
+        assert code == 130 and name == "old", (code, err)
+    else:  # while writing: the old run, or the new one if the signal came during the final
+        # renames (held until the new run is in place) or while Python was exiting
+        assert code in (0, 130, -sig), (code, err)
         assert name == "new" if code == 0 else name in ("old", "new")
-        seen.add(name)
-        if name == "new":
-            break
     assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]
 
 

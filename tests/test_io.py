@@ -218,7 +218,7 @@ def test_failure_in_summary_leaves_no_summary(result, tmp_path, monkeypatch):
         raise RuntimeError("boom")
 
     monkeypatch.setattr(io, "summary", broken)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="boom"):
         io.save_result(result, tmp_path / "run", figure=False)
     assert not (tmp_path / "run").exists()
 
@@ -231,7 +231,7 @@ def test_write_atomic_keeps_old_file_on_failure(tmp_path):
         p.write_text("new but incomplete")
         raise ValueError("stop")
 
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="stop"):
         io.write_atomic(path, broken)
     assert path.read_text() == "old"
     assert _leftovers(tmp_path) == ["x.txt"]
@@ -261,7 +261,11 @@ def test_plot_trajectories_marks_lost_agent_and_targets(result):
     assert art["target_paths"][0].get_linestyle() == "--"
     radii = sorted(c.get_radius() for c in art["reach"])
     assert radii == pytest.approx([0.8, 1.0])  # σ of each untruncated Gaussian target
-    assert art["background"] is not None
+    # the default background is the final coverage D = D* − E, drawn from 0
+    bg = art["background"]
+    coverage = result.final_desired[0] - result.final_error[0]
+    np.testing.assert_allclose(np.asarray(bg.get_array()).T, coverage, rtol=RTOL)
+    assert bg.get_clim()[0] == 0.0 and bg.get_extent() == [-3.0, 3.0, -3.0, 3.0]
     assert art["headings"] == []  # no oriented DF: no heading arrows
 
 
@@ -288,8 +292,15 @@ def test_plot_error_surface_image_and_3d(result):
 
     im = plot_error_surface(result, ax=_axes())
     np.testing.assert_allclose(np.asarray(im.get_array()).T, result.final_error[0])
-    surf = plot_error_surface(result, ax=_axes(projection="3d"))
-    assert surf is not None
+    ax3 = _axes(projection="3d")
+    surf = plot_error_surface(result, ax=ax3)
+    # a surface of E over the 24 x 24 grid: 23 x 23 faces coloured by their mean E, on a
+    # colour scale symmetric about 0
+    E = result.final_error[0]
+    faces = np.asarray(surf.get_array())
+    assert faces.shape == (23 * 23,) and E.min() <= faces.min() < faces.max() <= E.max()
+    assert surf.get_clim() == pytest.approx((-np.abs(E).max(), np.abs(E).max()))
+    assert ax3.get_zlabel() == "E"
     with pytest.raises(ValueError, match="task index"):
         plot_error_surface(result, ax=_axes(), task=3)
 

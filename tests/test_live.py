@@ -18,12 +18,13 @@ import pytest
 pytest.importorskip("starlette", reason="needs the live extra: pip install 'dfswarm[live]'")
 httpx = pytest.importorskip("httpx")
 wsc = pytest.importorskip("websockets.sync.client")
+from websockets.exceptions import ConnectionClosed, InvalidStatus  # noqa: E402
 
 from dfswarm.apps.live.export import mission_files  # noqa: E402
 from dfswarm.apps.live.frames import decode, downsample, encode  # noqa: E402
 from dfswarm.apps.live.server import LiveServer, host_warning  # noqa: E402
 from dfswarm.apps.live.session import MAX_POINTS, LiveError, LiveMission  # noqa: E402
-from dfswarm.mission.load import load_scenario, scenario_from_dict  # noqa: E402
+from dfswarm.mission.load import ScenarioError, load_scenario, scenario_from_dict  # noqa: E402
 from dfswarm.sim.simulator import Simulator  # noqa: E402
 
 
@@ -190,7 +191,8 @@ def test_raster_data_is_written_beside_the_toml():
     assert any(f.endswith(".npy") for f in files)
     doc = tomllib.loads(files["cam.toml"].decode())
     assert doc["agents"][0]["positions"]  # and mission_files loaded it back (else LiveError)
-    with pytest.raises(Exception, match="not found"):
+    where = r"cam\.toml: footprints\.camera\.file: file not found: /nonexistent/cam\.footprint"
+    with pytest.raises(ScenarioError, match=where):  # the raster is a file beside the TOML
         scenario_from_dict(doc, source="cam.toml", base_dir="/nonexistent")
 
 
@@ -218,10 +220,12 @@ def test_token_host_and_origin_are_required(server):
     assert r.status_code == 403 and "Origin" in r.json()["error"]
     r = httpx.get(server.url("/api/state"), headers={"Host": "evil.example:80"})
     assert r.status_code == 403 and "Host" in r.json()["error"]
-    with pytest.raises(Exception, match="HTTP 403"):  # refused at the handshake
+    with pytest.raises(InvalidStatus) as refused:  # refused at the handshake
         _ws(server, origin="http://evil.example")
-    with pytest.raises(Exception, match="HTTP 403"):
+    assert refused.value.response.status_code == 403
+    with pytest.raises(InvalidStatus) as refused:
         wsc.connect(server.base.replace("http://", "ws://") + "/ws?token=nope")
+    assert refused.value.response.status_code == 403
     assert host_warning("127.0.0.1") is None and "0.0.0.0" in host_warning("0.0.0.0")
 
 
@@ -262,12 +266,12 @@ def test_edit_shows_in_the_next_frame_and_two_clients_agree(server):
 def test_flooding_or_vanishing_clients_do_not_stop_the_others(server):
     with _ws(server) as good, _ws(server) as flood, _ws(server) as quitter:
         decode(good.recv(timeout=5))
-        with pytest.raises(Exception, match="1008"):  # the server closes the flooder
-            for _ in range(500):
+        with pytest.raises(ConnectionClosed) as closed:  # the server closes the flooder
+            for _ in range(500):  # far more than 50 messages a second
                 flood.send(b"x" * 1000)
-                time.sleep(0.001)
             for _ in range(200):
-                flood.recv(timeout=2)
+                flood.recv(timeout=5)
+        assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008  # policy
         quitter.socket.close()  # gone without a close handshake
         step0 = decode(good.recv(timeout=5))["step"]
         latest = None

@@ -63,7 +63,10 @@ def test_summary_reports_safety(crowd, tmp_path):
     block = s["safety"]
     assert block["min_separation"] == 0.5 and block["obstacles"] == 2
     assert block["smallest_distance"] >= 0.5 * (1 - 1e-3)
-    assert isinstance(block["deadlocked"], list)
+    # the agents reported deadlocked: those the record shows held at least hold_time (5 s)
+    longest = np.nan_to_num(res.extra["safety_held_s"]).max(axis=0)
+    assert [d["agent"] for d in block["deadlocked"]] == np.flatnonzero(longest >= 5.0).tolist()
+    assert [d["longest_hold_s"] for d in block["deadlocked"]] == longest[longest >= 5.0].tolist()
     ds = dfs.load_trajectory(tmp_path / "run" / "trajectory.nc")  # the record, written too
     np.testing.assert_array_equal(
         ds["safety_min_distance"].values, res.extra["safety_min_distance"]

@@ -115,7 +115,7 @@ def test_every_benchmarked_law_is_checked_against_the_dense_step(law):
     the bench's own check columns show that the two steps agree."""
     case = bench.make_case("tiny", law, 5, 64, 20.0, 8, 1, origin=-10.0)
     row = bench.run_case(case, 30.0, {}, lambda *a: None, threads=1)
-    assert row["dense_s"] is not None
+    assert row["dense_s"] > 0  # the dense reference ran and was timed
     assert row["check_u_rel"] < 1e-9
     assert row["check_modes_agree"] == 1.0
     assert row["check_cost_rel"] < 1e-10
