@@ -137,9 +137,10 @@ def _schedule(s: Schedule, out: dict[str, Any]) -> dict[str, Any]:
 def law_keys(law: Any) -> dict[str, Any]:
     """``[controller]`` keys of a built-in law: ``law`` and every gain it holds (sub-laws'
     gains too, flat), read from its dataclass fields."""
-    if getattr(law, "name", None) not in LAWS or not dataclasses.is_dataclass(law):
+    name = getattr(law, "name", None)
+    if name not in LAWS or not dataclasses.is_dataclass(law):
         raise DumpError(f"a {type(law).__name__} law cannot be written to a scenario file")
-    out: dict[str, Any] = {"law": law.name}
+    out: dict[str, Any] = {"law": name}
 
     def walk(obj: Any) -> None:
         for f in dataclasses.fields(obj):
@@ -261,7 +262,7 @@ class _Dump:
         if s.min_separation is not None:
             d["min_separation"] = _num(s.min_separation)
         doc["safety"] = {**d, "decay": _num(s.decay), "hold_time": _num(s.hold_time)}
-        obstacles = []
+        obstacles: list[dict[str, Any]] = []
         for z in s.zones:
             if type(z) is DiskZone:
                 obstacles.append({"shape": "disk", "center": _point(z.center),
@@ -332,6 +333,7 @@ class _Dump:
         return out
 
     def _region(self, r: Any, label: str) -> dict[str, Any]:
+        d: dict[str, Any]
         if type(r) is DiskRegion:
             d = {"shape": "disk", "center": _point(r.center), "radius": _num(r.radius)}
         elif type(r) is PolygonRegion:
