@@ -190,6 +190,10 @@ class _Square(dfs.GaussianFootprint):
     """A user's footprint class: its evaluation is not the Gaussian's."""
 
 
+class _Tuned(dfs.SwitchingLaw):
+    """A user's law class with a built-in law's name."""
+
+
 def _with(sc: dfs.Scenario, **task_changes) -> dfs.Scenario:
     return dataclasses.replace(sc, tasks=[dataclasses.replace(sc.tasks[0], **task_changes)])
 
@@ -201,6 +205,7 @@ def _with(sc: dfs.Scenario, **task_changes) -> dfs.Scenario:
         (lambda sc: _with(sc, targets=[dfs.Target(_Square(1, 1), (0, 0))]),
          "a _Square footprint cannot be written"),
         (lambda sc: dataclasses.replace(sc, law=object()), "a object law cannot be written"),
+        (lambda sc: dataclasses.replace(sc, law=_Tuned()), "a _Tuned law cannot be written"),
         (lambda sc: _with(sc, sigma=np.ones((3, 3))), "must have the grid's shape"),
     ],
 )  # fmt: skip

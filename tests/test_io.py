@@ -265,7 +265,7 @@ def test_plot_trajectories_marks_lost_agent_and_targets(result):
     bg = art["background"]
     coverage = result.final_desired[0] - result.final_error[0]
     np.testing.assert_allclose(np.asarray(bg.get_array()).T, coverage, rtol=RTOL)
-    assert bg.get_clim()[0] == 0.0 and bg.get_extent() == [-3.0, 3.0, -3.0, 3.0]
+    assert bg.get_clim()[0] == 0.0 and tuple(bg.get_extent()) == (-3.0, 3.0, -3.0, 3.0)
     assert art["headings"] == []  # no oriented DF: no heading arrows
 
 

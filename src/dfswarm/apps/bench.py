@@ -175,7 +175,7 @@ def footprint_case(name: str, shape: str, n: int, seed: int) -> Case:
         u = np.linspace(-1.0, 1.0, 41)
         U, V = np.meshgrid(u, u[::-1])
         fp = RasterFootprint(np.exp(-(U**2 + V**2) * 2.0) * (U * U + V * V < 1.0), cell=0.1)
-    task = Task("targets", [Target(fp, tuple(t.position)) for t in base.task.targets])
+    task = Task("targets", [Target(fp, t.position) for t in base.task.targets])
     return Case(name, "gradient", base.grid, fp, base.positions, task, 2.0, True, "footprint")
 
 
@@ -284,7 +284,8 @@ def dense_step(case: Case, dstar: np.ndarray, mesh, pos: np.ndarray, th: np.ndar
                 mode[i] = GRADIENT
     pot = law if case.law_name == "potential" else getattr(law, "potential", None)
     cruise = getattr(law, "cruise_speed", 0.0) if case.law_name == "switching" else 0.0
-    for i in np.flatnonzero(mode == POTENTIAL):
+    for i in map(int, np.flatnonzero(mode == POTENTIAL)):
+        assert pot is not None  # only the potential and switching laws give this mode
         ox, oy = X - pos[i, 0], Y - pos[i, 1]
         kk = pf_weight_masked(rho, ox * ox + oy * oy, pot.gamma_pf, pot.gamma_d)
         u[i] = pot.beta * np.array([np.sum(kk * ox), np.sum(kk * oy)])
@@ -556,6 +557,7 @@ def fig4a_wall(quick: bool, threads: int = 1) -> dict[str, Any]:
         t0 = time.perf_counter()
         res = simulate(sc, threads=threads)
         runs.append(time.perf_counter() - t0)
+    assert res is not None  # reps >= 3
     return {
         "source": source,
         "threads": threads,
@@ -851,7 +853,7 @@ def run(quick: bool = False, log=print, threads: int | None = None) -> dict:
     return res
 
 
-def main(json_out: bool = False, plot: str | None = None, quick: bool = False,
+def main(json_out: bool = False, plot: str | Path | None = None, quick: bool = False,
          threads: int | None = None) -> dict:  # fmt: skip
     """``dfswarm bench``: run, print the table (or JSON with ``json_out``), optionally plot."""
     log = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if json_out else print

@@ -149,7 +149,7 @@ class Progress:
 
     def __init__(self, label: str) -> None:
         self.label = label
-        self.bar = None
+        self.bar: Any = None  # a tqdm bar, made at the first step (tqdm imported then)
 
     def __call__(self, step: int, steps: int) -> None:
         if self.bar is None:

@@ -254,7 +254,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     else:
         lengths = {k: len(v) for k, v in values.items() if len(v) > 1}
         if len(set(lengths.values())) > 1:
-            k = max(lengths, key=lengths.get)
+            k = max(lengths, key=lambda key: lengths[key])
             raise SweepError(label, f"parameters.{k}",
                              f"mode 'list' needs lists of one length (got {lengths})")  # fmt: skip
         n = max([len(v) for v in values.values()])

@@ -56,7 +56,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba as nb  # noqa: E402  (after the cache directory is chosen)
 
-MAX_THREADS: int = nb.config.NUMBA_NUM_THREADS
+MAX_THREADS: int = nb.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set at import
 
 
 def njit_dual(**flags):

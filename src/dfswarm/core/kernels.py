@@ -31,12 +31,13 @@ Parameter vectors (see ``Footprint.params``):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from .jit import nb, njit_dual
 
-_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+_JIT: dict[str, Any] = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 # Parallel kernels: prange over blocks of agents (or bands of grid rows), compiled serially
 # and in parallel (see :func:`.jit.njit_dual`).
 _PAR = njit_dual(**_JIT)

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from ..sim.simulator import CommandError, Simulator
-from ..sim.state import Status
+from ..sim.simulator import CommandError, Evaluation, Simulator
+from ..sim.state import SimState, Status
 from .observe import ObservationConfig, Observer
 
 # A vehicle with no speed limit is given this one for the action space (length units/s):
@@ -89,45 +89,54 @@ class MissionDriver:
         per_group = [v.max_speed or fallback for v in self.sim.vehicles]
         self.speed = np.array([per_group[g] for g in self.group], dtype=float)
         self.names = [f"agent_{i}" for i in range(self.n)]
-        self.state = None
-        self.evaluation = None
+        self.state: SimState | None = None  # set by reset()
+        self.evaluation: Evaluation | None = None
         self.obs: dict[str, np.ndarray] | None = None
         self._cost_map: np.ndarray | None = None
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed: int | None = None):
         """Start an episode; ``seed`` seeds the random losses (None: the scenario's seed)."""
-        self.state = self.sim.reset(seed=seed)
-        self._observe()
-        return self.obs
+        self.state = state = self.sim.reset(seed=seed)
+        return self._observe(state)
 
-    def _observe(self) -> None:
-        self.evaluation = ev = self.sim.evaluate(self.state)
-        self.obs = self.observer.observe(self.state, ev)
+    def current(self) -> tuple[SimState, Evaluation, dict[str, np.ndarray]]:
+        """The current state, its evaluation and the observations (after :meth:`reset`)."""
+        if self.state is None or self.evaluation is None or self.obs is None:
+            raise RuntimeError("reset() first")
+        return self.state, self.evaluation, self.obs
+
+    def _observe(self, state: SimState) -> dict[str, np.ndarray]:
+        self.evaluation = ev = self.sim.evaluate(state)
+        self.obs = obs = self.observer.observe(state, ev)
         self._cost_map = self.cost_map(ev) if self.reward == "share" else None
+        return obs
 
     def step(self, command: np.ndarray) -> np.ndarray:
         """One simulator step under ``command`` ((n, 2), NaN rows: the law's); returns the
         per-agent reward (−ΔJ, or each agent's share of it)."""
-        before, map_before = self.evaluation.cost, self._cost_map
-        pos_before = np.array(self.state.positions)
+        state, ev, _ = self.current()
+        before, map_before = ev.cost, self._cost_map
         try:
-            self.state, _ = self.sim.step(self.state, command=command)
+            new, _ = self.sim.step(state, command=command)
         except CommandError as exc:  # checked before, so this is a simulator-side refusal
             raise ActionError(str(exc).replace("command:", "action:", 1)) from None
-        self._observe()
+        self.state = new
+        self._observe(new)
         if self.reward == "team":
-            return np.full(self.n, before - self.evaluation.cost)
-        return self._shares(map_before - self._cost_map, pos_before, self.state.positions)
+            return np.full(self.n, before - self.current()[1].cost)
+        assert map_before is not None and self._cost_map is not None  # kept for "share"
+        return self._shares(map_before - self._cost_map, state.positions, new.positions)
 
     @property
     def active(self) -> np.ndarray:
-        return self.state.status == Status.ACTIVE
+        return self.current()[0].status == Status.ACTIVE
 
     def done(self) -> tuple[bool, bool]:
         """(terminated: J ≤ tolerance, truncated: the mission's duration reached)."""
-        term = self.tolerance is not None and self.evaluation.cost <= self.tolerance
-        return bool(term), bool(self.sim.finished(self.state))
+        state, ev, _ = self.current()
+        term = self.tolerance is not None and ev.cost <= self.tolerance
+        return bool(term), bool(self.sim.finished(state))
 
     # ------------------------------------------------------------------ actions
     def command(self, actions: dict[int, Any]) -> np.ndarray:

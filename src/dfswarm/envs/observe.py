@@ -152,13 +152,14 @@ class Observer:
 
     def _clock(self):
         """A function that appends the time since its last call to ``timings[part]``."""
-        if self.timings is None:
+        timings = self.timings
+        if timings is None:
             return lambda part: None
         last = [time.perf_counter()]
 
         def lap(part: str) -> None:
             now = time.perf_counter()
-            self.timings.setdefault(part, []).append(now - last[0])
+            timings.setdefault(part, []).append(now - last[0])
             last[0] = now
 
         return lap

@@ -113,7 +113,7 @@ class ParallelSwarmEnv(ParallelEnv):
         terminations = {a: term or a not in now for a in keys}
         truncations = {a: trunc and not terminations[a] for a in keys}
         rewards = {a: float(reward[self._index[a]]) for a in keys}
-        infos = {a: {"cost": m.evaluation.cost} for a in keys}
+        infos = {a: {"cost": m.current()[1].cost} for a in keys}
         self.agents = [a for a in keys if not (terminations[a] or truncations[a])]
         return self._observations(keys), rewards, terminations, truncations, infos
 
@@ -129,10 +129,10 @@ class ParallelSwarmEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ helpers
     def _observations(self, agents) -> dict[str, dict[str, np.ndarray]]:
-        obs = {k: v.astype(DTYPE) for k, v in self.mission.obs.items()}  # fresh every step
+        obs = {k: v.astype(DTYPE) for k, v in self.mission.current()[2].items()}  # fresh each step
         return {a: {k: v[self._index[a]] for k, v in obs.items()} for a in agents}
 
     @property
     def cost(self) -> float:
         """The mission cost J at the current state."""
-        return self.mission.evaluation.cost
+        return self.mission.current()[1].cost

@@ -5,7 +5,7 @@ their observation rows are 0 and their action rows are ignored."""
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -22,7 +22,8 @@ class SwarmEnv(gym.Env):
     is −ΔJ of the step (``reward="share"`` is a per-agent reward, so it is not offered here).
     """
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    # typed as gymnasium.Env declares it (an attribute, not a ClassVar)
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
 
     def __init__(
         self,
@@ -93,10 +94,10 @@ class SwarmEnv(gym.Env):
 
     def _observation(self) -> dict[str, np.ndarray]:
         m = self.mission
-        obs = {k: v.astype(DTYPE) for k, v in m.obs.items()}
+        obs = {k: v.astype(DTYPE) for k, v in m.current()[2].items()}
         obs["active"] = m.active.astype(DTYPE)
         return obs
 
     def _info(self) -> dict[str, Any]:
-        m = self.mission
-        return {"cost": m.evaluation.cost, "time": m.state.time}
+        state, ev, _ = self.mission.current()
+        return {"cost": ev.cost, "time": state.time}

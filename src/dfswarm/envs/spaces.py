@@ -13,7 +13,7 @@ DTYPE = np.float32
 def _shapes(mission: MissionDriver) -> dict[str, tuple[int, ...]]:
     cfg = mission.observer.config
     k, m = cfg.patch, cfg.neighbours
-    shapes = {key: (2,) for key in VECTOR_KEYS}
+    shapes: dict[str, tuple[int, ...]] = {key: (2,) for key in VECTOR_KEYS}
     shapes.update(
         error=(k, k), desired=(k, k), neighbours=(m, 2), neighbour_mask=(m,), demand_near=(1,)
     )
@@ -24,10 +24,11 @@ def _shapes(mission: MissionDriver) -> dict[str, tuple[int, ...]]:
 UNBOUNDED = 1e9
 
 
-def _bounds(mission: MissionDriver) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _bounds(mission: MissionDriver) -> dict[str, tuple[np.ndarray | float, np.ndarray | float]]:
     """(low, high) of every observation of one agent."""
     (x0, x1), (y0, y1) = mission.sim.grid.bounds
     v, big = float(mission.speed.max()), UNBOUNDED
+    out: dict[str, tuple[np.ndarray | float, np.ndarray | float]]
     out = {key: (-big, big) for key in ("descent", "pull")}
     out.update(
         position=(np.array([x0, y0]), np.array([x1, y1])),

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..core.footprints import (
     DiskFootprint,
@@ -149,7 +150,7 @@ class Builder(FileInputs, SafetyInputs):
             )
         return grid
 
-    def _inside(self, points: Sequence[Sequence[float]], loc: Loc) -> np.ndarray:
+    def _inside(self, points: npt.ArrayLike, loc: Loc) -> np.ndarray:
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         ok = self.grid.contains(p)
         if not ok.all():
@@ -176,11 +177,14 @@ class Builder(FileInputs, SafetyInputs):
         self._within_domain(f.radius, (*loc, "radius"))
         try:
             if f.shape == "gaussian":
+                assert f.sigma is not None  # required, checked above
                 return GaussianFootprint(f.amplitude, f.sigma, f.radius)
             if f.shape == "disk":
+                assert f.radius is not None
                 return DiskFootprint(f.amplitude, f.radius, f.edge)
         except ValueError as exc:
             raise Invalid(loc, str(exc)) from None
+        assert f.file is not None and f.cell is not None
         path = self._path(f.file, (*loc, "file"))
         values = self._raster(path, (*loc, "file"))
         try:
@@ -312,6 +316,7 @@ class Builder(FileInputs, SafetyInputs):
                 raise Invalid((*loc, key), f"missing required key (for a {r.shape!r} region)")
         sched = self._schedule(r, loc)
         if r.shape == "disk":
+            assert r.center is not None and r.radius is not None  # required, checked above
             return DiskRegion((r.center[0], r.center[1]), r.radius, r.level, sched)
         if r.shape == "polygon":
             return PolygonRegion(np.asarray(r.vertices, dtype=float), r.level, sched)
@@ -321,6 +326,7 @@ class Builder(FileInputs, SafetyInputs):
             if not (x0 < x1 and y0 < y1):
                 raise Invalid((*loc, "bounds"), f"min must be < max (got {_show(r.bounds)})")
             bounds = ((x0, x1), (y0, y1))
+        assert r.file is not None
         img = self._image(r.file, (*loc, "file"))
         return RasterRegion(img, r.level, bounds, sched)
 

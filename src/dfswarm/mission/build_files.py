@@ -53,9 +53,10 @@ class FileInputs:
                     with Image.open(path) as img:  # reads the header only
                         shape = img.size
             except Image.DecompressionBombError:
+                most = 2 * (Image.MAX_IMAGE_PIXELS or 0)  # raised only when there is a limit
                 raise Invalid(
                     loc,
-                    f"raster {path} is too large: over {2 * Image.MAX_IMAGE_PIXELS:,} pixels "
+                    f"raster {path} is too large: over {most:,} pixels "
                     f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
                 ) from None
             except (OSError, UnidentifiedImageError) as exc:

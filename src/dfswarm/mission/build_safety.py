@@ -49,11 +49,14 @@ class SafetyInputs:
         cfg = s.safety
         d = cfg.min_separation if cfg is not None else None
         # every agent must start safe: the filter keeps a safe state safe
-        starts = [(("agents", i, "positions"), g) for i, g in enumerate(groups)]
+        starts: list[tuple[Loc, AgentGroup]] = [
+            (("agents", i, "positions"), g) for i, g in enumerate(groups)
+        ]
         order = sorted(range(len(s.events)), key=lambda i: s.events[i].time)
         added = [k for k in order if s.events[k].add is not None]
-        starts += [(("events", k, "add", "positions"), e.add) for k, e in
-                   zip(added, (e for e in events if e.add is not None), strict=True)]  # fmt: skip
+        joining = [e.add for e in events if e.add is not None]
+        starts += [(("events", k, "add", "positions"), g) for k, g in
+                   zip(added, joining, strict=True)]  # fmt: skip
         for loc, g in starts:
             for z, zone in enumerate(zones):
                 inside = np.flatnonzero(zone.contains(g.positions))

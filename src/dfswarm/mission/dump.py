@@ -151,6 +151,8 @@ def law_keys(law: Any) -> dict[str, Any]:
                 out[f.name] = _value(v)
 
     walk(law)
+    if make_law(name, **{k: v for k, v in out.items() if k != "law"}) != law:  # a subclass
+        raise DumpError(f"a {type(law).__name__} law cannot be written to a scenario file")
     return out
 
 

@@ -34,6 +34,7 @@ def animate(
 
     path = Path(path)
     kind = path.suffix.lower()
+    writer: animation.AbstractMovieWriter
     if kind == ".gif":
         writer = animation.PillowWriter(fps=fps)
     elif kind == ".mp4":

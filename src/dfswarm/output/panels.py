@@ -3,7 +3,7 @@ control mode and of task membership, and the final error surface."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -13,6 +13,7 @@ from .plot_base import _MODE_CATS, _axes, _check_task, _extent
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from mpl_toolkits.mplot3d import Axes3D
 
     from ..sim.result import Result
 
@@ -81,7 +82,7 @@ def _raster(ax: Axes, result: Result, codes: np.ndarray, colours: list, labels: 
         origin="lower",
         aspect="auto",
         interpolation="nearest",
-        extent=[t0, t1, -0.5, n - 0.5],
+        extent=(t0, t1, -0.5, n - 0.5),
         cmap=cmap,
         norm=norm,
     )
@@ -135,7 +136,8 @@ def plot_membership(result: Result, ax: Axes | None = None):
     combos = np.unique(bits)
     codes = np.searchsorted(combos, bits)
     names = result.task_names
-    labels, colours = [], []
+    labels: list[str] = []
+    colours: list[Any] = []  # names and RGBA tuples
     tab = mpl.colormaps["tab10"]
     extra = len(names)  # one task: its colour (as in the cost plot); several: the next ones
     for b in combos:
@@ -164,7 +166,8 @@ def plot_error_surface(result: Result, ax: Axes | None = None, task: int = 0):
     lim = float(np.max(np.abs(E))) or 1.0
     title = f"final error E = D* − D ({result.task_names[task]})"
     if getattr(ax, "name", "") == "3d":
-        art = ax.plot_surface(
+        ax3 = cast("Axes3D", ax)
+        art = ax3.plot_surface(
             X,
             Y,
             E,
@@ -176,7 +179,7 @@ def plot_error_surface(result: Result, ax: Axes | None = None, task: int = 0):
             rcount=min(120, E.shape[0]),
             ccount=min(120, E.shape[1]),
         )
-        ax.set_zlabel("E")
+        ax3.set_zlabel("E")
     else:
         art = ax.imshow(
             E.T,

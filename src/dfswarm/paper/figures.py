@@ -7,7 +7,7 @@ Figures 3 and 7. Used by :func:`dfswarm.reproduce.reproduce`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,7 +36,7 @@ def _draw_mission(ax: Axes, result: Result) -> None:
     g = sc.grid
     (x0, x1), (y0, y1) = g.bounds
     D = np.asarray(result.final_desired[0])
-    ax.imshow(np.ma.masked_less_equal(D.T, 1e-3), origin="lower", extent=[x0, x1, y0, y1],
+    ax.imshow(np.ma.masked_less_equal(D.T, 1e-3), origin="lower", extent=(x0, x1, y0, y1),
               cmap="Reds", vmin=0.0, vmax=1.4 * max(D.max(), 1e-12), alpha=0.85,
               interpolation="bilinear", zorder=0)  # fmt: skip
     X, Y = g.mesh()
@@ -137,6 +137,7 @@ def comparison_figure(name: str, results: Mapping[str, Result]) -> Figure:
 
     fig = Figure(figsize=(7.5, 4.8), layout="constrained")
     ax = fig.add_subplot()
+    curves: list[tuple[str, Result, dict[str, Any]]]
     if name == "fig3":
         curves = [
             ("2a gradient (good start)", results["fig2a"], {"color": "C0"}),
@@ -154,7 +155,7 @@ def comparison_figure(name: str, results: Mapping[str, Result]) -> Figure:
         _draw_costs(ax, curves, log=False)
         ax.set_title("Figure 7: cost comparison (Example 2)")
         # the end of the run, enlarged: the gap is small next to the initial cost
-        ins = ax.inset_axes([0.42, 0.5, 0.54, 0.38])
+        ins = ax.inset_axes((0.42, 0.5, 0.54, 0.38))
         for _, res, style in curves:
             keep = res.time >= 0.5 * res.time[-1]
             ins.plot(res.time[keep], res.cost[keep], lw=1.6, **style)

@@ -304,8 +304,8 @@ def create_app(
             with contextlib.suppress(asyncio.CancelledError):
                 await task
 
-    get = {"methods": ["GET"]}
-    post = {"methods": ["POST"]}
+    get: dict[str, Any] = {"methods": ["GET"]}
+    post: dict[str, Any] = {"methods": ["POST"]}
     routes = [
         Route("/", page),
         Route("/api/state", endpoint(lambda d, r: mission.describe(), body=False), **get),

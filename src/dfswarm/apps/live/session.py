@@ -379,7 +379,8 @@ class LiveMission:
         with self.lock:
             sim, s, ev = self.sim, self.state, self.evaluation
             g = sim.grid
-            pos = np.where(np.isnan(s.positions), None, np.round(s.positions, 6))
+            pos = np.round(s.positions, 6).astype(object)
+            pos[np.isnan(s.positions)] = None  # JSON null: not placed yet
             tasks = []
             for k, task in enumerate(sim.tasks):
                 tasks.append(
