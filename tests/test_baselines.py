@@ -62,6 +62,7 @@ def test_cells_against_brute_force():
         assert cells.cost[i] == pytest.approx((w * d2[..., i]).sum(), rel=1e-10)
 
 
+@pytest.mark.slow
 def test_lloyd_cost_never_increases_and_agents_end_at_centroids():
     sc = _mission("lloyd", START, lloyd_gain=4.0)  # k·dt = 0.2: a fifth of the way a step
     sim, states = _run(sc, 300)
@@ -87,6 +88,7 @@ def _total(p, goals, match):
     return sum(np.linalg.norm(p[r] - goals[c]) for r, c in match.items())
 
 
+@pytest.mark.slow
 def test_assignment_is_optimal_and_redone_on_a_loss():
     rng = np.random.default_rng(7)
     goals = rng.uniform(-4.5, 4.5, size=(6, 2))
@@ -134,6 +136,7 @@ def test_assignment_without_targets_goes_to_demand_peaks():
         AssignmentLaw(assign_gain=0.0)
 
 
+@pytest.mark.slow
 def test_ergodic_metric_decreases():
     sc = _mission("ergodic", START, duration=30.0, ergodic_coefficients=8)
     sim, states = _run(sc, 600)

@@ -111,6 +111,7 @@ def test_list_shows_bundled_scenarios():
 
 
 # ------------------------------------------------------------------ run
+@pytest.mark.slow
 def test_run_writes_result_and_reports(mission, tmp_path):
     out = tmp_path / "runs" / "m1"
     res = _invoke("run", mission, "--out", out)
@@ -265,6 +266,7 @@ def test_bench_is_wired(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------ the real console script
+@pytest.mark.slow
 def test_console_script_reports_bad_file_without_traceback(bad_mission, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(

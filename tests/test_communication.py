@@ -57,6 +57,7 @@ def by_hand(sim, state, i, known, law):
 
 
 # ------------------------------------------------------------ exact cases
+@pytest.mark.slow
 @pytest.mark.parametrize("law", ["switching", "potential"])
 def test_gossip_with_full_range_no_loss_no_delay_is_global(law):
     diag = math.hypot(10.0, 10.0)
@@ -95,6 +96,7 @@ def test_gossip_with_total_loss_forgets_everyone_after_max_age():
                                    atol=1e-12)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_seeded_runs_are_reproducible_and_the_seed_matters():
     def go(seed):
         c = Communication("gossip", range=3.0, loss=0.3, delay=1, seed=seed)
@@ -329,6 +331,7 @@ def _merge_every_pair(ptr, snd, stamp, pos, head, t, own_pos, own_head, st, ps, 
                     st[r, m], ps[r, m], hd[r, m] = s, p, h
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("t", [3.0, 2.0])  # 2.0: tables already hold entries stamped t
 @pytest.mark.parametrize("n,links", [(40, 0.15), (90, 0.95)])  # few senders, many (two paths)
 @pytest.mark.parametrize("variant", ["serial", "parallel"])

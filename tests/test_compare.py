@@ -45,6 +45,7 @@ def mission(tmp_path):
     return p
 
 
+@pytest.mark.slow
 def test_compare_writes_one_row_per_law(mission, tmp_path):
     rows = dfs.compare(mission, out=tmp_path / "cmp")
     assert [r["law"] for r in rows] == list(LAWS)
@@ -78,6 +79,7 @@ def test_metrics_of_a_straight_flight(mission):
     assert res.cost[k - 1] > res.cost[0] - 0.9 * (res.cost[0] - res.cost[-1])
 
 
+@pytest.mark.slow
 def test_compare_cli(mission, tmp_path):
     r = CliRunner().invoke(
         main, ["compare", str(mission), "--laws", "lloyd,assignment", "--out", str(tmp_path / "o"),

@@ -246,6 +246,7 @@ def test_agents_stay_in_the_closed_domain_and_respect_the_speed_limit():
     assert speed.max() > 0.45  # the limit is actually reached (beta is large)
 
 
+@pytest.mark.slow
 def test_switching_converges_on_the_papers_scale_with_defaults_only():
     """A mission of the paper's size with nothing but law = switching converges within 60 s."""
     fp = dfs.GaussianFootprint(1.0, 1.0, 2.0)

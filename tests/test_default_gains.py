@@ -52,6 +52,7 @@ def lost14(tmp_path_factory):
     return dfs.load_scenario(path)
 
 
+@pytest.mark.slow
 def test_lost_target_14_units_away_is_covered_again_within_30_s(lost14):
     assert isinstance(lost14.law, SwitchingLaw) and lost14.law.cruise_speed == 1.0
     free, target = lost14.initial_positions[4], lost14.target_positions()[3]
@@ -64,6 +65,7 @@ def test_lost_target_14_units_away_is_covered_again_within_30_s(lost14):
     assert np.hypot(*(res.positions[-1, 4] - target)) < 0.05
 
 
+@pytest.mark.slow
 def test_without_cruise_speed_the_same_mission_is_too_slow(lost14):
     # the cause: Eq. 15 decays like 1/d², the free agent crawls (measured: 32 s)
     res = dfs.simulate(dataclasses.replace(lost14, law=make_law("switching", cruise_speed=0.0)))
@@ -79,6 +81,7 @@ def test_cruise_speed_is_a_lower_bound_on_free_potential_field_agents(lost14):
     assert np.isclose(np.hypot(*info.command[4]), 1.0)
 
 
+@pytest.mark.slow
 def test_fig4a_with_default_gains_still_converges(tmp_path):
     text = bundled_path("fig4a").read_text()
     path = tmp_path / "fig4a_defaults.toml"

@@ -144,6 +144,7 @@ def _everything() -> dfs.Scenario:
     )
 
 
+@pytest.mark.slow
 def test_a_scenario_built_in_python_loads_back_equal_and_runs_the_same(tmp_path):
     sc = _everything()
     _, back = _round_trip(sc, tmp_path)

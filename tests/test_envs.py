@@ -48,6 +48,7 @@ def make(cls, case, **kw):
     return cls(sc() if callable(sc) else sc, **opts, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize("actions", ["continuous", "discrete"])
 def test_pettingzoo_parallel_api(case, actions):
@@ -56,6 +57,7 @@ def test_pettingzoo_parallel_api(case, actions):
         parallel_api_test(make(ParallelSwarmEnv, case, actions=actions), num_cycles=200)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["teams", "churn"])
 def test_pettingzoo_seed(case):
     parallel_seed_test(lambda: make(ParallelSwarmEnv, case), num_cycles=50)
@@ -108,6 +110,7 @@ def test_same_seed_same_trajectory():
     np.testing.assert_array_equal(sa.status, sb.status)
 
 
+@pytest.mark.slow
 def test_seed_changes_the_random_losses():
     env = make(ParallelSwarmEnv, "churn")
     lost = set()
@@ -280,6 +283,7 @@ def _run(env, policy):
     return np.array(costs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fig4a", "teams", "loss"])
 def test_expert_from_observations_matches_simulate(name):
     opts = {"spacing": 0.25, "duration": 40.0 if name == "fig4a" else 60.0}
@@ -297,6 +301,7 @@ def test_expert_from_observations_matches_simulate(name):
     assert rand[-1] > 0.3 * j0 > 100 * costs[-1]
 
 
+@pytest.mark.slow
 def test_expert_drives_the_team_env_too():
     env = SwarmEnv("fig4a", spacing=0.25, duration=40.0)
     pol = expert_policy(env)
@@ -309,6 +314,7 @@ def test_expert_drives_the_team_env_too():
     assert abs(info["cost"] - res.cost[-1]) <= 0.05 * max(res.cost[-1], 1e-6 * res.cost[0])
 
 
+@pytest.mark.slow
 def test_termination_at_the_tolerance():
     env = ParallelSwarmEnv("fig4a", spacing=0.25, tolerance=0.5)
     pol = expert_policy(env)

@@ -20,6 +20,7 @@ def grid(spacing=0.1):
 
 
 # ------------------------------------------------------------ several tasks, two teams
+@pytest.mark.slow
 def test_two_teams_end_on_their_own_tasks_targets_and_each_task_cost_falls():
     sc = dfs.load_scenario("teams")
     survey, track = sc.tasks
@@ -70,6 +71,7 @@ def test_primary_task_agent_moves_for_it_alone_but_counts_in_both():
 
 
 # ------------------------------------------------------------ moving and appearing targets
+@pytest.mark.slow
 def test_a_moving_target_stays_covered_after_capture():
     sc = dfs.load_scenario("moving")
     res = dfs.simulate(sc)
@@ -80,6 +82,7 @@ def test_a_moving_target_stays_covered_after_capture():
     np.testing.assert_allclose(res.target_positions[-1, 0], [-6, -6], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_constant_velocity_target_and_a_target_that_appears():
     late = dfs.Target(FP, (5.0, 5.0), schedule=dfs.Schedule(appear=10.0))
     drift = dfs.Target(FP, (-5.0, 0.0), velocity=(0.1, 0.0))
@@ -105,6 +108,7 @@ def loss_scenario(**kw):
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_lost_agents_target_is_covered_again_by_the_spare():
     sc = dfs.load_scenario("loss")
     assert [(e.time, list(e.lose)) for e in sc.events] == [(20.0, [2])]
@@ -122,6 +126,7 @@ def test_a_lost_agents_target_is_covered_again_by_the_spare():
     assert (res.mode[i:, 2] == -1).all()
 
 
+@pytest.mark.slow
 def test_random_losses_are_seeded_and_reproducible():
     a = dfs.simulate(loss_scenario(random_losses=dfs.RandomLosses(0.02, seed=3)), duration=30.0)
     b = dfs.simulate(loss_scenario(random_losses=dfs.RandomLosses(0.02, seed=3)), duration=30.0)
@@ -133,6 +138,7 @@ def test_random_losses_are_seeded_and_reproducible():
     assert not np.array_equal(a.status, c.status)
 
 
+@pytest.mark.slow
 def test_reinforcements_join_and_agents_are_reassigned():
     a = dfs.Task("a", [dfs.Target(FP, (5.0, 5.0))])
     b = dfs.Task("b", [dfs.Target(FP, (-5.0, -5.0))])
@@ -155,6 +161,7 @@ def test_reinforcements_join_and_agents_are_reassigned():
 
 
 # ------------------------------------------------------------ heterogeneous swarm
+@pytest.mark.slow
 def test_a_region_that_needs_wide_and_narrow_footprints():
     """The mixed swarm beats a swarm of the same size made of either kind alone."""
     sc = dfs.load_scenario("hetero")
@@ -182,6 +189,7 @@ def camera(cell=0.1):
     return dfs.RasterFootprint(ramp * np.clip((np.pi / 3 - np.abs(ang)) / 0.3, 0, 1), cell, True)
 
 
+@pytest.mark.slow
 def test_an_oriented_camera_ends_facing_and_covering_its_target():
     sc = dfs.load_scenario("camera")
     fp = sc.footprints["camera"]

@@ -195,6 +195,7 @@ def test_misspelt_key_before_missing_key(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_fuzzed_bundled_files_accept_or_one_line():
     """Mutated bundled scenarios load or raise the one-line ScenarioError, nothing else.
     (domain is left alone: a valid 10^8-cell grid is slow to build, not wrong.)"""
@@ -260,6 +261,7 @@ def test_fuzzed_bundled_files_accept_or_one_line():
 
 
 # ------------------------------------------------------------------ run directories
+@pytest.mark.slow
 def test_existing_run_refused_then_overwrite_replaces_it(tmp_path):
     out = tmp_path / "run"
     assert _invoke("run", _mission(tmp_path, name="first"), "--out", out).exit_code == 0
@@ -280,6 +282,7 @@ def test_overwrite_refuses_a_directory_that_is_not_a_run(tmp_path):
     assert (out / "thesis.tex").read_text() == "precious"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("point", range(4))
 def test_failure_at_every_write_keeps_the_old_run(tmp_path, monkeypatch, point):
     """Ctrl-C, or a full disk, at each file of the save: the old run stays complete."""
@@ -328,6 +331,7 @@ def test_out_checked_before_the_run(tmp_path, monkeypatch, out):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "file", "m.toml", "ro"]
 
 
+@pytest.mark.slow
 def test_current_directory_is_never_replaced(tmp_path, monkeypatch):
     out = tmp_path / "run"
     assert _invoke("run", _mission(tmp_path), "--out", out).exit_code == 0
@@ -356,6 +360,7 @@ HOLD = (
 )
 
 
+@pytest.mark.slow
 def test_lock_stops_a_second_writer(tmp_path):
     out = tmp_path / "run"
     holder = subprocess.Popen(
@@ -375,6 +380,7 @@ def _dfswarm(*args):
     return [sys.executable, "-m", "dfswarm.apps.cli", *map(str, args)]
 
 
+@pytest.mark.slow
 def test_two_runs_racing_leave_one_consistent_run(tmp_path):
     out = tmp_path / "run"
     a = _mission(tmp_path, "a.toml", name="alpha", duration=2.0)
@@ -504,6 +510,7 @@ def test_show_prints_a_bundled_scenario(tmp_path):
     _one_error_line(_invoke("show", "nope"), 2, "nope", "example")
 
 
+@pytest.mark.slow
 def test_animate_writes_a_gif(tmp_path):
     out = tmp_path / "o"
     res = _invoke("run", _mission(tmp_path), "--out", out, "--no-figure", "--animate", "gif")
@@ -552,6 +559,7 @@ def tiny_result(tmp_path_factory):
     return simulate(load_scenario(_mission(tmp_path_factory.mktemp("m"))))
 
 
+@pytest.mark.slow
 def test_huge_swarm_with_huge_reach_draws_few_artists(tiny_result):
     """100,000 agents and a target reach of 1e9: tracks thinned, ends in one artist, the
     reach circle (round the whole box) not drawn — so the figure draws in seconds."""
@@ -608,6 +616,7 @@ def test_legend_explains_circles_and_hides_no_target(tiny_result):
     assert min(t.get_zorder() for t in art["targets"]) > max(e.get_zorder() for e in art["ends"])
 
 
+@pytest.mark.slow
 def test_multi_task_figure_has_one_panel_per_task(tmp_path):
     from dfswarm.mission.load import load_scenario
     from dfswarm.output import plot

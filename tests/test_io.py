@@ -103,6 +103,7 @@ def test_summary_positions_lost_and_pending_agents(result):
 
 
 # ------------------------------------------------------------------ save / load
+@pytest.mark.slow
 def test_save_round_trip(result, tmp_path):
     out = io.save_result(result, tmp_path / "run", figure=True)
     assert out == tmp_path / "run"
@@ -305,6 +306,7 @@ def test_plot_error_surface_image_and_3d(result):
         plot_error_surface(result, ax=_axes(), task=3)
 
 
+@pytest.mark.slow
 def test_plot_result_figure_and_save(multi_result, tmp_path):
     import matplotlib.pyplot as plt
 

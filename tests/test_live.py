@@ -211,6 +211,7 @@ def test_frame_round_trip(mission):
 
 
 # --------------------------------------------------------------------------- the server
+@pytest.mark.slow
 def test_token_host_and_origin_are_required(server):
     assert httpx.get(server.url("/api/state")).status_code == 200
     assert httpx.get(server.base + "/api/state").status_code == 403
@@ -229,6 +230,7 @@ def test_token_host_and_origin_are_required(server):
     assert host_warning("127.0.0.1") is None and "0.0.0.0" in host_warning("0.0.0.0")
 
 
+@pytest.mark.slow
 def test_bad_requests_are_400_and_the_server_lives_on(server):
     cases = [
         ("/api/regions", b"{not json"),
@@ -250,6 +252,7 @@ def test_bad_requests_are_400_and_the_server_lives_on(server):
     assert httpx.get(server.url("/api/state")).json()["agents"]["count"] == 5
 
 
+@pytest.mark.slow
 def test_edit_shows_in_the_next_frame_and_two_clients_agree(server):
     with _ws(server) as a, _ws(server) as b:
         decode(a.recv(timeout=5)), decode(b.recv(timeout=5))
@@ -286,6 +289,7 @@ def test_flooding_or_vanishing_clients_do_not_stop_the_others(server):
             time.sleep(0.05)
 
 
+@pytest.mark.slow
 def test_save_and_recording_endpoints(server, tmp_path):
     import io
     import zipfile
@@ -306,6 +310,7 @@ def test_save_and_recording_endpoints(server, tmp_path):
     assert not list((tmp_path / "saved").glob(".*.tmp"))  # nothing half-written
 
 
+@pytest.mark.slow
 def test_recording_after_adding_an_agent_moving_a_target_and_undoing(server, tmp_path):
     """The documented API sequence that answered 400 "zip() argument 2 is longer than
     argument 1": the recording now lists the group added while running."""
@@ -326,6 +331,7 @@ def test_recording_after_adding_an_agent_moving_a_target_and_undoing(server, tmp
 
 
 # --------------------------------------------------------------------------- the command
+@pytest.mark.slow
 def test_serve_command_prints_url_and_ctrl_c_ends_cleanly(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     cmd = [sys.executable, "-m", "dfswarm", "serve", "example", "--port", "0", "--no-browser",
@@ -357,6 +363,7 @@ def test_serve_refuses_bad_input_in_one_line():
     assert res.exit_code == 2 and res.output.startswith("error: no such scenario")
 
 
+@pytest.mark.slow
 def test_the_web_packages_are_optional():
     code = (
         "import sys; sys.modules['starlette'] = None\n"

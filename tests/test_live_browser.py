@@ -70,12 +70,14 @@ def _to_px(page, x, y):
     return box["x"] + (x + 10) / 20 * box["width"], box["y"] + (10 - y) / 20 * box["height"]
 
 
+@pytest.mark.slow
 def test_page_loads_without_console_errors(page):
     page.wait_for_timeout(300)
     assert page.errors == []
     assert "dfswarm live: example" in page.text_content("#title")
 
 
+@pytest.mark.slow
 def test_canvas_moves_while_running_and_not_while_paused(page, live):
     _api(live, "/api/run", {"action": "resume"})
     canvas = page.locator("#field")
@@ -90,6 +92,7 @@ def test_canvas_moves_while_running_and_not_while_paused(page, live):
     assert canvas.screenshot() == b
 
 
+@pytest.mark.slow
 def test_click_adds_an_agent(page, live):
     n = _api(live, "/api/state")["agents"]["count"]
     page.check("input[name=tool][value=add]")
@@ -99,6 +102,7 @@ def test_click_adds_an_agent(page, live):
     assert abs(x - 2.0) < 0.1 and abs(y + 6.0) < 0.1  # where it was clicked (1 px = 0.03)
 
 
+@pytest.mark.slow
 def test_select_and_lose_an_agent_then_undo(page, live):
     x, y = _api(live, "/api/state")["agents"]["positions"][0]  # paused: it stays there
     page.check("input[name=tool][value=select]")
@@ -109,6 +113,7 @@ def test_select_and_lose_an_agent_then_undo(page, live):
     _until(lambda: _api(live, "/api/state")["agents"]["status"][0] == "active")
 
 
+@pytest.mark.slow
 def test_drag_a_target(page, live):
     tx, ty = _api(live, "/api/state")["tasks"][0]["targets"][2]["position"]
     page.check("input[name=tool][value=select]")
@@ -121,6 +126,7 @@ def test_drag_a_target(page, live):
     assert abs(moved[0] - (tx + 1.0)) < 0.1 and abs(moved[1] - (ty - 1.0)) < 0.1
 
 
+@pytest.mark.slow
 def test_brush_stroke_raises_dstar_where_drawn(page, live):
     before = _api(live, "/api/probe?x=-7&y=-8")["dstar"][0]
     away = _api(live, "/api/probe?x=7&y=8")["dstar"][0]
@@ -136,6 +142,7 @@ def test_brush_stroke_raises_dstar_where_drawn(page, live):
     assert page.errors == []
 
 
+@pytest.mark.slow
 def test_saved_toml_validates(page, live, tmp_path):
     from click.testing import CliRunner
 

@@ -39,6 +39,7 @@ def _claim(claims: list[rp.Claim], figure: str, start: str) -> rp.Claim:
 
 
 # ------------------------------------------------------------------ every scenario
+@pytest.mark.slow
 def test_every_fig_scenario_is_bundled_loads_and_runs(runs):
     bundled = set(dfs.bundled_scenarios())
     assert set(rp.SCENARIOS) <= bundled
@@ -50,6 +51,7 @@ def test_every_fig_scenario_is_bundled_loads_and_runs(runs):
         assert res.cost[-1] < res.cost[0], name  # every run makes progress
 
 
+@pytest.mark.slow
 def test_laws_are_the_figures_laws(runs):
     laws = {name: res.law for name, res in runs.items()}
     assert laws == {
@@ -65,6 +67,7 @@ def test_laws_are_the_figures_laws(runs):
     }
 
 
+@pytest.mark.slow
 def test_example_1_starts_at_eq_21(runs):
     eq21 = np.array([[9, 4], [-7.5, 9.5], [-0.5, -4], [7, 0], [-6, 0]], float)
     for name in ("fig4a", "fig4b", "fig4c", "fig5", "fig6"):
@@ -73,6 +76,7 @@ def test_example_1_starts_at_eq_21(runs):
 
 
 # ------------------------------------------------------------------ Figure 2 and 3
+@pytest.mark.slow
 def test_fig2b_far_agent_does_not_move(runs, claims):
     res = runs["fig2b"]
     start = res.positions[0, FAR_AGENT]
@@ -83,6 +87,7 @@ def test_fig2b_far_agent_does_not_move(runs, claims):
     assert _claim(claims, "fig2b", "the bottom-left agent").holds
 
 
+@pytest.mark.slow
 def test_fig2d_far_agent_reaches_region_and_cost_is_lower(runs, claims):
     d, b = runs["fig2d"], runs["fig2b"]
     np.testing.assert_allclose(d.positions[0], b.positions[0])  # the same start
@@ -93,12 +98,14 @@ def test_fig2d_far_agent_reaches_region_and_cost_is_lower(runs, claims):
     assert _claim(claims, "fig2d", "the final cost").holds
 
 
+@pytest.mark.slow
 def test_fig2c_potential_field_gathers_agents_at_the_centre(runs, claims):
     final = runs["fig2c"].positions[-1]
     assert np.linalg.norm(final, axis=1).max() < 0.1
     assert _claim(claims, "fig2c", "under the potential-field law").holds
 
 
+@pytest.mark.slow
 def test_fig3_switching_reaches_the_optimum(runs, claims):
     J = {n: runs[n].cost[-1] for n in ("fig2a", "fig2b", "fig2c", "fig2d")}
     assert J["fig2d"] < J["fig2b"] and J["fig2d"] < J["fig2c"]
@@ -107,6 +114,7 @@ def test_fig3_switching_reaches_the_optimum(runs, claims):
 
 
 # ------------------------------------------------------------------ Figure 4 (Example 1)
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fig4a", "fig4b"])
 def test_fig4ab_cost_vanishes_and_every_target_is_covered(runs, claims, name):
     res = runs[name]
@@ -117,6 +125,7 @@ def test_fig4ab_cost_vanishes_and_every_target_is_covered(runs, claims, name):
     assert _claim(claims, name, "every target is covered").holds
 
 
+@pytest.mark.slow
 def test_fig4a_plateau_while_one_agent_follows_the_potential_field(runs, claims):
     res = runs["fig4a"]
     start, end, level, agent = ms.plateau(res)
@@ -129,11 +138,13 @@ def test_fig4a_plateau_while_one_agent_follows_the_potential_field(runs, claims)
     assert _claim(claims, "fig4a", "although initially").holds
 
 
+@pytest.mark.slow
 def test_fig4b_two_targets_get_two_agents_each(runs, claims):
     assert sorted(ms.per_target(runs["fig4b"], 1.5).tolist()) == [1, 2, 2]
     assert _claim(claims, "fig4b", "two targets").holds
 
 
+@pytest.mark.slow
 def test_fig4c_agents_on_distinct_targets_and_cost_stays_positive(runs, claims):
     res = runs["fig4c"]
     j, d = ms.nearest_targets(res)
@@ -146,12 +157,14 @@ def test_fig4c_agents_on_distinct_targets_and_cost_stays_positive(runs, claims):
 
 
 # ------------------------------------------------------------------ Figures 5-7 (Example 2)
+@pytest.mark.slow
 def test_example_2_switching_ends_lower_than_potential_field(runs, claims):
     j5, j6 = runs["fig5"].cost[-1], runs["fig6"].cost[-1]
     assert j6 < j5 - 0.01
     assert _claim(claims, "fig7", "the switching law ends").holds
 
 
+@pytest.mark.slow
 def test_example_2_described_behaviour(runs, claims):
     big = rp._largest_target(runs["fig6"])
     np.testing.assert_allclose(ms.target_positions(runs["fig6"])[big], [-5.0, -6.0])
@@ -163,6 +176,7 @@ def test_example_2_described_behaviour(runs, claims):
 
 
 # ------------------------------------------------------------------ the checker itself
+@pytest.mark.slow
 def test_every_claim_and_behaviour_holds(claims):
     kinds = {c.kind for c in claims}
     assert kinds == {"claim", "behaviour"}
@@ -170,6 +184,7 @@ def test_every_claim_and_behaviour_holds(claims):
     assert [c for c in claims if not c.holds] == []
 
 
+@pytest.mark.slow
 def test_check_claims_can_fail(runs):
     bad = dict(runs)
     bad["fig4a"] = dataclasses.replace(runs["fig4a"], cost=runs["fig4a"].cost + 1.0)
@@ -186,6 +201,7 @@ def test_unknown_figure_is_refused(tmp_path):
     assert rp.scenarios_for(["fig7"]) == ["fig5", "fig6"]
 
 
+@pytest.mark.slow
 def test_reproduce_writes_runs_pictures_and_report(tmp_path):
     pytest.importorskip("matplotlib")
     report = rp.reproduce(["fig4c"], tmp_path, quiet=True)

@@ -15,6 +15,7 @@ def test_the_readme_has_python_examples():
     assert len(BLOCKS) >= 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
 def test_readme_python_block_runs(index, tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")

@@ -117,6 +117,7 @@ def test_every_bundled_scenario_has_a_fixture():
     assert set(NAMES) == set(dfs.bundled_scenarios())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_bundled_run_matches_fixture(name):
     res = dfs.simulate(dfs.load_scenario(name))
@@ -131,6 +132,7 @@ def test_bundled_run_matches_fixture(name):
         ("safety", {"beta": 10 * 1.01}),
     ],
 )
+@pytest.mark.slow
 def test_a_real_change_is_caught(name, change):
     """The tolerances are loose enough for any processor and tight enough for a real change."""
     sim = dfs.Simulator(dfs.load_scenario(name))

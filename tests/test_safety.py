@@ -29,6 +29,7 @@ def crowd():
     return sc, dfs.simulate(sc)
 
 
+@pytest.mark.slow
 def test_crowd_keeps_separation_and_zones_and_covers_the_targets(crowd):
     sc, res = crowd
     d = sc.safety.min_separation
@@ -48,6 +49,7 @@ def test_crowd_keeps_separation_and_zones_and_covers_the_targets(crowd):
     assert np.isclose(res.extra["safety_min_distance"].min(), _smallest_distance(res))
 
 
+@pytest.mark.slow
 def test_without_the_filter_the_same_crowd_collides(crowd):
     sc, _ = crowd
     res = dfs.simulate(dataclasses.replace(sc, safety=None), duration=15.0)
@@ -57,6 +59,7 @@ def test_without_the_filter_the_same_crowd_collides(crowd):
     assert inside.any()
 
 
+@pytest.mark.slow
 def test_summary_reports_safety(crowd, tmp_path):
     _, res = crowd
     s = json.loads((res.save(tmp_path / "run", figure=False) / "summary.json").read_text())
@@ -105,6 +108,7 @@ def _head_on(decay: float, steps: int = 60, vehicle=None):
     return np.array(dist)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("decay", [1.0, 0.5, 0.1])
 def test_separation_is_exact_at_the_next_step(decay):
     # at dt = 0.05 and 2 units/s each, one step closes 0.2: a continuous-time CBF would
@@ -119,6 +123,7 @@ def test_separation_is_exact_at_the_next_step(decay):
     assert (h[1:] >= (1 - decay) * h[:-1] - 1e-9).all()
 
 
+@pytest.mark.slow
 def test_double_integrator_that_can_brake_is_kept_exactly_apart():
     # max_accel · dt = 2 units/s: it can stop within a step, so every QP is feasible and the
     # filter's answer (a velocity reachable in one step) keeps the separation exactly
@@ -127,6 +132,7 @@ def test_double_integrator_that_can_brake_is_kept_exactly_apart():
     assert 1.0 * (1 - 1e-9) <= dist.min() <= 1.0001
 
 
+@pytest.mark.slow
 def test_deadlock_behind_a_zone_is_reported(tmp_path):
     text = """
 [domain]
@@ -173,6 +179,7 @@ def test_polygon_zone_geometry_matches_matplotlib():
     np.testing.assert_array_equal(d.contains(np.array([[1, 2.9], [1, 3.1]])), [True, False])
 
 
+@pytest.mark.slow
 def test_the_filter_object_is_a_plain_hook():
     # usable from Python without a scenario key: Simulator(..., safety=SafetyFilter(cfg))
     sc = dfs.load_scenario("fig4a")

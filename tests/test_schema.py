@@ -56,6 +56,7 @@ def test_example_is_bundled_and_loads_as_written():
     assert sc.stop_tolerance is None and not sc.events and sc.random_losses is None
 
 
+@pytest.mark.slow
 def test_example_converges_quickly():
     # the example is meant to show the method working: 90 % of its cost is gone by t = 10 s
     # (of its 40 s; the full run ends near 1 % of the start)

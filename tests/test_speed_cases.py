@@ -66,6 +66,7 @@ def test_coverage_map_is_seeded_and_has_32_features_worth_of_structure():
     assert not np.array_equal(a, bench.gaussian_features(128, 32, 8))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", ["disk", "raster"])
 def test_disk_and_raster_cases_fast_match_reference(shape):
     case = bench.footprint_case("fp", shape, 12, 2)

@@ -118,6 +118,7 @@ def cluster():
         yield c
 
 
+@pytest.mark.slow
 def test_a_failed_run_is_recorded_and_the_sweep_goes_on(base, cluster):
     from dfswarm.apps.sweep import sweep
 
@@ -141,6 +142,7 @@ controller.law = ["switching", "gradient"]
     assert (base / "out" / "sweep.png").exists()
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_no_run(base, cluster):
     from dask.distributed import Client
 
@@ -175,6 +177,7 @@ seed = {range = 6}
     assert len(runs) == 12 and all(r["status"] == "ok" for r in runs)
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_leaves_whole_files_and_resumes(base, cluster):
     from dfswarm.apps.sweep import sweep
 
@@ -203,6 +206,7 @@ seed = {range = 3}
     assert len(_runs(out)) == 9 and (out / "table.csv").read_text().count("\n") == 10
 
 
+@pytest.mark.slow
 def test_without_the_extra_the_error_names_it(base, monkeypatch):
     import sys
 

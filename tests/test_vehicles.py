@@ -62,6 +62,7 @@ def _interior(p: np.ndarray, margin: float = 1e-9) -> np.ndarray:
     return ok[1:] & ok[:-1]
 
 
+@pytest.mark.slow
 def test_unicycle_poses_obey_every_limit(tmp_path):
     sc = _load(tmp_path, UNICYCLE)
     v = sc.agents[0].vehicle
@@ -99,6 +100,7 @@ def test_unicycle_heading_is_the_vehicles_not_the_laws():
     np.testing.assert_allclose(new, [[0.0, 0.0], [0.1, 0.0]])
 
 
+@pytest.mark.slow
 def test_double_integrator_obeys_acceleration_and_speed_limits(tmp_path):
     sc = _load(tmp_path, DOUBLE)
     assert isinstance(sc.agents[0].vehicle, DoubleIntegrator)
@@ -133,6 +135,7 @@ def _time_to_one_percent(res) -> float:
     return float(res.time[ok[0]])
 
 
+@pytest.mark.slow
 def test_fig4a_with_unicycles_covers_all_targets_within_twice_the_time():
     sc = dfs.load_scenario("fig4a")
     uni = Unicycle(max_speed=1.0, max_turn_rate=1.0)
