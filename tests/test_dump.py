@@ -6,6 +6,7 @@ live page's save. What a file cannot say is refused in one line."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import re
 import tomllib
 
@@ -20,6 +21,12 @@ from scenario_equality import differences
 BUNDLED = dfs.bundled_scenarios()
 STEPS = 8  # a short run of each bundled scenario (the whole runs: the slow test)
 LONE_NUMBER = re.compile(r"^\s*[-+0-9.e]+,?\s*$")  # a line holding one number and nothing else
+
+
+def _one_number_per_line(text: str) -> bool:
+    """Two lines in a row that hold one number each (how tomli-w writes every array)."""
+    lone = [bool(LONE_NUMBER.match(ln)) for ln in text.splitlines()]
+    return any(a and b for a, b in itertools.pairwise(lone))
 
 
 def _round_trip(sc, tmp_path, stem="mission"):
@@ -41,7 +48,7 @@ def test_every_bundled_scenario_loads_back_equal(name, tmp_path):
     path, back = _round_trip(sc, tmp_path, name)
     assert differences(sc, back) == []
     text = path.read_text()
-    assert not [ln for ln in text.splitlines() if LONE_NUMBER.match(ln)]  # compact arrays
+    assert not _one_number_per_line(text)  # compact arrays
     doc = tomllib.loads(text)
     files = sorted(p.name for p in tmp_path.iterdir())
     named = re.findall(r'(?:file|sigma) = "([^"]+)"', text)
@@ -246,7 +253,9 @@ def test_the_writer_reads_back_exactly_with_awkward_strings_and_keys():
     assert text.startswith("# a header\n# in two lines\n")
     assert tomllib.loads(text) == {**doc, "t": {**doc["t"], "m": dict(doc["t"]["m"])}}
     assert max(len(ln) for ln in text.splitlines()) <= 100
-    assert not [ln for ln in text.splitlines() if LONE_NUMBER.match(ln)]
+    assert not _one_number_per_line(text)
+    tomli_w_text = "p = [\n    [\n        1.0,\n        2.0,\n    ],\n]\n"  # tomli_w.dumps 1.2.0
+    assert _one_number_per_line(tomli_w_text)  # the check can fail
 
 
 # --------------------------------------------------------------------------- the live save
