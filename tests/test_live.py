@@ -18,12 +18,13 @@ import pytest
 pytest.importorskip("starlette", reason="needs the live extra: pip install 'dfswarm[live]'")
 httpx = pytest.importorskip("httpx")
 wsc = pytest.importorskip("websockets.sync.client")
+from websockets.exceptions import ConnectionClosed, InvalidStatus  # noqa: E402
 
 from dfswarm.apps.live.export import mission_files  # noqa: E402
 from dfswarm.apps.live.frames import decode, downsample, encode  # noqa: E402
 from dfswarm.apps.live.server import LiveServer, host_warning  # noqa: E402
 from dfswarm.apps.live.session import MAX_POINTS, LiveError, LiveMission  # noqa: E402
-from dfswarm.mission.load import load_scenario, scenario_from_dict  # noqa: E402
+from dfswarm.mission.load import ScenarioError, load_scenario, scenario_from_dict  # noqa: E402
 from dfswarm.sim.simulator import Simulator  # noqa: E402
 
 
@@ -190,7 +191,8 @@ def test_raster_data_is_written_beside_the_toml():
     assert any(f.endswith(".npy") for f in files)
     doc = tomllib.loads(files["cam.toml"].decode())
     assert doc["agents"][0]["positions"]  # and mission_files loaded it back (else LiveError)
-    with pytest.raises(Exception, match="not found"):
+    where = r"cam\.toml: footprints\.camera\.file: file not found: /nonexistent/cam\.footprint"
+    with pytest.raises(ScenarioError, match=where):  # the raster is a file beside the TOML
         scenario_from_dict(doc, source="cam.toml", base_dir="/nonexistent")
 
 
@@ -209,6 +211,7 @@ def test_frame_round_trip(mission):
 
 
 # --------------------------------------------------------------------------- the server
+@pytest.mark.slow
 def test_token_host_and_origin_are_required(server):
     assert httpx.get(server.url("/api/state")).status_code == 200
     assert httpx.get(server.base + "/api/state").status_code == 403
@@ -218,13 +221,16 @@ def test_token_host_and_origin_are_required(server):
     assert r.status_code == 403 and "Origin" in r.json()["error"]
     r = httpx.get(server.url("/api/state"), headers={"Host": "evil.example:80"})
     assert r.status_code == 403 and "Host" in r.json()["error"]
-    with pytest.raises(Exception, match="HTTP 403"):  # refused at the handshake
+    with pytest.raises(InvalidStatus) as refused:  # refused at the handshake
         _ws(server, origin="http://evil.example")
-    with pytest.raises(Exception, match="HTTP 403"):
+    assert refused.value.response.status_code == 403
+    with pytest.raises(InvalidStatus) as refused:
         wsc.connect(server.base.replace("http://", "ws://") + "/ws?token=nope")
+    assert refused.value.response.status_code == 403
     assert host_warning("127.0.0.1") is None and "0.0.0.0" in host_warning("0.0.0.0")
 
 
+@pytest.mark.slow
 def test_bad_requests_are_400_and_the_server_lives_on(server):
     cases = [
         ("/api/regions", b"{not json"),
@@ -246,6 +252,7 @@ def test_bad_requests_are_400_and_the_server_lives_on(server):
     assert httpx.get(server.url("/api/state")).json()["agents"]["count"] == 5
 
 
+@pytest.mark.slow
 def test_edit_shows_in_the_next_frame_and_two_clients_agree(server):
     with _ws(server) as a, _ws(server) as b:
         decode(a.recv(timeout=5)), decode(b.recv(timeout=5))
@@ -262,12 +269,12 @@ def test_edit_shows_in_the_next_frame_and_two_clients_agree(server):
 def test_flooding_or_vanishing_clients_do_not_stop_the_others(server):
     with _ws(server) as good, _ws(server) as flood, _ws(server) as quitter:
         decode(good.recv(timeout=5))
-        with pytest.raises(Exception, match="1008"):  # the server closes the flooder
-            for _ in range(500):
+        with pytest.raises(ConnectionClosed) as closed:  # the server closes the flooder
+            for _ in range(500):  # far more than 50 messages a second
                 flood.send(b"x" * 1000)
-                time.sleep(0.001)
             for _ in range(200):
-                flood.recv(timeout=2)
+                flood.recv(timeout=5)
+        assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008  # policy
         quitter.socket.close()  # gone without a close handshake
         step0 = decode(good.recv(timeout=5))["step"]
         latest = None
@@ -282,6 +289,7 @@ def test_flooding_or_vanishing_clients_do_not_stop_the_others(server):
             time.sleep(0.05)
 
 
+@pytest.mark.slow
 def test_save_and_recording_endpoints(server, tmp_path):
     import io
     import zipfile
@@ -294,15 +302,36 @@ def test_save_and_recording_endpoints(server, tmp_path):
     assert load_scenario(tmp_path / "saved" / "mine.toml").n_agents == 5
     r = httpx.post(server.url("/api/save"), json={"name": "../escape"})
     assert r.status_code == 400 and "name" in r.json()["error"]
-    r = httpx.get(server.url("/api/recording"))
+    r = httpx.get(server.url("/api/recording"), timeout=60)  # NetCDF: seconds on a busy machine
     names = zipfile.ZipFile(io.BytesIO(r.content)).namelist()
     assert sorted(names) == ["summary.json", "trajectory.nc"]
-    r = httpx.post(server.url("/api/recording"), json={"name": "rec"})
+    r = httpx.post(server.url("/api/recording"), json={"name": "rec"}, timeout=60)
     assert r.status_code == 200 and (tmp_path / "saved" / "rec" / "summary.json").is_file()
     assert not list((tmp_path / "saved").glob(".*.tmp"))  # nothing half-written
 
 
+@pytest.mark.slow
+def test_recording_after_adding_an_agent_moving_a_target_and_undoing(server, tmp_path):
+    """The documented API sequence that answered 400 "zip() argument 2 is longer than
+    argument 1": the recording now lists the group added while running."""
+    import json
+
+    post = lambda path, body: httpx.post(server.url(path), json=body, timeout=60)  # noqa: E731
+    assert post("/api/run", {"action": "pause"}).status_code == 200
+    assert post("/api/agents", {"op": "add", "positions": [[1.0, 1.0]]}).status_code == 200
+    assert post("/api/run", {"action": "step", "steps": 3}).status_code == 200
+    r = post("/api/targets", {"op": "move", "task": 0, "index": 0, "position": [2.0, 2.0]})
+    assert r.status_code == 200
+    assert post("/api/undo", {}).json()["undone"] == "move target"
+    r = post("/api/recording", {"name": "after-edits"})
+    assert r.status_code == 200, r.text
+    summary = json.loads((tmp_path / "saved" / "after-edits" / "summary.json").read_text())
+    groups = [(g["group"], g["n_agents"]) for g in summary["groups"]]
+    assert groups == [("north", 3), ("south", 2), ("added", 1)]
+
+
 # --------------------------------------------------------------------------- the command
+@pytest.mark.slow
 def test_serve_command_prints_url_and_ctrl_c_ends_cleanly(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     cmd = [sys.executable, "-m", "dfswarm", "serve", "example", "--port", "0", "--no-browser",
@@ -334,6 +363,7 @@ def test_serve_refuses_bad_input_in_one_line():
     assert res.exit_code == 2 and res.output.startswith("error: no such scenario")
 
 
+@pytest.mark.slow
 def test_the_web_packages_are_optional():
     code = (
         "import sys; sys.modules['starlette'] = None\n"

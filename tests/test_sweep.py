@@ -123,6 +123,7 @@ def cluster():
         yield c
 
 
+@pytest.mark.slow
 def test_a_failed_run_is_recorded_and_the_sweep_goes_on(base, cluster):
     from dfswarm.apps.sweep import sweep
 
@@ -151,6 +152,7 @@ controller.law = ["switching", "gradient"]
     assert {p: p.read_bytes() for p in files} == files
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_no_run(base, cluster):
     from dask.distributed import Client
 
@@ -228,6 +230,7 @@ def test_a_run_whose_workers_all_died_is_not_a_result(base):
     assert {p.stem for p in (out / "runs").glob("*.json")} >= set(killed)
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_leaves_whole_files_and_resumes(base, cluster):
     from dfswarm.apps.sweep import sweep
 
@@ -256,6 +259,7 @@ seed = {range = 3}
     assert len(_runs(out)) == 9 and (out / "table.csv").read_text().count("\n") == 10
 
 
+@pytest.mark.slow
 def test_without_the_extra_the_error_names_it(base, monkeypatch):
     import sys
 

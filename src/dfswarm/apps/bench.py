@@ -522,6 +522,7 @@ def fig4a_wall(quick: bool, threads: int = 1) -> dict[str, Any]:
         t0 = time.perf_counter()
         res = simulate(sc, threads=threads)
         runs.append(time.perf_counter() - t0)
+    assert res is not None  # reps >= 3
     return {
         "source": source,
         "threads": threads,
@@ -817,7 +818,7 @@ def run(quick: bool = False, log=print, threads: int | None = None) -> dict:
     return res
 
 
-def main(json_out: bool = False, plot: str | None = None, quick: bool = False,
+def main(json_out: bool = False, plot: str | Path | None = None, quick: bool = False,
          threads: int | None = None) -> dict:  # fmt: skip
     """``dfswarm bench``: run, print the table (or JSON with ``json_out``), optionally plot."""
     log = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if json_out else print

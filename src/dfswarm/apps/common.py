@@ -166,7 +166,7 @@ class Progress:
 
     def __init__(self, label: str) -> None:
         self.label = label
-        self.bar: Any = None  # a tqdm bar, made at the first step
+        self.bar: Any = None  # a tqdm bar, made at the first step (tqdm imported then)
 
     def __call__(self, step: int, steps: int) -> None:
         if self.bar is None:

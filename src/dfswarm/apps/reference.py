@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 EXAMPLES = Path("docs/reference/examples")  # missions for tables no bundled scenario has
 
@@ -83,7 +84,7 @@ def cli_reference() -> str:
     from .cli import main
 
     out = ["# Command line", "", CLI_INTRO.strip(), ""]
-    width = {"terminal_width": 100, "max_content_width": 100}
+    width: dict[str, Any] = {"terminal_width": 100, "max_content_width": 100}
     ctx = click.Context(main, info_name="dfswarm", **width, **main.context_settings)
     out += ["```console", "$ dfswarm --help", main.get_help(ctx).rstrip(), "```"]
     for name in sorted(main.commands):

@@ -301,7 +301,12 @@ def load_sweep(path: str | os.PathLike, max_runs: int = MAX_RUNS) -> Sweep:
     if mode == "grid":
         combos = [dict(zip(values, c, strict=True)) for c in itertools.product(*values.values())]
     else:
-        n = max(len(v) for v in values.values())
+        lengths = {k: len(v) for k, v in values.items() if len(v) > 1}
+        if len(set(lengths.values())) > 1:
+            k = max(lengths, key=lambda key: lengths[key])
+            raise SweepError(label, f"parameters.{k}",
+                             f"mode 'list' needs lists of one length (got {lengths})")  # fmt: skip
+        n = max([len(v) for v in values.values()])
         combos = [{k: v[i if len(v) > 1 else 0] for k, v in values.items()} for i in range(n)]
     plot = doc.get("plot", {})
     if not isinstance(plot, dict) or set(plot) - {"metric", "x"}:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ..core.footprints import FOOTPRINTS, Footprint
 from ..core.grid import Grid
@@ -172,7 +173,7 @@ class Builder(FileInputs, SafetyInputs):
             )
         return grid
 
-    def _inside(self, points: Sequence[Sequence[float]], loc: Loc) -> np.ndarray:
+    def _inside(self, points: npt.ArrayLike, loc: Loc) -> np.ndarray:
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         ok = self.grid.contains(p)
         if not ok.all():

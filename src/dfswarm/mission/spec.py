@@ -327,7 +327,7 @@ class TaskSettings(_Table):
     penalty_power: Annotated[float, Field(gt=1)] = 2.0
     """Exponent p of the penalty f(t) = max(0, t)^p in the cost (Eq. 7)."""
     sigma: Any = Field(
-        1.0,
+        default=1.0,
         json_schema_extra={
             "anyOf": [{"type": "number", "minimum": 0}, {"type": "string", "minLength": 1}]
         },

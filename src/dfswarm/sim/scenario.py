@@ -119,11 +119,18 @@ class Scenario:
     # the mission's place on the Earth and its vehicle-plan settings, as plain data for the run's
     # files (dfswarm.mission.geo writes it, dfswarm.output.export reads it; never simulated)
     geo: Mapping[str, Any] | None = None
-    # the file's [controller] gains, every law's (each law reads its own keys; `law` reads
+    # the [controller] gains: the law's own and any other law's the file gives (each law reads
     # those of its own law): what `dfswarm compare` gives each law it runs
     controller: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from .laws import law_settings
+
+        # the file's gains (other laws' too), and every gain the mission's law holds (the law
+        # wins where they differ): what `compare` gives each law it runs, and what a dump writes
+        gains = law_settings(self.law) if hasattr(self.law, "gains") else {}
+        own = {k: v for k, v in gains.items() if v is not None}
+        object.__setattr__(self, "controller", {**self.controller, **own})
         object.__setattr__(self, "agents", tuple(self.agents))
         object.__setattr__(self, "tasks", tuple(self.tasks))
         object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda e: e.time)))
