@@ -249,8 +249,10 @@ def show(name: str) -> None:
 from . import compare, sweep  # noqa: E402
 from .comm_sweep import _command as _comm_sweep  # noqa: E402
 from .live.command import serve  # noqa: E402
+from .onboard import agent, fly, world  # noqa: E402
 
-for _command in (serve, _comm_sweep(), compare.command(), sweep.command()):
+for _command in (serve, _comm_sweep(), compare.command(), sweep.command(), agent.command(),
+                 world.command(), fly.command()):  # fmt: skip
     main.add_command(_command)
 
 if _SIGINT is not None:  # keep last (after every command's registration): Ctrl-C as usual

@@ -144,6 +144,13 @@ def _components(A: np.ndarray, active: np.ndarray, unlimited: bool) -> int:
     return int(connected_components(csr_matrix(A[np.ix_(idx, idx)]), directed=False)[0])
 
 
+def forget(comm: Communication, stamp: np.ndarray, t: float) -> None:
+    """Forget, in place, every entry older than ``max_age`` at time ``t`` (stamps of any shape:
+    the simulator's tables, or one onboard agent's row)."""
+    if math.isfinite(comm.max_age):
+        stamp[t - stamp > comm.max_age + 1e-9] = -np.inf
+
+
 def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
     """One round at ``state``: broadcasts, losses, delivery of what is due, forgetting."""
     # (its kernels run on the threads the engine's kernels last asked for: same bits either way)
@@ -209,8 +216,7 @@ def communicate(comm: Communication, state: SimState, tables: Tables) -> Tables:
         np.copyto(st, due[0], where=fresher)
         np.copyto(ps, due[1], where=fresher[:, :, None])
         np.copyto(hd, due[2], where=fresher)
-    if math.isfinite(comm.max_age):
-        st[t - st > comm.max_age + 1e-9] = -np.inf
+    forget(comm, st, t)
     st[~act, :] = -np.inf  # an agent that is not active keeps no table
     _frozen(st, ps, hd, degree, *[a for q in queue for a in q])
     tot = tuple(
