@@ -205,7 +205,13 @@ def test_the_swarms_schema_decodes_with_rosbags_from_its_documented_definition()
     st = m.WorldStatus(1, "h:1:2.5", "small", 100.5, 2.25, True, False, [1, 2, 0], 0.5)
     d = ts.deserialize_cdr(st.serialize(), "dfswarm_msgs/msg/WorldStatus")
     assert (d.world_id, d.mission, d.start_wall, d.time, d.running, d.finished) == (
-        "h:1:2.5", "small", 100.5, 2.25, True, False)  # fmt: skip
+        "h:1:2.5",
+        "small",
+        100.5,
+        2.25,
+        True,
+        False,
+    )
     assert list(d.status) == [1, 2, 0] and d.cost == 0.5
     k.version = 2
     with pytest.raises(ValueError, match="schema version 2"):
@@ -294,7 +300,7 @@ def _in_memory(path, delay: float = 0.0, duration: float | None = None):
 
 
 def test_world_and_agents_in_one_process_converge_like_the_simulator(small):
-    world, agents, res = _in_memory(small)
+    _world, agents, res = _in_memory(small)
     sim = dfs.simulate(dfs.load_scenario(small))
     assert res.cost[0] == pytest.approx(sim.cost[0], rel=1e-12)
     assert res.cost[-1] < 1e-3 * res.cost[0]  # converged (the simulation: 2e-8 of J0)
@@ -314,8 +320,9 @@ def test_added_delay_holds_messages_and_the_swarm_still_converges(small):
 
 # ------------------------------------------------------------------ CLI
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "dfswarm", *args], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "dfswarm", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_bad_input_is_one_line_and_exit_2(small, tmp_path):

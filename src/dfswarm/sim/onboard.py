@@ -100,8 +100,9 @@ class Onboard:
             raise ValueError(f"max_age: must be > 0 and finite (got {max_age})")
         self.comm = replace(comm, max_age=float(max_age))
         # global knowledge in the agent's own model: the state it is given is what it knows
-        self.sim = _OwnSimulator(scenario, agent, communication=Communication(),
-                                 backend=backend, threads=threads)  # fmt: skip
+        self.sim = _OwnSimulator(
+            scenario, agent, communication=Communication(), backend=backend, threads=threads
+        )
         self._state = self.sim.reset()
         n = self._state.n_agents
         if not 0 <= agent < n:
@@ -160,8 +161,19 @@ class Onboard:
         own_head = np.zeros(n)
         own_pos[s], own_head[s] = mine[0, 1:3], mine[0, 3]
         out_s, out_p, out_h = self.stamp[None].copy(), self.pos[None].copy(), self.head[None].copy()
-        merge_freshest(np.array([0, 1], dtype=np.int64), np.array([s], dtype=np.int64), stamp,
-                       pos, head, t, own_pos, own_head, out_s, out_p, out_h)  # fmt: skip
+        merge_freshest(
+            np.array([0, 1], dtype=np.int64),
+            np.array([s], dtype=np.int64),
+            stamp,
+            pos,
+            head,
+            t,
+            own_pos,
+            own_head,
+            out_s,
+            out_p,
+            out_h,
+        )
         self.stamp, self.pos, self.head = out_s[0], out_p[0], out_h[0]
         self.stamp[self.agent] = -np.inf  # K's own pose comes from its vehicle, not a table
         self.heard += 1
@@ -190,8 +202,12 @@ class Onboard:
         return max(1, int(round(self.comm.period * self.dt * rate)))
 
     # -------------------------------------------------------------- the decision
-    def believed(self, time: float, own: tuple[float, float, float],
-                 velocity: tuple[float, float] = (0.0, 0.0)) -> SimState:  # fmt: skip
+    def believed(
+        self,
+        time: float,
+        own: tuple[float, float, float],
+        velocity: tuple[float, float] = (0.0, 0.0),
+    ) -> SimState:
         """The swarm at mission time ``time`` as K believes it: the mission's events due by
         then applied, K at ``own``, each agent K knows at its last heard pose, the agents it
         does not know left out (lost in this state)."""
@@ -213,8 +229,12 @@ class Onboard:
         status[unknown] = LOST
         return st.replace(positions=pos, headings=head, velocities=vel, status=status)
 
-    def decide(self, time: float, own: tuple[float, float, float],
-               velocity: tuple[float, float] = (0.0, 0.0)) -> Decision:  # fmt: skip
+    def decide(
+        self,
+        time: float,
+        own: tuple[float, float, float],
+        velocity: tuple[float, float] = (0.0, 0.0),
+    ) -> Decision:
         """K's command at mission time ``time`` from pose ``own`` (x, y, heading) and what it
         knows (forgetting first what is older than ``max_age``)."""
         self.forget(time)
@@ -230,8 +250,14 @@ class Onboard:
             held = np.zeros_like(u)
             held[k] = u[k]
             u = self.sim.safety(self.sim, state, held)
-        return Decision((float(u[k, 0]), float(u[k, 1])), float(ev.turn[k]), int(ev.mode[k]),
-                        float(ev.cost), True, n_known)  # fmt: skip
+        return Decision(
+            (float(u[k, 0]), float(u[k, 1])),
+            float(ev.turn[k]),
+            int(ev.mode[k]),
+            float(ev.cost),
+            True,
+            n_known,
+        )
 
 
 def check_entries(entries: Any, n_agents: int) -> np.ndarray:

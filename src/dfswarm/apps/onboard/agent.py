@@ -48,8 +48,14 @@ class AgentLoop:
     """One agent on a transport: :meth:`tick` once per control period (a test may call it
     directly, with an in-memory transport)."""
 
-    def __init__(self, onboard: Any, transport: Any, topics: wire.Topics, rate: float,
-                 t0: float | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        onboard: Any,
+        transport: Any,
+        topics: wire.Topics,
+        rate: float,
+        t0: float | None = None,
+    ) -> None:
         m = wire.types()
         self.ob, self.tr, self.topics, self.rate = onboard, transport, topics, float(rate)
         k = onboard.agent
@@ -145,7 +151,9 @@ class AgentLoop:
             "late_ticks": self.stats.late,
             "heard": int(self.ob.heard),
             "out_of_range": int(self.ob.out_of_range),
-            "malformed": self.stats.malformed + self.odom.malformed + self.know.malformed
+            "malformed": self.stats.malformed
+            + self.odom.malformed
+            + self.know.malformed
             + self.world.malformed,
             "no_pose_ticks": self.stats.no_pose,
             "broadcasts": self.stats.published,
@@ -178,8 +186,10 @@ def run_agent(loop: AgentLoop, wait: float = START_WAIT_S, say=print) -> None:
                     say(f"agent {loop.k}: waiting for {what}")
                     waited = True
                 if now - wall0 > wait:
-                    raise BadInput(f"agent {loop.k}: no pose or start after {wait:g} s "
-                                   f"(is a world running on {loop.topics.world}?)")  # fmt: skip
+                    raise BadInput(
+                        f"agent {loop.k}: no pose or start after {wait:g} s "
+                        f"(is a world running on {loop.topics.world}?)"
+                    )
             slot += 1
             target = start + slot * period
             lag = time.perf_counter() - target
@@ -190,6 +200,10 @@ def run_agent(loop: AgentLoop, wait: float = START_WAIT_S, say=print) -> None:
             time.sleep(max(0.0, target - time.perf_counter()))
     finally:
         loop.stop()
+
+
+def _write(path: Any, text: str) -> None:
+    path.write_text(text, encoding="utf-8")
 
 
 def warm_up(ob: Any, scenario: Any) -> None:
@@ -211,23 +225,57 @@ def warm_up(ob: Any, scenario: Any) -> None:
 def command() -> click.Command:
     @click.command(name="agent")
     @click.argument("mission")
-    @click.option("--id", "agent", type=click.IntRange(min=0), required=True,
-                  help="Which agent (0-based, in the mission's order).")  # fmt: skip
-    @click.option("--rate", type=click.FloatRange(min=0.1, max=1000.0), default=10.0,
-                  show_default=True, help="Control rate [Hz] (wall clock).")  # fmt: skip
-    @click.option("--max-age", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                  help="Forget a silent agent after this long [s] (default: the mission's "
-                  "max_age, or 1 s).")  # fmt: skip
-    @click.option("--t0", type=float, default=None,
-                  help="Wall-clock time (Unix s) of mission time 0 (default: the world's).")
-    @click.option("--wait", type=click.FloatRange(min=0.0), default=START_WAIT_S,
-                  show_default=True, help="Give up after this long without pose or start [s].")
-    @click.option("--stats", type=click.Path(dir_okay=False), default=None,
-                  help="Write the agent's timing and message counts here (JSON).")
+    @click.option(
+        "--id",
+        "agent",
+        type=click.IntRange(min=0),
+        required=True,
+        help="Which agent (0-based, in the mission's order).",
+    )
+    @click.option(
+        "--rate",
+        type=click.FloatRange(min=0.1, max=1000.0),
+        default=10.0,
+        show_default=True,
+        help="Control rate [Hz] (wall clock).",
+    )
+    @click.option(
+        "--max-age",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=None,
+        help="Forget a silent agent after this long [s] (default: the mission's max_age, or 1 s).",
+    )
+    @click.option(
+        "--t0",
+        type=float,
+        default=None,
+        help="Wall-clock time (Unix s) of mission time 0 (default: the world's).",
+    )
+    @click.option(
+        "--wait",
+        type=click.FloatRange(min=0.0),
+        default=START_WAIT_S,
+        show_default=True,
+        help="Give up after this long without pose or start [s].",
+    )
+    @click.option(
+        "--stats",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="Write the agent's timing and message counts here (JSON).",
+    )
     @dds_options
     @handled
-    def agent(mission: str, agent: int, rate: float, max_age: float | None, t0: float | None,
-              wait: float, stats: str | None, **dds: Any) -> None:  # fmt: skip
+    def agent(
+        mission: str,
+        agent: int,
+        rate: float,
+        max_age: float | None,
+        t0: float | None,
+        wait: float,
+        stats: str | None,
+        **dds: Any,
+    ) -> None:
         """Run agent --id's controller for MISSION in real time over DDS (ROS 2's wire)."""
         from ...output.io import write_atomic
         from ...sim.onboard import Onboard
@@ -251,12 +299,14 @@ def command() -> click.Command:
             out = loop.summary()
             if stats is not None:
                 text = json.dumps(out, allow_nan=False)
-                write_atomic(stats, lambda p: p.write_text(text + "\n", encoding="utf-8"))
+                write_atomic(stats, lambda p: _write(p, text + "\n"))
             transport.close()
         p99 = out["period_p99_s"]
-        say(f"agent {agent}: {out['ticks']} ticks, period p99 "
+        say(
+            f"agent {agent}: {out['ticks']} ticks, period p99 "
             f"{'-' if p99 is None else f'{1e3 * p99:.1f} ms'}, heard {out['heard']}, "
-            f"dropped {out['malformed']} malformed")  # fmt: skip
+            f"dropped {out['malformed']} malformed"
+        )
         sys.stdout.flush()
 
     return agent

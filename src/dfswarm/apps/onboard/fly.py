@@ -65,36 +65,74 @@ def parse_agents(text: str | None, n: int) -> list[int]:
     try:
         ids = sorted({int(x) for x in text.split(",") if x.strip()})
     except ValueError:
-        raise BadInput(f"--agents: expected agent numbers separated by commas (got {text!r})")
+        raise BadInput(
+            f"--agents: expected agent numbers separated by commas (got {text!r})"
+        ) from None
     bad = [k for k in ids if not 0 <= k < n]
     if bad or not ids:
-        raise BadInput(f"--agents: agent {bad[0] if bad else '?'} is not one of the mission's "
-                       f"{n} (0 … {n - 1})")  # fmt: skip
+        raise BadInput(
+            f"--agents: agent {bad[0] if bad else '?'} is not one of the mission's "
+            f"{n} (0 … {n - 1})"
+        )
     return ids
 
 
 def command() -> click.Command:
     @click.command(name="fly")
     @click.argument("mission")
-    @click.option("--out", "out", default=None, callback=out_path,
-                  help="The world's output directory (required unless --no-world).")
+    @click.option(
+        "--out",
+        "out",
+        default=None,
+        callback=out_path,
+        help="The world's output directory (required unless --no-world).",
+    )
     @click.option("--agents", default=None, help="Only these agents, e.g. 0,3 (default: all).")
     @click.option("--no-world", is_flag=True, help="Only the agents (the vehicles are real).")
     @click.option("--restart", is_flag=True, help="Restart an agent that crashed.")
-    @click.option("--rate", type=click.FloatRange(min=0.1, max=1000.0), default=10.0,
-                  show_default=True, help="The agents' control rate [Hz].")  # fmt: skip
-    @click.option("--duration", type=click.FloatRange(min=0.0), default=None,
-                  help="Override the mission's duration [s].")
-    @click.option("--max-age", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                  help="Forget (agents) or lose (world) a silent agent after this long [s].")
-    @click.option("--agent-stats", type=click.Path(file_okay=False), default=None,
-                  help="Each agent writes DIR/agent_K.json (timing, messages).")
+    @click.option(
+        "--rate",
+        type=click.FloatRange(min=0.1, max=1000.0),
+        default=10.0,
+        show_default=True,
+        help="The agents' control rate [Hz].",
+    )
+    @click.option(
+        "--duration",
+        type=click.FloatRange(min=0.0),
+        default=None,
+        help="Override the mission's duration [s].",
+    )
+    @click.option(
+        "--max-age",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=None,
+        help="Forget (agents) or lose (world) a silent agent after this long [s].",
+    )
+    @click.option(
+        "--agent-stats",
+        type=click.Path(file_okay=False),
+        default=None,
+        help="Each agent writes DIR/agent_K.json (timing, messages).",
+    )
     @click.option("--overwrite", is_flag=True, help="Replace the run already in --out.")
+    @click.option("--no-figure", is_flag=True, help="The world does not draw figure.png.")
     @dds_options
     @handled
-    def fly(mission: str, out: Path | None, agents: str | None, no_world: bool, restart: bool,
-            rate: float, duration: float | None, max_age: float | None,
-            agent_stats: str | None, overwrite: bool, **dds: Any) -> None:  # fmt: skip
+    def fly(
+        mission: str,
+        out: Path | None,
+        agents: str | None,
+        no_world: bool,
+        restart: bool,
+        rate: float,
+        duration: float | None,
+        max_age: float | None,
+        agent_stats: str | None,
+        overwrite: bool,
+        no_figure: bool,
+        **dds: Any,
+    ) -> None:
         """Run MISSION's world and one agent process per vehicle, and supervise them."""
         from ...output.io import check_output_dir
 
@@ -105,7 +143,7 @@ def command() -> click.Command:
                 raise BadInput("--out: required (the world's run directory), or --no-world")
             check_output_dir(out, overwrite)
         common = forward(dds)
-        timing = ([] if max_age is None else ["--max-age", repr(max_age)])
+        timing = [] if max_age is None else ["--max-age", repr(max_age)]
         if duration is not None:
             timing_w = [*timing, "--duration", repr(duration)]
         else:
@@ -127,7 +165,8 @@ def command() -> click.Command:
         try:
             if not no_world:
                 wargs = ["world", mission, "--out", str(out), *timing_w, *common]
-                procs["world"] = spawn([*wargs, *(["--overwrite"] if overwrite else [])])
+                wargs += ["--overwrite"] if overwrite else []
+                procs["world"] = spawn([*wargs, *(["--no-figure"] if no_figure else [])])
             for k in ids:
                 procs[f"agent {k}"] = spawn(agent_args(k))
             say(f"fly: {', '.join(f'{n} (pid {p.pid})' for n, p in procs.items())}")
@@ -155,9 +194,14 @@ def _supervise(procs: dict[str, subprocess.Popen], agent_args, restart: bool, sa
             if rc is None or name == "world" or name in reported:
                 continue
             if rc != 0:
-                say(f"fly: {name} (pid {p.pid}) exited with status {rc}"
-                    + ("; restarting it" if restart and world is not None
-                       and world.poll() is None else "; not restarted"))  # fmt: skip
+                say(
+                    f"fly: {name} (pid {p.pid}) exited with status {rc}"
+                    + (
+                        "; restarting it"
+                        if restart and world is not None and world.poll() is None
+                        else "; not restarted"
+                    )
+                )
                 if restart and world is not None and world.poll() is None:
                     k = int(name.split()[1])
                     procs[name] = spawn(agent_args(k))

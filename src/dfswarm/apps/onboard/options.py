@@ -21,21 +21,47 @@ def _default_domain() -> int:
 def dds_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """--domain, --namespace, --cmd-vel, --odom, --dds-config, --added-delay, --quiet."""
     opts = [
-        click.option("--domain", type=click.IntRange(0, 232), default=_default_domain,
-                     help="DDS domain id (default: $ROS_DOMAIN_ID, else 0)."),
-        click.option("--namespace", default="swarm", show_default=True,
-                     help="ROS 2 namespace of the topics (/NAMESPACE/agent_K/cmd_vel)."),
-        click.option("--cmd-vel", "cmd_vel", default="agent_{k}/cmd_vel", show_default=True,
-                     help="cmd_vel topic pattern ({k}: the agent; a leading / is absolute)."),
-        click.option("--odom", default="agent_{k}/odom", show_default=True,
-                     help="odom topic pattern ({k}: the agent; a leading / is absolute)."),
-        click.option("--dds-config", type=click.Path(exists=True, dir_okay=False), default=None,
-                     help="A Cyclone DDS XML configuration (default: this machine only - "
-                     "loopback, no multicast, peers on 127.0.0.1)."),
-        click.option("--added-delay", type=click.FloatRange(min=0.0), default=0.0, hidden=True,
-                     help="Test hook: hold every received message this long [s]."),
+        click.option(
+            "--domain",
+            type=click.IntRange(0, 232),
+            default=_default_domain,
+            help="DDS domain id (default: $ROS_DOMAIN_ID, else 0).",
+        ),
+        click.option(
+            "--namespace",
+            default="swarm",
+            show_default=True,
+            help="ROS 2 namespace of the topics (/NAMESPACE/agent_K/cmd_vel).",
+        ),
+        click.option(
+            "--cmd-vel",
+            "cmd_vel",
+            default="agent_{k}/cmd_vel",
+            show_default=True,
+            help="cmd_vel topic pattern ({k}: the agent; a leading / is absolute).",
+        ),
+        click.option(
+            "--odom",
+            default="agent_{k}/odom",
+            show_default=True,
+            help="odom topic pattern ({k}: the agent; a leading / is absolute).",
+        ),
+        click.option(
+            "--dds-config",
+            type=click.Path(exists=True, dir_okay=False),
+            default=None,
+            help="A Cyclone DDS XML configuration (default: this machine only - "
+            "loopback, no multicast, peers on 127.0.0.1).",
+        ),
+        click.option(
+            "--added-delay",
+            type=click.FloatRange(min=0.0),
+            default=0.0,
+            hidden=True,
+            help="Test hook: hold every received message this long [s].",
+        ),
         click.option("--quiet", "-q", is_flag=True, help="No progress lines."),
-    ]  # fmt: skip
+    ]
     for opt in reversed(opts):
         func = opt(func)
     return func
@@ -45,8 +71,9 @@ def topics_from(dds: dict[str, Any]) -> wire.Topics:
     try:
         return wire.Topics(dds["namespace"], dds["cmd_vel"], dds["odom"])
     except ValueError as exc:
-        raise BadInput(f"--{str(exc).split(':')[0].replace('_', '-')}: "
-                       f"{str(exc).split(':', 1)[1].strip()}") from None  # fmt: skip
+        raise BadInput(
+            f"--{str(exc).split(':')[0].replace('_', '-')}: {str(exc).split(':', 1)[1].strip()}"
+        ) from None
 
 
 def open_from(dds: dict[str, Any]) -> Any:
@@ -60,8 +87,16 @@ def open_from(dds: dict[str, Any]) -> Any:
 
 def forward(dds: dict[str, Any]) -> list[str]:
     """The same options as command-line arguments (for the processes ``fly`` starts)."""
-    args = ["--domain", str(dds["domain"]), "--namespace", dds["namespace"],
-            "--cmd-vel", dds["cmd_vel"], "--odom", dds["odom"]]  # fmt: skip
+    args = [
+        "--domain",
+        str(dds["domain"]),
+        "--namespace",
+        dds["namespace"],
+        "--cmd-vel",
+        dds["cmd_vel"],
+        "--odom",
+        dds["odom"],
+    ]
     if dds["dds_config"]:
         args += ["--dds-config", str(dds["dds_config"])]
     if dds["added_delay"]:

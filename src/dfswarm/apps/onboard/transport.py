@@ -51,7 +51,10 @@ def loopback_config(interface: str = "lo", peers: tuple[str, ...] = (LOOPBACK,))
 
 
 class Subscription(Protocol):
-    malformed: int
+    @property
+    def malformed(self) -> int:
+        """Messages dropped: undecodable bytes."""
+        ...
 
     def take(self) -> list[Any]:
         """The messages received since the last call, oldest first (decoded)."""
@@ -132,7 +135,7 @@ class DdsTransport:
 
             raise ImportError(f"onboard execution needs cyclonedds: {EXTRA}") from None
         self.domain = int(domain)
-        self.participant = DomainParticipant(self.domain)
+        self.participant: Any = DomainParticipant(self.domain)
         self._topics: dict[str, Any] = {}
         self._writers: dict[str, Any] = {}
         self._readers: list[Any] = []
@@ -151,10 +154,14 @@ class DdsTransport:
             from cyclonedds.pub import DataWriter
             from cyclonedds.util import duration
 
-            qos = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)),
-                      Policy.History.KeepLast(10), Policy.Durability.Volatile)  # fmt: skip
-            w = self._writers[topic] = DataWriter(self.participant,
-                                                  self._topic(topic, type(msg)), qos=qos)
+            qos = Qos(
+                Policy.Reliability.Reliable(duration(milliseconds=100)),
+                Policy.History.KeepLast(10),
+                Policy.Durability.Volatile,
+            )
+            w = self._writers[topic] = DataWriter(
+                self.participant, self._topic(topic, type(msg)), qos=qos
+            )
         w.write(msg)
 
     def subscribe(self, topic: str, kind: type, *, reliable: bool = False) -> _DdsSubscription:
@@ -162,10 +169,17 @@ class DdsTransport:
         from cyclonedds.sub import DataReader
         from cyclonedds.util import duration
 
-        rel = (Policy.Reliability.Reliable(duration(milliseconds=100)) if reliable
-               else Policy.Reliability.BestEffort)  # fmt: skip
-        qos = Qos(rel, Policy.History.KeepLast(10), Policy.Durability.Volatile,
-                  Policy.IgnoreLocal.Participant)  # fmt: skip
+        rel = (
+            Policy.Reliability.Reliable(duration(milliseconds=100))
+            if reliable
+            else Policy.Reliability.BestEffort
+        )
+        qos = Qos(
+            rel,
+            Policy.History.KeepLast(10),
+            Policy.Durability.Volatile,
+            Policy.IgnoreLocal.Participant,
+        )
         r = DataReader(self.participant, self._topic(topic, kind), qos=qos)
         self._readers.append(r)
         return _DdsSubscription(r, kind)

@@ -14,7 +14,6 @@ The classes need ``cyclonedds`` (``pip install "dfswarm[onboard]"``): :func:`typ
 them on first use.
 """
 
-
 import math
 from dataclasses import dataclass
 from functools import cache
@@ -106,7 +105,7 @@ def types() -> SimpleNamespace:
     @dataclass
     class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
         pose: Pose
-        covariance: T.array[T.float64, 36]
+        covariance: T.array[T.float64, 36]  # type: ignore[type-arg, valid-type]
 
     @dataclass
     class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
@@ -114,10 +113,9 @@ def types() -> SimpleNamespace:
         angular: Vector3
 
     @dataclass
-    class TwistWithCovariance(IdlStruct,
-                              typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):  # fmt: skip
+    class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
         twist: Twist
-        covariance: T.array[T.float64, 36]
+        covariance: T.array[T.float64, 36]  # type: ignore[type-arg, valid-type]
 
     @dataclass
     class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
@@ -144,7 +142,7 @@ def types() -> SimpleNamespace:
         sender: T.int32
         mode: T.int8
         cost: T.float64
-        entries: T.sequence[PoseEntry]
+        entries: T.sequence[PoseEntry]  # type: ignore[type-arg]
 
     @dataclass
     class WorldStatus(IdlStruct, typename="dfswarm_msgs::msg::dds_::WorldStatus_"):
@@ -155,12 +153,31 @@ def types() -> SimpleNamespace:
         time: T.float64
         running: bool
         finished: bool
-        status: T.sequence[T.int8]
+        status: T.sequence[T.int8]  # type: ignore[type-arg]
         cost: T.float64
 
-    return SimpleNamespace(**{c.__name__: c for c in (
-        Time, Header, Vector3, Point, Quaternion, Pose, PoseWithCovariance, Twist,
-        TwistWithCovariance, Odometry, Clock, PoseEntry, Knowledge, WorldStatus)})  # fmt: skip
+    # (cyclonedds' array[...] and sequence[...] are IDL annotations mypy cannot read)
+    return SimpleNamespace(
+        **{
+            c.__name__: c
+            for c in (
+                Time,
+                Header,
+                Vector3,
+                Point,
+                Quaternion,
+                Pose,
+                PoseWithCovariance,
+                Twist,
+                TwistWithCovariance,
+                Odometry,
+                Clock,
+                PoseEntry,
+                Knowledge,
+                WorldStatus,
+            )
+        }
+    )
 
 
 # ------------------------------------------------------------------ conversions
@@ -192,17 +209,25 @@ def velocity_of(tw: Any, heading: float) -> tuple[float, float, float]:
     return c * bx - s * by, s * bx + c * by, w
 
 
-def odometry(agent: int, time: float, pose: tuple[float, float, float],
-             velocity: tuple[float, float], turn: float = 0.0) -> Any:  # fmt: skip
+def odometry(
+    agent: int,
+    time: float,
+    pose: tuple[float, float, float],
+    velocity: tuple[float, float],
+    turn: float = 0.0,
+) -> Any:
     """nav_msgs/Odometry of one vehicle at mission time ``time`` (header.stamp)."""
     m = types()
     x, y, th = pose
     q = m.Quaternion(0.0, 0.0, math.sin(th / 2), math.cos(th / 2))
     body = twist(velocity, th, turn)
     zero = [0.0] * 36
-    return m.Odometry(m.Header(stamp(time), "map"), f"agent_{agent}/base_link",
-                      m.PoseWithCovariance(m.Pose(m.Point(x, y, 0.0), q), zero),
-                      m.TwistWithCovariance(body, zero))  # fmt: skip
+    return m.Odometry(
+        m.Header(stamp(time), "map"),
+        f"agent_{agent}/base_link",
+        m.PoseWithCovariance(m.Pose(m.Point(x, y, 0.0), q), zero),
+        m.TwistWithCovariance(body, zero),
+    )
 
 
 def pose_of(odom: Any) -> tuple[float, float, float]:
@@ -221,8 +246,9 @@ def pose_of(odom: Any) -> tuple[float, float, float]:
 
 def knowledge(sender: int, mode: int, cost: float, entries: np.ndarray) -> Any:
     m = types()
-    rows = [m.PoseEntry(int(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]))
-            for r in entries]  # fmt: skip
+    rows = [
+        m.PoseEntry(int(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4])) for r in entries
+    ]
     return m.Knowledge(SCHEMA_VERSION, int(sender), int(mode), float(cost), rows)
 
 
@@ -230,8 +256,9 @@ def entries_of(msg: Any) -> np.ndarray:
     """A Knowledge message's entries as rows (agent, x, y, heading, stamp); ValueError for a
     schema version this code does not read."""
     if int(msg.version) != SCHEMA_VERSION:
-        raise ValueError(f"knowledge: schema version {msg.version} (this dfswarm reads "
-                         f"{SCHEMA_VERSION})")  # fmt: skip
+        raise ValueError(
+            f"knowledge: schema version {msg.version} (this dfswarm reads {SCHEMA_VERSION})"
+        )
     rows = [(e.agent, e.x, e.y, e.heading, e.stamp) for e in msg.entries]
     return np.array(rows, dtype=float).reshape(-1, 5)
 
@@ -250,11 +277,15 @@ class Topics:
     def __post_init__(self) -> None:
         ns = self.namespace.strip("/")
         for part in ns.split("/") if ns else []:
-            if not part or not (part[0].isalpha() or part[0] == "_") or not all(
-                c.isalnum() or c == "_" for c in part
+            if (
+                not part
+                or not (part[0].isalpha() or part[0] == "_")
+                or not all(c.isalnum() or c == "_" for c in part)
             ):
-                raise ValueError(f"namespace: {self.namespace!r} is not a ROS 2 namespace "
-                                 "(letters, digits and _, parts starting with a letter)")  # fmt: skip
+                raise ValueError(
+                    f"namespace: {self.namespace!r} is not a ROS 2 namespace "
+                    "(letters, digits and _, parts starting with a letter)"
+                )
         object.__setattr__(self, "namespace", ns)
         for name in ("cmd_vel", "odom"):
             pat = getattr(self, name)

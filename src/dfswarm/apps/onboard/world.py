@@ -51,8 +51,16 @@ def _created(world_id: str) -> tuple[float, str]:
 class WorldLoop:
     """The world on a transport (a test may drive it with an in-memory transport)."""
 
-    def __init__(self, scenario: Any, transport: Any, topics: wire.Topics, *,
-                 max_age: float, duration: float | None = None, world_id: str = "") -> None:  # fmt: skip
+    def __init__(
+        self,
+        scenario: Any,
+        transport: Any,
+        topics: wire.Topics,
+        *,
+        max_age: float,
+        duration: float | None = None,
+        world_id: str = "",
+    ) -> None:
         from ...sim.recorder import Recorder
         from ...sim.simulator import Simulator
 
@@ -74,7 +82,7 @@ class WorldLoop:
         self.malformed = 0
         self.malformed_total = 0
         self.late_steps = 0
-        self.silent: list[dict[str, float]] = []  # agents lost because their commands stopped
+        self.silent: list[dict[str, Any]] = []  # agents lost because their commands stopped
         self.wall_of_sample = math.nan
         self.sim.probes["wall_time"] = lambda sim, st, ev: self.wall_of_sample
 
@@ -104,8 +112,10 @@ class WorldLoop:
         me = _created(self.world_id)
         for st in self.others.take():
             if st.world_id != self.world_id and _created(st.world_id) < me:
-                raise AnotherWorld(f"another world ({st.world_id}, mission {st.mission!r}) "
-                                   f"already serves {self.topics.world}")  # fmt: skip
+                raise AnotherWorld(
+                    f"another world ({st.world_id}, mission {st.mission!r}) "
+                    f"already serves {self.topics.world}"
+                )
 
     def publish(self) -> None:
         st = self.state
@@ -113,9 +123,12 @@ class WorldLoop:
         for k in np.flatnonzero(st.active):
             p, th = st.positions[k], float(st.headings[k])
             v = st.velocities[k]
-            self.tr.publish(self.topics.odom_of(int(k)),
-                            wire.odometry(int(k), t, (float(p[0]), float(p[1]), th),
-                                          (float(v[0]), float(v[1]))))  # fmt: skip
+            self.tr.publish(
+                self.topics.odom_of(int(k)),
+                wire.odometry(
+                    int(k), t, (float(p[0]), float(p[1]), th), (float(v[0]), float(v[1]))
+                ),
+            )
         self.publish_status()
         m = wire.types()
         self.tr.publish(self.topics.clock, m.Clock(wire.stamp(t)))
@@ -125,9 +138,20 @@ class WorldLoop:
         st = self.state
         running = self.start_wall > 0 and not finished
         cost = float(self.sim.evaluate(st).cost)
-        self.tr.publish(self.topics.world, m.WorldStatus(
-            wire.SCHEMA_VERSION, self.world_id, self.sc.name, self.start_wall, st.time,
-            running, finished, [int(s) for s in st.status], cost))  # fmt: skip
+        self.tr.publish(
+            self.topics.world,
+            m.WorldStatus(
+                wire.SCHEMA_VERSION,
+                self.world_id,
+                self.sc.name,
+                self.start_wall,
+                st.time,
+                running,
+                finished,
+                [int(s) for s in st.status],
+                cost,
+            ),
+        )
 
     # -------------------------------------------------------------- time
     def ready(self) -> np.ndarray:
@@ -144,8 +168,14 @@ class WorldLoop:
     def _lose(self, agents: np.ndarray, now: float, why: str) -> None:
         self.state = self.sim.lose_agents(self.state, [int(a) for a in agents])
         for a in agents:
-            self.silent.append({"agent": int(a), "time": float(self.state.time),
-                                "wall_time": float(now), "why": why})  # fmt: skip
+            self.silent.append(
+                {
+                    "agent": int(a),
+                    "time": float(self.state.time),
+                    "wall_time": float(now),
+                    "why": why,
+                }
+            )
 
     def due(self, now: float) -> int:
         """Steps due by wall time ``now``."""
@@ -189,8 +219,15 @@ def write_run(world: WorldLoop, result: Any, stage: Path, figure: bool) -> None:
     write_result_files(result, stage, figure=figure)
     ds = to_dataset(result)
     wall = np.asarray(result.extra["wall_time"], float)
-    ds["wall_time"] = ("time", wall, {"long_name": "wall-clock time of the sample",
-                                      "units": "s since 1970-01-01 00:00:00 UTC"})  # fmt: skip
+    ds["wall_time"] = (
+        "time",
+        wall,
+        {
+            "long_name": "wall-clock time of the sample",
+            "units": "s",
+            "comment": "Unix time: s since 1970-01-01 UTC",
+        },
+    )
     write_atomic(stage / TRAJECTORY, lambda p: ds.to_netcdf(p, engine="scipy"))
     summ = json.loads((stage / SUMMARY).read_text(encoding="utf-8"))
     summ["onboard"] = {
@@ -204,7 +241,11 @@ def write_run(world: WorldLoop, result: Any, stage: Path, figure: bool) -> None:
         "mode = what each agent reported",
     }
     text = json.dumps(summ, indent=2, allow_nan=False) + "\n"
-    write_atomic(stage / SUMMARY, lambda p: p.write_text(text, encoding="utf-8"))
+    write_atomic(stage / SUMMARY, lambda p: _write(p, text))
+
+
+def _write(path: Path, text: str) -> None:
+    path.write_text(text, encoding="utf-8")
 
 
 def run_world(world: WorldLoop, *, start_timeout: float, say=print) -> None:
@@ -258,22 +299,47 @@ def announce_end(world: WorldLoop, timeout: float = 3.0) -> None:
 def command() -> click.Command:
     @click.command(name="world")
     @click.argument("mission")
-    @click.option("--out", "out", required=True, callback=out_path,
-                  help="Output directory (summary.json, trajectory.nc, figure.png).")
-    @click.option("--duration", type=click.FloatRange(min=0.0), default=None,
-                  help="Override the mission's duration [s].")
-    @click.option("--max-age", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                  help="Mark an agent lost after this long without cmd_vel [s] (default: "
-                  "the mission's max_age, or 1 s).")  # fmt: skip
-    @click.option("--start-timeout", type=click.FloatRange(min=0.0), default=START_TIMEOUT_S,
-                  show_default=True, help="Start without the agents that have not reported "
-                  "by then [s].")  # fmt: skip
+    @click.option(
+        "--out",
+        "out",
+        required=True,
+        callback=out_path,
+        help="Output directory (summary.json, trajectory.nc, figure.png).",
+    )
+    @click.option(
+        "--duration",
+        type=click.FloatRange(min=0.0),
+        default=None,
+        help="Override the mission's duration [s].",
+    )
+    @click.option(
+        "--max-age",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=None,
+        help="Mark an agent lost after this long without cmd_vel [s] (default: "
+        "the mission's max_age, or 1 s).",
+    )
+    @click.option(
+        "--start-timeout",
+        type=click.FloatRange(min=0.0),
+        default=START_TIMEOUT_S,
+        show_default=True,
+        help="Start without the agents that have not reported by then [s].",
+    )
     @click.option("--overwrite", is_flag=True, help="Replace the run already in --out.")
     @click.option("--no-figure", is_flag=True, help="Do not draw figure.png.")
     @dds_options
     @handled
-    def world(mission: str, out: Path, duration: float | None, max_age: float | None,
-              start_timeout: float, overwrite: bool, no_figure: bool, **dds: Any) -> None:  # fmt: skip
+    def world(
+        mission: str,
+        out: Path,
+        duration: float | None,
+        max_age: float | None,
+        start_timeout: float,
+        overwrite: bool,
+        no_figure: bool,
+        **dds: Any,
+    ) -> None:
         """Simulate MISSION's vehicles in real time for agent processes; write the run."""
         from ...output.io import check_output_dir, run_directory
         from ...sim.onboard import DEFAULT_MAX_AGE
@@ -292,8 +358,9 @@ def command() -> click.Command:
         say = (lambda s: None) if dds["quiet"] else (lambda s: click.echo(s, err=True))
         transport = open_from(dds)
         try:
-            w = WorldLoop(sc, transport, topics, max_age=max_age, duration=duration,
-                          world_id=host_id())  # fmt: skip
+            w = WorldLoop(
+                sc, transport, topics, max_age=max_age, duration=duration, world_id=host_id()
+            )
             try:
                 run_world(w, start_timeout=start_timeout, say=say)
             except AnotherWorld as exc:
@@ -308,7 +375,9 @@ def command() -> click.Command:
                 write_run(w, result, stage, figure=not no_figure)
         finally:
             transport.close()
-        click.echo(f"{sc.name}: final cost {result.cost[-1]:.6g} (initial "
-                   f"{result.cost[0]:.6g}), {result.steps} steps in real time -> {out}")  # fmt: skip
+        click.echo(
+            f"{sc.name}: final cost {result.cost[-1]:.6g} (initial "
+            f"{result.cost[0]:.6g}), {result.steps} steps in real time -> {out}"
+        )
 
     return world
