@@ -128,6 +128,10 @@ def periods_of(stats_dir: Path) -> dict:
         "max_worst_s": float(max(r["period_max_s"] for r in rows)),
         "late_ticks_total": int(sum(r["late_ticks"] for r in rows)),
         "per_agent_p99_ms": {k: round(1e3 * r["period_p99_s"], 1) for k, r in per.items()},
+        # CPU one agent used per second of ticking (1.0 = a whole core)
+        "agent_cpu_per_s_median": float(
+            np.median([r["cpu_ticking_s"] / max(r["wall_ticking_s"], 1e-9) for r in rows])
+        ),
     }
 
 
@@ -146,6 +150,8 @@ def swarm20(domain: int, work: Path, n: int, duration: float) -> dict:
         "--out",
         str(work / "fly20"),
         "--no-figure",
+        "--max-age",  # a starved tick must not lose the agent: periods over the whole run
+        "5",
         "--domain",
         str(domain),
         "--namespace",
@@ -158,6 +164,7 @@ def swarm20(domain: int, work: Path, n: int, duration: float) -> dict:
     out.update(periods_of(work / "st20"))
     summ = json.loads((work / "fly20" / "summary.json").read_text())
     out["late_world_steps"] = summ["onboard"]["late_steps"]
+    out["world_cpu_s"] = summ["onboard"]["cpu_s"]
     out["lost_silent"] = summ["onboard"]["lost_silent"]
     out["nominal_s"] = 0.1
     out["p99_within_1.5x"] = out["p99_worst_s"] <= 0.15

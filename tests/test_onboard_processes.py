@@ -122,7 +122,7 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
     procs, observer, mission, tmp_path
 ):
     """World + three agents to the end. Agent 0 is killed with SIGKILL at t = 2.5 s: the world
-    loses it after max_age (1 s) and the spare (agent 2) covers its target. Malformed
+    loses it after max_age (1.5 s) and the spare (agent 2) covers its target. Malformed
     messages are dropped and counted, nothing crashes. Every ROS 2 message the processes
     publish, caught on the wire, decodes with rosbags to the values sent (odom: the world's
     recorded poses, to the bit)."""
@@ -146,8 +146,8 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
         ns,
         tmp_path / "run",
         "--max-age",
-        "1.0",
-        world_args=("--max-age", "1.0"),
+        "1.5",
+        world_args=("--max-age", "1.5"),
         stats=tmp_path,
     )
     _wait_status(status, lambda s: s.running and s.time > 1.0)
@@ -170,11 +170,11 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
     for k in (1, 2):
         assert _finish(ags[k])[0] == 0, f"agent {k}"
     summ = json.loads((tmp_path / "run" / "summary.json").read_text())
-    # the kill: lost after max_age, its target covered again by the spare
+    # the kill: lost after max_age (1.5 s), its target covered again by the spare
     lost = summ["onboard"]["lost_silent"]
     assert [x["agent"] for x in lost] == [0]
     after = lost[0]["wall_time"] - killed
-    assert 1.0 <= after <= 1.0 + 0.5, after  # max_age, plus at most a few world steps
+    assert 1.5 <= after <= 1.5 + 1.0, after  # max_age, plus a few world steps at most
     res = load_trajectory(tmp_path / "run")
     st_ = res["status"].values
     assert st_[-1, 0] == 2 and (st_[-1, 1:] == 1).all()
@@ -289,6 +289,8 @@ def test_twenty_percent_loss_by_iptables_and_50_ms_delay_still_converge(mission,
             "--no-figure",
             "--added-delay",
             "0.05",
+            "--max-age",  # 3 s: what is tested is the network's loss, not the machine's load
+            "3",
             "--agent-stats",
             str(tmp_path / "st"),
             *_dds(_ns("loss")),

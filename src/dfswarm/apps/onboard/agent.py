@@ -39,6 +39,8 @@ class AgentStats:
     malformed: int = 0  # messages dropped (undecodable or invalid content)
     no_pose: int = 0  # ticks with no fresh pose (held still)
     published: int = 0  # knowledge broadcasts
+    cpu_ticking: float = 0.0  # CPU time (s) from the first tick to the last
+    cpu0: float | None = None
 
     def periods(self) -> np.ndarray:
         return np.diff(np.asarray(self.ticks))
@@ -61,7 +63,9 @@ class AgentLoop:
         k = onboard.agent
         self.k = k
         self.odom = transport.subscribe(topics.odom_of(k), m.Odometry)
-        self.know = transport.subscribe(topics.knowledge, m.Knowledge)
+        self.know = transport.subscribe(
+            topics.knowledge, m.Knowledge, depth=wire.KNOWLEDGE_DEPTH * onboard.n_agents
+        )
         self.world = transport.subscribe(topics.world, m.WorldStatus, reliable=True)
         self.cmd_topic = topics.cmd_vel_of(k)
         self.t0 = t0
@@ -106,6 +110,10 @@ class AgentLoop:
     def tick(self, now: float) -> bool:
         """One control period at wall time ``now``; False once the mission is over."""
         self.stats.ticks.append(time.perf_counter())
+        cpu = time.process_time()
+        if self.stats.cpu0 is None:
+            self.stats.cpu0 = cpu
+        self.stats.cpu_ticking = cpu - self.stats.cpu0
         self._poll(now)
         t = self.mission_time(now)
         done = self.finished or (t is not None and t >= self.ob.duration)
@@ -158,6 +166,9 @@ class AgentLoop:
             "no_pose_ticks": self.stats.no_pose,
             "broadcasts": self.stats.published,
             "known_at_end": int(np.isfinite(self.ob.stamp).sum()),
+            "cpu_s": time.process_time(),  # this process's CPU time, start-up included
+            "cpu_ticking_s": self.stats.cpu_ticking,
+            "wall_ticking_s": self.stats.ticks[-1] - self.stats.ticks[0] if p.size else 0.0,
         }
 
     def stop(self) -> None:

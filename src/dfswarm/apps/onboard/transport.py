@@ -68,7 +68,12 @@ class Subscription(Protocol):
 class Transport(Protocol):
     def publish(self, topic: str, msg: Any) -> None: ...
 
-    def subscribe(self, topic: str, kind: type, *, reliable: bool = False) -> Subscription: ...
+    def subscribe(
+        self, topic: str, kind: type, *, reliable: bool = False, depth: int = 10
+    ) -> Subscription:
+        """A reader of ``topic``; ``depth``: how many samples it keeps between two takes
+        (keep-last; a topic that several writers share needs one per writer and period)."""
+        ...
 
     def clock(self) -> float:
         """Wall-clock time, s (Unix epoch)."""
@@ -164,7 +169,9 @@ class DdsTransport:
             )
         w.write(msg)
 
-    def subscribe(self, topic: str, kind: type, *, reliable: bool = False) -> _DdsSubscription:
+    def subscribe(
+        self, topic: str, kind: type, *, reliable: bool = False, depth: int = 10
+    ) -> _DdsSubscription:
         from cyclonedds.core import Policy, Qos
         from cyclonedds.sub import DataReader
         from cyclonedds.util import duration
@@ -176,7 +183,7 @@ class DdsTransport:
         )
         qos = Qos(
             rel,
-            Policy.History.KeepLast(10),
+            Policy.History.KeepLast(depth),
             Policy.Durability.Volatile,
             Policy.IgnoreLocal.Participant,
         )
@@ -236,8 +243,10 @@ class MemoryTransport:
             if owner is not self:  # a participant does not hear itself (as IgnoreLocal)
                 q.append(bytes(raw))
 
-    def subscribe(self, topic: str, kind: type, *, reliable: bool = False) -> _MemorySubscription:
-        q: deque[bytes] = deque(maxlen=10)  # keep-last 10, as the DDS readers
+    def subscribe(
+        self, topic: str, kind: type, *, reliable: bool = False, depth: int = 10
+    ) -> _MemorySubscription:
+        q: deque[bytes] = deque(maxlen=depth)  # keep-last, as the DDS readers
         self.bus.queues.setdefault(topic, []).append((self, q))
         return _MemorySubscription(kind, q, self.bus, topic, id(self))
 
@@ -286,8 +295,10 @@ class Delayed:
     def publish(self, topic: str, msg: Any) -> None:
         self.inner.publish(topic, msg)
 
-    def subscribe(self, topic: str, kind: type, *, reliable: bool = False) -> Subscription:
-        sub = self.inner.subscribe(topic, kind, reliable=reliable)
+    def subscribe(
+        self, topic: str, kind: type, *, reliable: bool = False, depth: int = 10
+    ) -> Subscription:
+        sub = self.inner.subscribe(topic, kind, reliable=reliable, depth=depth)
         return sub if self.delay == 0 else _DelayedSubscription(sub, self.delay, self.clock)
 
     def clock(self) -> float:

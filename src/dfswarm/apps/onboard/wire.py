@@ -24,6 +24,9 @@ import numpy as np
 
 SCHEMA_VERSION = 1  # of dfswarm_msgs/msg/Knowledge and WorldStatus; bumped on any change
 EXTRA = 'pip install "dfswarm[onboard]"'
+# samples of the shared knowledge topic a reader keeps per agent between two takes (the topic
+# is keyless, as ROS 2's types are: its keep-last history is shared by every sender)
+KNOWLEDGE_DEPTH = 10
 
 # The swarm's messages in ROS 2's .msg syntax (what a ROS 2 package dfswarm_msgs would hold;
 # tests decode the bytes on the wire with rosbags from exactly these texts).

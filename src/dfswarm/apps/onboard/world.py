@@ -5,7 +5,9 @@ The world is a driver of the one :class:`~dfswarm.sim.simulator.Simulator`, like
 each vehicle's last ``cmd_vel`` as an outside command (the laws run in the agents, not here),
 applies the mission's events, and publishes every active vehicle's ``odom``, the world's
 status (``dfswarm/world``) and a ROS 2 ``clock`` (mission time). An agent whose commands stop
-for ``max_age`` is marked lost (its vehicle leaves the mission, as an event's loss). Before
+for ``max_age`` is marked lost (its vehicle leaves the mission, as an event's loss); the
+world's own stalls (a gap over :data:`STALL_S` between two of its polls, a starved process)
+do not count toward that silence. Before
 the start it publishes the initial poses and waits for every agent to report (its first
 ``cmd_vel``); mission time 0 is when the last one did. At the end it writes ``summary.json``,
 ``trajectory.nc`` (each sample stamped with mission and wall-clock time, ``wall_time``) and
@@ -34,6 +36,7 @@ from .options import dds_options, open_from, topics_from
 
 DISCOVERY_S = 2.0  # s a world listens for another one before it runs (SPDP every 1 s)
 START_TIMEOUT_S = 120.0
+STALL_S = 0.25  # s: a gap between two polls longer than this is the world's own stall
 MAX_CATCH_UP = 10  # steps per wake when the world is late (then it falls behind, counted)
 
 
@@ -73,10 +76,16 @@ class WorldLoop:
         self.world_id = world_id
         n = self.state.n_agents
         self.cmd = [transport.subscribe(topics.cmd_vel_of(k), m.Twist) for k in range(n)]
-        self.know = transport.subscribe(topics.knowledge, m.Knowledge)
+        self.know = transport.subscribe(
+            topics.knowledge, m.Knowledge, depth=wire.KNOWLEDGE_DEPTH * n
+        )
         self.others = transport.subscribe(topics.world, m.WorldStatus, reliable=True)
         self.body = np.zeros((n, 3))  # last cmd_vel: body-frame vx, vy, heading rate
+        # when each agent's last command came, on the world's listening clock: wall time
+        # less the world's own stalls (a starved world must not blame the agents)
         self.cmd_wall = np.full(n, -math.inf)
+        self.listened = 0.0
+        self._last_poll: float | None = None
         self.modes = np.full(n, -1, dtype=np.int8)
         self.start_wall = 0.0
         self.malformed = 0
@@ -88,6 +97,9 @@ class WorldLoop:
 
     # -------------------------------------------------------------- messages
     def poll(self, now: float) -> None:
+        gap = 0.0 if self._last_poll is None else now - self._last_poll
+        self.listened += min(max(gap, 0.0), STALL_S)
+        self._last_poll = now
         for k, sub in enumerate(self.cmd):
             got = sub.take()
             if got:
@@ -95,7 +107,7 @@ class WorldLoop:
                 vals = (tw.linear.x, tw.linear.y, tw.angular.z)
                 if all(math.isfinite(v) for v in vals):
                     self.body[k] = vals
-                    self.cmd_wall[k] = now
+                    self.cmd_wall[k] = self.listened
                 else:
                     self.malformed += 1
         for msg in self.know.take():
@@ -163,7 +175,7 @@ class WorldLoop:
         missing = self.ready()
         if missing.size:
             self._lose(missing, now, "never reported")
-        self.cmd_wall[np.isfinite(self.cmd_wall)] = now  # max_age counts from the start
+        self.cmd_wall[np.isfinite(self.cmd_wall)] = self.listened  # max_age counts from here
 
     def _lose(self, agents: np.ndarray, now: float, why: str) -> None:
         self.state = self.sim.lose_agents(self.state, [int(a) for a in agents])
@@ -184,7 +196,7 @@ class WorldLoop:
     def step(self, now: float) -> None:
         """One step of dt with every active vehicle's last command."""
         st = self.state
-        stale = np.flatnonzero(st.active & (now - self.cmd_wall > self.max_age))
+        stale = np.flatnonzero(st.active & (self.listened - self.cmd_wall > self.max_age))
         if stale.size:
             self._lose(stale, now, f"no cmd_vel for {self.max_age:g} s")
             st = self.state
@@ -236,6 +248,7 @@ def write_run(world: WorldLoop, result: Any, stage: Path, figure: bool) -> None:
         "lost_silent": world.silent,
         "malformed_dropped": int(world.malformed_total),
         "late_steps": world.late_steps,
+        "cpu_s": time.process_time(),  # the world process's CPU time so far
         "namespace": world.topics.namespace,
         "note": "mission time 0 = start_wall_time; the laws ran in the agent processes; "
         "mode = what each agent reported",
@@ -291,7 +304,7 @@ def announce_end(world: WorldLoop, timeout: float = 3.0) -> None:
         world.publish_status(finished=True)
         now = world.tr.clock()
         world.poll(now)
-        if not (now - world.cmd_wall < 0.5).any():
+        if not (world.listened - world.cmd_wall < 0.5).any():
             break
         time.sleep(world.sim.dt)
 
