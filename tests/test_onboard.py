@@ -33,6 +33,7 @@ footprint = "sensor"
 positions = [[-2.0, 0.0], [2.0, 0.0]]
 [controller]
 law = "switching"
+alpha = 2.0
 [simulation]
 dt = 0.05
 duration = 6.0

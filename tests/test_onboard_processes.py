@@ -91,15 +91,29 @@ def _dds(ns: str) -> list[str]:
     return ["--domain", str(DOMAIN), "--namespace", ns]
 
 
-def _wait_status(sub, until, timeout=120.0):
-    """The first world status for which ``until`` holds (an event awaited, not a sleep)."""
+def _wait_status(sub, until, timeout=120.0, drain=()):
+    """The first world status for which ``until`` holds (an event awaited, not a sleep);
+    meanwhile the readers ``drain`` keep what they catch."""
     t = time.monotonic()
     while time.monotonic() - t < timeout:
+        for d in drain:
+            d.take()
         for st in sub.take():
             if until(st):
                 return st
         time.sleep(0.02)
     raise AssertionError("the awaited world status never came")
+
+
+def _wait_exit(p, timeout=180.0, drain=()):
+    """Wait for process ``p`` to end, the readers ``drain`` catching what goes by."""
+    t = time.monotonic()
+    while p.poll() is None and time.monotonic() - t < timeout:
+        for d in drain:
+            d.take()
+        time.sleep(0.02)
+    for d in drain:
+        d.take()
 
 
 def _finish(p, timeout=180.0):
@@ -132,10 +146,10 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
     subs = {
         "odom": [observer.subscribe(topics.odom_of(k), m.Odometry) for k in range(3)],
         "cmd": [observer.subscribe(topics.cmd_vel_of(k), m.Twist) for k in range(3)],
-        "know": [observer.subscribe(topics.knowledge, m.Knowledge)],
+        "know": [observer.subscribe(topics.knowledge, m.Knowledge, depth=30)],
         "clock": [observer.subscribe(topics.clock, m.Clock)],
     }
-    status = observer.subscribe(topics.world, m.WorldStatus, reliable=True)
+    status = observer.subscribe(topics.world, m.WorldStatus)
     for group in subs.values():
         for s in group:
             s.raw = []
@@ -150,7 +164,8 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
         world_args=("--max-age", "1.5"),
         stats=tmp_path,
     )
-    _wait_status(status, lambda s: s.running and s.time > 1.0)
+    caught = [x for group in subs.values() for x in group]
+    _wait_status(status, lambda s: s.running and s.time > 1.0, drain=caught)
     bad = [
         wire.knowledge(1, 0, 0.0, np.array([[1, np.nan, 0.0, 0.0, 2.0]])),
         wire.knowledge(9, 0, 0.0, np.array([[9, 0.0, 0.0, 0.0, 2.0]])),
@@ -161,10 +176,11 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
         for b in bad:
             observer.publish(topics.knowledge, b)
         observer.publish(topics.cmd_vel_of(1), nan_twist)
-    _wait_status(status, lambda s: s.running and s.time > 2.5)
+    _wait_status(status, lambda s: s.running and s.time > 2.5, drain=caught)
     os.kill(ags[0].pid, signal.SIGKILL)
     killed = time.time()
     assert ags[0].wait(timeout=10) == -signal.SIGKILL
+    _wait_exit(w, drain=[*caught, status])
     rc, _out, err = _finish(w)
     assert rc == 0, err
     for k in (1, 2):
@@ -315,7 +331,7 @@ def test_a_second_world_is_refused_and_ctrl_c_stops_every_process(
     procs, observer, mission, tmp_path
 ):
     ns = _ns("two")
-    status = observer.subscribe(Topics(ns).world, wire.types().WorldStatus, reliable=True)
+    status = observer.subscribe(Topics(ns).world, wire.types().WorldStatus)
     fly = _start(
         procs, "fly", str(mission), "--out", str(tmp_path / "run"), "--no-figure", *_dds(ns)
     )

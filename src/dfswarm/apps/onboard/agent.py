@@ -34,7 +34,7 @@ START_WAIT_S = 120.0  # how long an agent waits for its pose and the mission's s
 class AgentStats:
     """What an agent measured: tick times (wall s), messages heard and dropped."""
 
-    ticks: list[float] = field(default_factory=list)
+    ticks: list[float] = field(default_factory=list)  # from the mission's start on
     late: int = 0  # ticks whose start missed their slot by more than a period
     malformed: int = 0  # messages dropped (undecodable or invalid content)
     no_pose: int = 0  # ticks with no fresh pose (held still)
@@ -66,7 +66,7 @@ class AgentLoop:
         self.know = transport.subscribe(
             topics.knowledge, m.Knowledge, depth=wire.KNOWLEDGE_DEPTH * onboard.n_agents
         )
-        self.world = transport.subscribe(topics.world, m.WorldStatus, reliable=True)
+        self.world = transport.subscribe(topics.world, m.WorldStatus)
         self.cmd_topic = topics.cmd_vel_of(k)
         self.t0 = t0
         self.finished = False
@@ -109,13 +109,15 @@ class AgentLoop:
 
     def tick(self, now: float) -> bool:
         """One control period at wall time ``now``; False once the mission is over."""
-        self.stats.ticks.append(time.perf_counter())
-        cpu = time.process_time()
-        if self.stats.cpu0 is None:
-            self.stats.cpu0 = cpu
-        self.stats.cpu_ticking = cpu - self.stats.cpu0
+        start = time.perf_counter()
         self._poll(now)
         t = self.mission_time(now)
+        if t is not None and t >= 0:  # the control periods: from the mission's start
+            self.stats.ticks.append(start)
+            cpu = time.process_time()
+            if self.stats.cpu0 is None:
+                self.stats.cpu0 = cpu
+            self.stats.cpu_ticking = cpu - self.stats.cpu0
         done = self.finished or (t is not None and t >= self.ob.duration)
         fresh = self.pose is not None and now - self.pose_wall <= self.ob.comm.max_age
         if self.pose is None:
@@ -204,7 +206,7 @@ def run_agent(loop: AgentLoop, wait: float = START_WAIT_S, say=print) -> None:
             slot += 1
             target = start + slot * period
             lag = time.perf_counter() - target
-            if lag > period:
+            if lag > period and loop.stats.ticks:
                 loop.stats.late += 1
                 slot += int(lag // period)
                 target = start + slot * period

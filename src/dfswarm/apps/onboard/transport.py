@@ -11,9 +11,10 @@
   lives here; packet loss is done for real, by iptables in a network namespace (tests).
 
 QoS, as ROS 2 accepts it: writers are reliable, volatile, keep-last 10 (ROS 2's default
-profile); readers of the vehicles' topics and of the knowledge are best-effort, keep-last 10,
-which matches both ROS 2's default and its sensor-data (best-effort) publishers and never
-turns a lost pose into a late one; the world's status is read reliably.
+profile); every reader here is best-effort, keep-last, which matches both ROS 2's default and
+its sensor-data (best-effort) publishers, never turns a lost pose into a late one, and never
+makes a writer wait for a slow reader's acknowledgements. Every message here is sent again at
+the next period, so none needs a retransmission.
 
 A message that cannot be decoded, or whose content is invalid (checked by the caller), is
 dropped and counted (:attr:`Subscription.malformed`), never raised.

@@ -79,7 +79,7 @@ class WorldLoop:
         self.know = transport.subscribe(
             topics.knowledge, m.Knowledge, depth=wire.KNOWLEDGE_DEPTH * n
         )
-        self.others = transport.subscribe(topics.world, m.WorldStatus, reliable=True)
+        self.others = transport.subscribe(topics.world, m.WorldStatus)
         self.body = np.zeros((n, 3))  # last cmd_vel: body-frame vx, vy, heading rate
         # when each agent's last command came, on the world's listening clock: wall time
         # less the world's own stalls (a starved world must not blame the agents)
