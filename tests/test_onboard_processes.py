@@ -190,7 +190,9 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
     lost = summ["onboard"]["lost_silent"]
     assert [x["agent"] for x in lost] == [0]
     after = lost[0]["wall_time"] - killed
-    assert 1.5 <= after <= 1.5 + 1.0, after  # max_age, plus a few world steps at most
+    # max_age after its last command (sent at most one period, 0.1 s, before the kill), plus
+    # the world's steps and stalls
+    assert 1.5 - 0.15 <= after <= 1.5 + 1.5, after
     res = load_trajectory(tmp_path / "run")
     st_ = res["status"].values
     assert st_[-1, 0] == 2 and (st_[-1, 1:] == 1).all()
