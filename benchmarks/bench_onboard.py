@@ -128,6 +128,9 @@ def periods_of(stats_dir: Path) -> dict:
         "max_worst_s": float(max(r["period_max_s"] for r in rows)),
         "late_ticks_total": int(sum(r["late_ticks"] for r in rows)),
         "per_agent_p99_ms": {k: round(1e3 * r["period_p99_s"], 1) for k, r in per.items()},
+        "agent_cpu_per_tick_ms_median": float(
+            np.median([1e3 * r["cpu_ticking_s"] / max(r["ticks"], 1) for r in rows])
+        ),
         # CPU one agent used per second of ticking (1.0 = a whole core)
         "agent_cpu_per_s_median": float(
             np.median([r["cpu_ticking_s"] / max(r["wall_ticking_s"], 1e-9) for r in rows])

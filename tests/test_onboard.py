@@ -308,15 +308,18 @@ def test_world_and_agents_in_one_process_converge_like_the_simulator(small):
     np.testing.assert_allclose(res.final_positions()[:2], sim.final_positions()[:2], atol=0.05)
     assert np.isfinite(np.asarray(res.extra["wall_time"])).all()
     assert all(a.stats.malformed == 0 and a.ob.heard > 0 for a in agents)
+    # agent 2 ticks after agent 0 at each instant: it holds agent 0's pose of this instant
+    a = agents[2]
+    assert a.mission_time(a.tr.clock()) - a.ob.stamp[0] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_added_delay_holds_messages_and_the_swarm_still_converges(small):
-    world, agents, res = _in_memory(small, delay=0.05)
+    _world, agents, res = _in_memory(small, delay=0.05)
     assert res.cost[-1] < 1e-3 * res.cost[0]
-    # the delay hook held each message 50 ms: the freshest pose an agent holds is older
-    a = agents[0]
-    t = a.mission_time(world.tr.clock())
-    assert t - a.ob.stamp[1] >= 0.05 - 1e-9
+    # the delay hook held each message 50 ms: the pose agent 2 holds of agent 0 is 50 ms old
+    # or more (without the hook, the same instant's: the test above)
+    a = agents[2]
+    assert a.mission_time(a.tr.clock()) - a.ob.stamp[0] >= 0.05 - 1e-9
 
 
 # ------------------------------------------------------------------ CLI
