@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -112,6 +113,7 @@ class Onboard:
         self.stamp = np.full(n, -np.inf)  # what K knows of each agent: stamp, pose
         self.pos = np.zeros((n, 2))
         self.head = np.zeros(n)
+        self._buf: SimpleNamespace | None = None  # scratch tables for hear()
         self.heard = 0  # messages merged
         self.out_of_range = 0  # messages from senders beyond the range
 
@@ -149,35 +151,30 @@ class Onboard:
                 return False
         from ..core.rounds import merge_freshest
 
-        n = self.n_agents
-        stamp = np.full((n, n), -np.inf)  # the sender's table, as the gossip round holds it
-        pos = np.zeros((n, n, 2))
-        head = np.zeros((n, n))
+        b = self._buffers()  # the sender's table, as the gossip round holds it (row s)
         others = e[e[:, 0] != s]
         if self.comm.knowledge == "gossip" and len(others):
             m = others[:, 0].astype(np.int64)
-            stamp[s, m], pos[s, m], head[s, m] = others[:, 4], others[:, 1:3], others[:, 3]
-        own_pos = np.zeros((n, 2))
-        own_head = np.zeros(n)
-        own_pos[s], own_head[s] = mine[0, 1:3], mine[0, 3]
-        out_s, out_p, out_h = self.stamp[None].copy(), self.pos[None].copy(), self.head[None].copy()
-        merge_freshest(
-            np.array([0, 1], dtype=np.int64),
-            np.array([s], dtype=np.int64),
-            stamp,
-            pos,
-            head,
-            t,
-            own_pos,
-            own_head,
-            out_s,
-            out_p,
-            out_h,
-        )
-        self.stamp, self.pos, self.head = out_s[0], out_p[0], out_h[0]
+            b.stamp[s, m], b.pos[s, m], b.head[s, m] = others[:, 4], others[:, 1:3], others[:, 3]
+        b.own_pos[s], b.own_head[s] = mine[0, 1:3], mine[0, 3]
+        # K's table is the one receiver's row: merged in place
+        merge_freshest(b.ptr, np.array([s], dtype=np.int64), b.stamp, b.pos, b.head, t,
+                       b.own_pos, b.own_head, self.stamp.reshape(1, -1),
+                       self.pos.reshape(1, -1, 2), self.head.reshape(1, -1))  # fmt: skip
+        b.stamp[s] = -np.inf
         self.stamp[self.agent] = -np.inf  # K's own pose comes from its vehicle, not a table
         self.heard += 1
         return True
+
+    def _buffers(self) -> SimpleNamespace:
+        if self._buf is None:
+            n = self.n_agents
+            self._buf = SimpleNamespace(
+                stamp=np.full((n, n), -np.inf), pos=np.zeros((n, n, 2)), head=np.zeros((n, n)),
+                own_pos=np.zeros((n, 2)), own_head=np.zeros(n),
+                ptr=np.array([0, 1], dtype=np.int64),
+            )  # fmt: skip
+        return self._buf
 
     def forget(self, time: float) -> None:
         """Forget the entries older than ``max_age`` at mission time ``time``."""
@@ -269,8 +266,9 @@ def check_entries(entries: Any, n_agents: int) -> np.ndarray:
     if not np.isfinite(e).all():
         raise ValueError("entries: a value is not finite")
     ids = e[:, 0]
-    if (ids != np.round(ids)).any() or (ids < 0).any() or (ids >= n_agents).any():
+    whole = ids.astype(np.int64)
+    if (whole != ids).any() or whole.min() < 0 or whole.max() >= n_agents:
         raise ValueError(f"entries: an agent id is not one of the mission's {n_agents}")
-    if len(np.unique(ids)) != len(ids):
+    if len(set(whole.tolist())) != len(whole):
         raise ValueError("entries: an agent appears twice")
     return e
