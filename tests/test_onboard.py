@@ -338,3 +338,52 @@ def test_bad_input_is_one_line_and_exit_2(small, tmp_path):
     r = _cli("world", str(small), "--out", str(tmp_path / "o"), "--namespace", "9x")
     assert r.returncode == 2 and "namespace" in r.stderr and r.stderr.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+PAIR = """
+name = "pair"
+description = "agent 0 heads for the target that agent 1 holds (it needs two)"
+[domain]
+bounds = [[-5.0, 5.0], [-5.0, 5.0]]
+spacing = 0.1
+[footprints.sensor]
+shape = "gaussian"
+sigma = 0.8
+radius = 1.6
+[footprints.need]
+shape = "gaussian"
+amplitude = 2.0
+sigma = 0.8
+radius = 1.6
+[[agents]]
+footprint = "sensor"
+max_speed = 2.0
+positions = [[-1.02, 0.0], [0.0, 0.0]]
+[[targets]]
+footprint = "need"
+positions = [[0.0, 0.0]]
+[controller]
+law = "gradient"
+alpha = 20.0
+[simulation]
+dt = 0.05
+duration = 1.0
+"""
+
+
+def test_the_missions_safety_filter_runs_onboard_with_the_others_held_still(tmp_path):
+    """Agent 0's law drives it into agent 1 (which holds the target); onboard, the mission's
+    safety filter keeps the separation at the next step, agent 1 taken as still."""
+    free, safe = tmp_path / "free.toml", tmp_path / "safe.toml"
+    free.write_text(PAIR)
+    safe.write_text(PAIR + "[safety]\nmin_separation = 1.0\n")
+    p = np.array([[-1.02, 0.0], [0.0, 0.0]])
+
+    def step(path):
+        ob = _with_table(Onboard(dfs.load_scenario(path), 0), [0.0, 0.0], p, [0.0, 0.0])
+        d = ob.decide(0.0, (-1.02, 0.0, 0.0))
+        u = np.clip(np.hypot(*d.velocity), 0, 2.0) / max(np.hypot(*d.velocity), 1e-12)
+        return np.hypot(*(p[0] + 0.05 * u * np.array(d.velocity) - p[1]))
+
+    assert step(free) < 1.0 - 1e-3  # the law alone breaks the separation in one step
+    assert step(safe) >= 1.0 - 1e-9

@@ -16,8 +16,10 @@ module is that agent, in the simulation layer, built on the simulator's own code
   (:class:`_OwnSimulator` changes only which agents the laws run for); on that state the
   shared field *is* Ê_K, so this is exactly what the decentralised simulator computes for K
   from the same table (tests/test_onboard.py checks it against the simulator, agent by
-  agent). The mission's safety filter, if any, runs on the same state with K's command and
-  the others held still (u_j = 0): no guarantee is claimed for it onboard.
+  agent). The mission's safety filter, if any, runs on the same state with its QP moving K
+  only, the others held still (u_j = 0). Each agent so keeps 2 r·dt u_K ≥ −γ h for its pairs;
+  two agents that both do, on exact poses, keep h' ≥ (1 − 2γ) h ≥ 0 for γ ≤ 1/2 (the default
+  decay is 1/2). On stale poses nothing is guaranteed.
 
 Times are mission times (s since the mission's t = 0). The mission's events (targets that
 move or appear, agents lost or added, tasks reassigned) are mission knowledge: they are
@@ -35,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .communication import Communication, adjacency, forget
+from .safety import SafetyFilter
 from .simulator import Simulator
 from .state import ACTIVE, LOST, Mode
 
@@ -53,6 +56,8 @@ class _OwnSimulator(Simulator):
     def __init__(self, scenario: Scenario, agent: int, **kwargs: Any) -> None:
         super().__init__(scenario, **kwargs)
         self.agent = agent
+        if self.safety is not None:  # the mission's filter, moving this agent only
+            self.safety = _OwnSafety(scenario.safety, agent)
 
     def members(self, state: SimState) -> list[np.ndarray]:
         k = self.agent
@@ -60,6 +65,27 @@ class _OwnSimulator(Simulator):
         none = np.zeros(0, dtype=np.int64)
         own = bool(state.active[k]) if k < state.n_agents else False
         return [mine if own and state.group[k] == gi else none for gi in range(len(self.groups))]
+
+
+class _OwnSafety(SafetyFilter):
+    """The mission's safety filter for one agent: its QP moves that agent only, the others
+    held at their commands (zero: an agent does not know the others' commands)."""
+
+    def __init__(self, config: Any, agent: int) -> None:
+        super().__init__(config)
+        self.agent = agent
+        self._mine = np.zeros(0, dtype=bool)
+
+    def __call__(self, sim: Any, state: SimState, u: np.ndarray) -> np.ndarray:
+        act = np.flatnonzero(state.active)  # the filter works on the active agents, in order
+        self._mine = act == self.agent
+        return super().__call__(sim, state, u)
+
+    def _solve(self, u0, m0, cap, room, vel, i, j, a, b, who):
+        who = who & self._mine
+        if not who.any():  # no broken barrier of this agent's (the others do not move)
+            return np.array(u0), True
+        return super()._solve(u0, m0, cap, room, vel, i, j, a, b, who)
 
 
 @dataclass(frozen=True)
