@@ -34,7 +34,7 @@ from ..common import BadInput, RunFailed, handled, load, out_path
 from . import wire
 from .options import dds_options, open_from, topics_from
 
-DISCOVERY_S = 2.0  # s a world listens for another one before it runs (SPDP every 1 s)
+DISCOVERY_S = 3.0  # s a world listens for another one before it runs (SPDP every 1 s)
 START_TIMEOUT_S = 120.0
 STALL_S = 0.25  # s: a gap between two polls longer than this is the world's own stall
 MAX_CATCH_UP = 10  # steps per wake when the world is late (then it falls behind, counted)
