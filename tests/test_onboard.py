@@ -387,3 +387,36 @@ def test_the_missions_safety_filter_runs_onboard_with_the_others_held_still(tmp_
 
     assert step(free) < 1.0 - 1e-3  # the law alone breaks the separation in one step
     assert step(safe) >= 1.0 - 1e-9
+
+
+def test_an_agent_drives_a_real_vehicle_without_a_world(small):
+    """No world: the test is the vehicle (the ROS 2 robot's side). It publishes odom, turns
+    the body-frame cmd_vel into motion, and the agent, started with its own t0, brings it to
+    its target and stops at the mission's end."""
+    pytest.importorskip("cyclonedds", reason="the wire needs cyclonedds (dfswarm[onboard])")
+    from dfswarm.apps.onboard import wire
+    from dfswarm.apps.onboard.agent import AgentLoop
+    from dfswarm.apps.onboard.transport import MemoryTransport
+
+    sc = dfs.load_scenario(small)
+    clock = _Clock()
+    robot = MemoryTransport(clock=clock)
+    topics = wire.Topics("", "/robot{k}/cmd_vel", "/robot{k}/odom")  # the robot's own names
+    cmd = robot.subscribe("rt/robot1/cmd_vel", wire.types().Twist)
+    loop = AgentLoop(Onboard(sc, 1), MemoryTransport(robot.bus, clock), topics, 10.0, clock())
+    x, y, th, vel, w = 2.5, -0.5, 0.3, (0.0, 0.0), 0.0  # a heading: the body frame matters
+    ticks = 0
+    while True:
+        robot.publish("rt/robot1/odom", wire.odometry(1, clock() - 1000.0, (x, y, th), vel))
+        if not loop.tick(clock()):
+            break
+        for tw in cmd.take():
+            vx, vy, w = wire.velocity_of(tw, th)
+            vel = (vx, vy)
+        x, y, th = x + 0.1 * vel[0], y + 0.1 * vel[1], th + 0.1 * w
+        clock.t += 0.1
+        ticks += 1
+    assert ticks == pytest.approx(sc.duration / 0.1, abs=1)
+    assert np.hypot(x - 2.0, y - 0.0) < 0.05  # on its target
+    last = cmd.take()[-1]  # the zero command it sends as it stops
+    assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
