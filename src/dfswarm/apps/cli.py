@@ -297,6 +297,7 @@ def show(name: str) -> None:
 from . import compare, export, schema, sweep  # noqa: E402
 from .comm_sweep import _command as _comm_sweep  # noqa: E402
 from .live.command import serve  # noqa: E402
+from .onboard import agent, fly, world  # noqa: E402
 
 COMMANDS = [  # one line per command
     serve,
@@ -305,6 +306,9 @@ COMMANDS = [  # one line per command
     sweep.command(),
     schema.command(),
     export.command(),
+    agent.command(),
+    world.command(),
+    fly.command(),
 ]
 for _command in COMMANDS:
     main.add_command(_command)

@@ -36,7 +36,7 @@ class SafetyFilterLike(Protocol):
     change its inputs (:func:`dfswarm.testing.check_safety_filter`); it may declare
     ``probes`` (name → probe) that the recorder then keeps."""
 
-    def __call__(self, ctx: Context, state: SimState, u: np.ndarray) -> np.ndarray: ...
+    def __call__(self, ctx: Context, state: SimState, u: np.ndarray, /) -> np.ndarray: ...
 
 
 # a per-sample quantity the recorder keeps: one row per agent, or a number
