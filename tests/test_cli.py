@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from _cli_output import messages
 from dfswarm.apps.cli import main
 
 MISSION = """\
@@ -69,7 +70,7 @@ def _invoke(*args: str):
 
 def _one_error_line(res, *needles: str) -> None:
     assert res.exit_code == 2, res.output
-    lines = res.stderr.strip().splitlines()
+    lines = messages(res.stderr)
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("error: ")
     for n in needles:
@@ -124,7 +125,10 @@ def test_run_writes_result_and_reports(mission, tmp_path):
     assert "\n" not in line
     assert f"final cost {s['final_cost']:.6g}" in line and "10 steps" in line
     assert str(out) in line
-    assert res.stderr == ""  # not a terminal: no progress bar
+    # not a terminal: no bar, only plain lines (a phase that took over 2 s on a busy machine)
+    assert "\r" not in res.stderr and "\x1b" not in res.stderr
+    for ln in res.stderr.splitlines():
+        assert ln.startswith(("tiny: ", "writing ")) and ln.endswith((" ...", " s)")), ln
 
 
 def test_run_overrides(mission, tmp_path):

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from _cli_output import messages
 from dfswarm.apps import cli
 from dfswarm.apps.cli import main
 from dfswarm.output import io
@@ -80,7 +81,7 @@ def _invoke(*args):
 
 def _one_error_line(res, code: int = 2, *needles: str) -> str:
     assert res.exit_code == code, res.output
-    lines = res.stderr.strip().splitlines()
+    lines = messages(res.stderr)
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("error: ") and "Traceback" not in res.output
     for n in needles:
@@ -111,10 +112,14 @@ def _consistent_run(d: Path) -> str | None:
     ("kw", "needles"),
     [
         ({"bounds": "[[-1e300, 1e300], [-1e300, 1e300]]", "spacing": 1e299}, ("domain.bounds",)),
-        ({"bounds": "[[-1e308, 1e308], [-1e308, 1e308]]", "spacing": 1e307}, ("±1e+12",)),
+        (
+            {"bounds": "[[-1e308, 1e308], [-1e308, 1e308]]", "spacing": 1e307},
+            ("domain.bounds[0][0]", "±1e12"),
+        ),
         ({"dt": 100.0, "duration": 40.0}, ("simulation.dt", "duration")),
-        ({"amplitude": 1e200}, ("infinite at t = 0",)),
-        ({"amplitude": 10.0, "power": 400.0}, ("task.penalty_power", "infinite")),
+        ({"amplitude": 1e200}, ("footprints.big.amplitude", "must be <= 1e+06")),
+        ({"amplitude": 1e6, "power": 60.0}, ("task.penalty_power", "infinite at t = 0")),
+        ({"amplitude": 10.0, "power": 400.0}, ("task.penalty_power", "must be <= 64")),
     ],
 )
 def test_bad_numbers_are_one_line(tmp_path, kw, needles):
@@ -495,17 +500,26 @@ def test_example_with_amplitude_10_and_power_400_is_refused(tmp_path):
     text = bundled_path("example").read_text().replace("amplitude = 1.0", "amplitude = 10.0")
     path = tmp_path / "ex.toml"
     path.write_text(text + "\n[task]\npenalty_power = 400.0\n")
-    _one_error_line(_invoke("validate", path), 2, "infinite at t = 0", "10^400")
+    _one_error_line(_invoke("validate", path), 2, "task.penalty_power", "must be <= 64")
+    path.write_text(text.replace("amplitude = 10.0", "amplitude = 1e6") + "[task]\n"
+                    "penalty_power = 60.0\n")  # fmt: skip
+    _one_error_line(_invoke("validate", path), 2, "infinite at t = 0", "1e+06^60")
 
 
-@pytest.mark.parametrize("alpha", [1e300, 1e308])
-def test_huge_gain_stops_the_run_with_exit_3(tmp_path, alpha):
-    """Once these threw the agents to the border (1e300) or left them still (1e308)."""
+def test_huge_gain_stops_the_run_with_exit_3(tmp_path):
+    """The largest gain allowed still throws the agents across the domain: a failed run."""
     out = tmp_path / "o"
-    path = _mission(tmp_path, alpha=alpha)
+    path = _mission(tmp_path, alpha=1e9)
     line = _one_error_line(_invoke("run", path, "--out", out, "--law", "gradient"), 3)
     assert "step 0" in line and "step length is too large" in line and "gains" in line
     assert not out.exists()
+
+
+@pytest.mark.parametrize("alpha", [1e300, 1e308])
+def test_gain_past_its_bound_is_refused(tmp_path, alpha):
+    """Once these threw the agents to the border (1e300) or left them still (1e308)."""
+    path = _mission(tmp_path, alpha=alpha)
+    _one_error_line(_invoke("validate", path), 2, "controller.alpha", "must be <= 1e+09")
 
 
 def test_radius_and_neighbourhood_beyond_the_domain_refused(tmp_path):

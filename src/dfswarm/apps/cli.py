@@ -9,6 +9,7 @@ directory is complete or untouched (see :func:`dfswarm.output.io.run_directory`)
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 
@@ -39,6 +40,8 @@ from .common import (  # noqa: E402
     load,
     one_line,
     out_path,
+    phase,
+    printable,
 )
 
 
@@ -101,14 +104,16 @@ def run(
     animate: str | None,
 ) -> None:
     """Simulate SCENARIO (a bundled name or a TOML file) and save the result in --out."""
+    from ..mission.start import check_start
     from ..output.budget import check_budget
     from ..output.io import check_output_dir, run_directory, write_result_files
     from ..sim.simulate import simulate
-    from ..sim.simulator import SimulationError
+    from ..sim.simulator import SimulationError, Simulator
 
     sc = load(scenario)
-    if duration is not None and 0 < duration < sc.dt:
-        raise BadInput(f"--duration: {duration:g} is shorter than the time step dt = {sc.dt:g}")
+    name = printable(sc.name)
+    if duration is not None:
+        check_duration(duration, sc.dt)
     check_output_dir(out, overwrite)
     if animate == "mp4":
         from matplotlib.animation import FFMpegWriter
@@ -121,36 +126,51 @@ def run(
         raise BadInput(exc) from None
     talk = not quiet
     if talk and note:
-        click.echo(note, err=True)
-    if talk and backend == "fast" and not kernels_compiled():
+        click.echo(printable(note), err=True)
+    compiling = backend == "fast" and not kernels_compiled()
+    if talk and compiling:
         click.echo("compiling the numerical kernels (first run only, cached afterwards)", err=True)
-    with run_directory(out, overwrite=overwrite) as stage:
-        progress = Progress(sc.name) if talk and sys.stderr.isatty() else None
+    with phase(f"{name}: preparing the run", enabled=talk and not compiling):
+        sim = Simulator(sc, law, backend=backend, duration=duration)
         try:
-            result = simulate(sc, law=law, backend=backend, duration=duration,
-                              progress=interruptible(progress))  # fmt: skip
-        except SimulationError as exc:
-            raise RunFailed(exc) from None
-        except ValueError as exc:  # the file was validated: only --duration can be refused here
-            if duration is None:
-                raise
-            raise BadInput(f"--duration: {exc}") from None
-        finally:
-            if progress is not None:
-                progress.close()
-        if talk and not no_figure and (result.positions.shape[1] > 2000 or sc.grid.size > 4e6):
-            n, (nx, ny) = result.positions.shape[1], sc.grid.shape
-            click.echo(f"drawing the figure ({n:,} agents, {nx} x {ny} cells)", err=True)
-        write_result_files(result, stage, figure=not no_figure)
+            check_start(sim)  # the fields at t = 0: a cost that cannot guide anyone is refused
+        except ValueError as exc:
+            raise BadInput(exc) from None
+    with run_directory(out, overwrite=overwrite) as stage:
+        with Progress(name, enabled=talk) as progress:
+            try:
+                result = simulate(sc, simulator=sim, progress=interruptible(progress))
+            except SimulationError as exc:
+                raise RunFailed(exc) from None
+        files = "summary.json, trajectory.nc" + ("" if no_figure else ", figure.png")
+        with phase(f"writing {files}", enabled=talk):
+            write_result_files(result, stage, figure=not no_figure)
         if animate:
             from ..output.animate import animate as _animate
 
-            _animate(result, stage / f"animation.{animate}", progress=talk)
+            frames = Progress(f"encoding animation.{animate}", unit="frame", enabled=talk)
+            with frames:
+                _animate(result, stage / f"animation.{animate}", progress=frames)
     click.echo(
-        f"{sc.name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
+        f"{name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "
-        f"{result.wall_time_s:.2f} s -> {out}"
+        f"{result.wall_time_s:.2f} s -> {printable(str(out))}"
     )
+
+
+def check_duration(duration: float, dt: float) -> None:
+    """``--duration``: finite, at least one time step, at most MAX_STEPS of them."""
+    from ..sim.simulator import MAX_STEPS
+
+    if not math.isfinite(duration):
+        raise BadInput(f"--duration: must be a finite number of seconds (got {duration:g})")
+    if 0 < duration < dt:
+        raise BadInput(f"--duration: {duration:g} is shorter than the time step dt = {dt:g}")
+    if duration / dt > MAX_STEPS:
+        raise BadInput(
+            f"--duration: {duration:g} s would take {duration / dt:.3g} steps of dt = {dt:g} "
+            f"(at most {MAX_STEPS:,})"
+        )
 
 
 @main.command()

@@ -8,19 +8,27 @@ imports another.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import math
 import os
 import signal
 import sys
+import threading
+import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
 
+from ..output.text import printable
+
 EXIT_BAD_INPUT = 2
 EXIT_WRITE_FAILED = 1
 EXIT_RUN_FAILED = 3
+EXIT_INTERNAL = 70  # a bug in dfswarm (sysexits' EX_SOFTWARE), never a bad input or a full disk
 EXIT_INTERRUPTED = 130
 
 
@@ -34,52 +42,72 @@ class RunFailed(Exception):
 
 def one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
-    return " ".join(text.split())
+    return printable(" ".join(text.split()))
+
+
+def _warning_line(seen: set[str]):
+    """``warnings.showwarning`` for a command: each distinct warning once, as one line
+    ``warning: ...`` without the source path and line that Python would print."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = printable(" ".join(str(message).split())) or category.__name__
+        if text not in seen:
+            seen.add(text)
+            click.echo(f"warning: {text}", err=True)
+
+    return show
 
 
 def handled(func: Callable[..., Any]) -> Callable[..., Any]:
     """Bad input → ``error: ...`` (exit 2), a failed run → exit 3, an unwritable output →
-    exit 1, Ctrl-C → exit 130; never a traceback (``DFSWARM_DEBUG=1`` shows one)."""
+    exit 1, Ctrl-C → exit 130, a bug → exit 70; never a traceback (``DFSWARM_DEBUG=1`` shows
+    one) and never a raw warning (each distinct one is a line ``warning: ...``)."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
-        from ..output.io import OutputError
-
-        old_term = terminate_like_ctrl_c()
-        try:
-            out = func(*args, **kwargs)
-            if _interrupt_pending:  # Ctrl-C came inside a C callback; the work is complete
-                raise KeyboardInterrupt
-            return out
-        except (BadInput, OutputError) as exc:
-            click.echo(f"error: {one_line(exc)}", err=True)
-            sys.exit(EXIT_BAD_INPUT)
-        except RunFailed as exc:
-            click.echo(f"error: the run failed: {one_line(exc)}", err=True)
-            sys.exit(EXIT_RUN_FAILED)
-        except KeyboardInterrupt:
-            click.echo("interrupted", err=True)
-            sys.exit(EXIT_INTERRUPTED)
-        except OSError as exc:
-            where = f" {exc.filename}" if exc.filename else ""
-            click.echo(f"error: cannot write{where}: {exc.strerror or one_line(exc)}", err=True)
-            sys.exit(EXIT_WRITE_FAILED)
-        except (click.exceptions.Exit, click.ClickException, SystemExit):
-            raise
-        except Exception as exc:  # a bug: still one line, unless asked for the traceback
-            if os.environ.get("DFSWARM_DEBUG"):
-                raise
-            click.echo(
-                f"error: internal error ({type(exc).__name__}: {one_line(exc)}); "
-                "DFSWARM_DEBUG=1 shows the traceback",
-                err=True,
-            )
-            sys.exit(EXIT_WRITE_FAILED)
-        finally:
-            if old_term is not None:
-                signal.signal(signal.SIGTERM, old_term)
+        with warnings.catch_warnings():  # restores showwarning when the command ends
+            warnings.showwarning = _warning_line(set())
+            return _handle(func, args, kwargs)
 
     return wrapper
+
+
+def _handle(func: Callable[..., Any], args: Any, kwargs: Any) -> Any:
+    from ..output.io import OutputError
+
+    old_term = terminate_like_ctrl_c()
+    try:
+        out = func(*args, **kwargs)
+        if _interrupt_pending:  # Ctrl-C came inside a C callback; the work is complete
+            raise KeyboardInterrupt
+        return out
+    except (BadInput, OutputError) as exc:
+        click.echo(f"error: {one_line(exc)}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    except RunFailed as exc:
+        click.echo(f"error: the run failed: {one_line(exc)}", err=True)
+        sys.exit(EXIT_RUN_FAILED)
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except OSError as exc:
+        where = f" {printable(str(exc.filename))}" if exc.filename else ""
+        click.echo(f"error: cannot write{where}: {exc.strerror or one_line(exc)}", err=True)
+        sys.exit(EXIT_WRITE_FAILED)
+    except (click.exceptions.Exit, click.ClickException, SystemExit):
+        raise
+    except Exception as exc:  # a bug: still one line, unless asked for the traceback
+        if os.environ.get("DFSWARM_DEBUG"):
+            raise
+        click.echo(
+            f"error: internal error ({type(exc).__name__}: {one_line(exc)}); "
+            "DFSWARM_DEBUG=1 shows the traceback",
+            err=True,
+        )
+        sys.exit(EXIT_INTERNAL)
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 def terminate_like_ctrl_c():
@@ -145,29 +173,116 @@ def kernels_compiled() -> bool:
 
 
 class Progress:
-    """A tqdm bar on stderr, for ``simulate(progress=...)``."""
+    """Progress of one piece of work on stderr: ``simulate(progress=...)``'s callback, or any
+    loop's (``update()``).
 
-    def __init__(self, label: str) -> None:
-        self.label = label
-        self.bar = None
+    On a terminal, a tqdm bar (erased when done). Elsewhere (a log file, CI, a batch
+    scheduler) plain lines instead, ``label: 40 % (320/800 steps, 12 s)``, at most one per 10 %
+    or per 10 s and none in the first 2 s (a quick job says nothing), then one at the end if
+    any was written. ``Progress(label, unit="frame")``; ``enabled=False`` makes it silent;
+    ``close()`` (or ``with``) ends it.
+    """
 
-    def __call__(self, step: int, steps: int) -> None:
-        if self.bar is None:
-            from tqdm import tqdm
+    FRACTION = 0.1  # plain lines: at most one per 10 % ...
+    SECONDS = 10.0  # ... or per 10 s, whichever comes first
+    QUIET_START = 2.0  # s: nothing before this (a person does not wait that long)
 
-            self.bar = tqdm(
-                total=steps,
-                desc=self.label,
-                unit="step",
-                file=sys.stderr,
-                leave=False,
-                dynamic_ncols=True,
-            )
-        self.bar.update(step - self.bar.n)
+    def __init__(self, label: str, *, unit: str = "step", total: int | None = None,
+                 enabled: bool = True, stream: Any = None) -> None:  # fmt: skip
+        self.label, self.unit, self.total, self.enabled = label, unit, total, enabled
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = _isatty(self.stream)
+        self.bar: Any = None
+        self.done = 0
+        self.t0 = time.monotonic()
+        self.last_line = -math.inf  # when the last plain line was written
+        self.next_mark = self.FRACTION  # the fraction that earns the next plain line
+        self.lines = 0
+        self.last_done = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        self.total = total
+        self.update(done - self.done)
+
+    def update(self, n: int = 1) -> None:
+        if not self.enabled:
+            return
+        self.done += n
+        if self.tty:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=self.total, desc=self.label, unit=self.unit,
+                                file=self.stream, leave=False, dynamic_ncols=True)  # fmt: skip
+            self.bar.update(self.done - self.bar.n)
+            return
+        now = time.monotonic()
+        if now - self.t0 < self.QUIET_START:
+            return
+        frac = self.done / self.total if self.total else 0.0
+        if frac >= self.next_mark or now - self.last_line >= self.SECONDS:
+            self._line(now)
+            while self.next_mark <= frac:
+                self.next_mark += self.FRACTION
+
+    def _line(self, now: float) -> None:
+        elapsed = f"{now - self.t0:.0f} s"
+        units = f"{self.unit}s" if self.done != 1 else self.unit
+        if self.total:
+            share = f"{100 * self.done / self.total:.0f} %"
+            what = f"{share} ({self.done:,}/{self.total:,} {units}, {elapsed})"
+        else:
+            what = f"{self.done:,} {units} ({elapsed})"
+        print(f"{self.label}: {what}", file=self.stream, flush=True)
+        self.last_line, self.last_done, self.lines = now, self.done, self.lines + 1
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+            self.bar = None
+        elif self.enabled and self.lines and not self.tty and self.done != self.last_done:
+            self._line(time.monotonic())  # the end, in a log that said where it was
+        self.enabled = False
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def phase(label: str, *, enabled: bool = True, after: float = 2.0, stream: Any = None):
+    """A step with no count to show (compiling, drawing, encoding): ``label ...`` on stderr
+    once it has taken ``after`` seconds, and ``label: done (12 s)`` at its end if it said so;
+    a quick step says nothing. Works on a terminal and in a log alike."""
+    if not enabled:
+        yield
+        return
+    out = stream if stream is not None else sys.stderr
+    t0 = time.monotonic()
+    said = threading.Event()
+
+    def say() -> None:
+        print(f"{label} ...", file=out, flush=True)
+        said.set()
+
+    timer = threading.Timer(after, say)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+        if said.is_set():
+            print(f"{label}: done ({time.monotonic() - t0:.0f} s)", file=out, flush=True)
+
+
+def _isatty(stream: Any) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # closed or not a file
+        return False
 
 
 _interrupt_pending: list[bool] = []  # a Ctrl-C swallowed by a C callback, still to act on

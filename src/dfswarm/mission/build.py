@@ -36,7 +36,10 @@ from .spec import (
     _FOOTPRINT_REQUIRED,
     _REGION_COMMON,
     _REGION_KEYS,
+    ANGLE,
+    LEVEL,
     MAX_CELLS,
+    MAX_EXTENT,
     AgentSpec,
     ControllerSpec,
     FootprintSpec,
@@ -49,8 +52,6 @@ from .spec import (
     _show,
     given,
 )
-
-MAX_EXTENT = 1e12  # |coordinate| limit: keeps widths, cell areas and costs finite
 
 
 class Builder(FileInputs, SafetyInputs):
@@ -189,9 +190,11 @@ class Builder(FileInputs, SafetyInputs):
             raise Invalid((*loc, "file"), str(exc)) from None
 
     def _finite_cost(self) -> None:
-        """Refuse a task whose cost is infinite from the start: D* peaks at about the largest
-        target amplitude (or region level) and one cell alone then costs peak^p · cell area."""
+        """Refuse a task whose cost is infinite or vanishes from the start: D* peaks at about
+        the largest target amplitude (or region level) and one cell alone then costs
+        peak^p · cell area, which must neither overflow nor underflow."""
         top = math.log(np.finfo(float).max)
+        bottom = math.log(np.finfo(float).tiny)
         for k, task in enumerate(self.tasks):
             peaks = [tg.footprint.peak for tg in task.targets]
             peaks += [r.level for r in task.regions]
@@ -203,6 +206,14 @@ class Builder(FileInputs, SafetyInputs):
                     (*loc, "penalty_power"),
                     f"the cost is infinite at t = 0: D* reaches {peak:.3g} and "
                     f"{peak:.3g}^{p:g} overflows (lower the target amplitudes or penalty_power)",
+                )
+            if peak > 0 and p * math.log(peak) + math.log(self.grid.cell_area) < bottom:
+                loc = ("tasks", k) if self.spec.tasks is not None else ("task",)
+                raise Invalid(
+                    (*loc, "penalty_power"),
+                    f"the cost vanishes at t = 0: D* reaches at most {peak:.3g} and "
+                    f"{peak:.3g}^{p:g} · cell area underflows to 0 (raise the target amplitudes "
+                    "or lower penalty_power)",
                 )
 
     def _named_footprint(self, name: str, loc: Loc) -> Footprint:
@@ -264,6 +275,8 @@ class Builder(FileInputs, SafetyInputs):
             raise Invalid(loc, f"must be a finite number (got {_show(value)})")
         if value < 0:
             raise Invalid(loc, f"must be >= 0 (got {_show(value)})")
+        if value > LEVEL.le:
+            raise Invalid(loc, f"must be <= {LEVEL.le:g} (got {_show(value)}): {LEVEL.why}")
         return float(value)
 
     def _schedule(self, spec: TargetSpec | RegionSpec, loc: Loc) -> Schedule:
@@ -427,6 +440,8 @@ class Builder(FileInputs, SafetyInputs):
                 raise Invalid(where, f"expected a number (got {_show(v)})")
             if not math.isfinite(v):
                 raise Invalid(where, f"must be a finite number (got {_show(v)})")
+            if abs(v) > ANGLE.le:
+                raise Invalid(where, f"must lie within ±{ANGLE.le:g} (got {_show(v)}): {ANGLE.why}")
         if isinstance(value, list) and len(values) != n:
             raise Invalid(
                 loc, f"expected one number or {n} (one per agent) (got {len(values)} numbers)"

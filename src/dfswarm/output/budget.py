@@ -35,8 +35,13 @@ class Budget:
     def describe(self) -> str:
         return (
             f"about {_size(self.memory)} of memory and {_size(self.output)} of output "
-            f"({self.samples:,} recorded samples)"
+            f"({_count(self.samples)} recorded samples)"
         )
+
+
+def _count(n: int) -> str:
+    """A count as digits while a person can read them (1,234,567), then as 1.23e+20."""
+    return f"{n:,}" if n < 10**15 else f"{n:.3g}"
 
 
 def _size(n: float) -> str:
