@@ -9,7 +9,6 @@ directory is complete or untouched (see :func:`dfswarm.output.io.run_directory`)
 
 from __future__ import annotations
 
-import math
 import signal
 import sys
 
@@ -33,6 +32,7 @@ from .common import (  # noqa: E402
     BadInput,
     Progress,
     RunFailed,
+    check_duration,
     handled,
     interrupt_in_callback,
     interruptible,
@@ -42,6 +42,7 @@ from .common import (  # noqa: E402
     out_path,
     phase,
     printable,
+    refuse_dead_start,
 )
 
 
@@ -104,11 +105,10 @@ def run(
     animate: str | None,
 ) -> None:
     """Simulate SCENARIO (a bundled name or a TOML file) and save the result in --out."""
-    from ..mission.start import check_start
     from ..output.budget import check_budget
     from ..output.io import check_output_dir, run_directory, write_result_files
     from ..sim.simulate import simulate
-    from ..sim.simulator import SimulationError, Simulator
+    from ..sim.simulator import SimulationError
 
     sc = load(scenario)
     name = printable(sc.name)
@@ -131,11 +131,8 @@ def run(
     if talk and compiling:
         click.echo("compiling the numerical kernels (first run only, cached afterwards)", err=True)
     with phase(f"{name}: preparing the run", enabled=talk and not compiling):
-        sim = Simulator(sc, law, backend=backend, duration=duration)
-        try:
-            check_start(sim)  # the fields at t = 0: a cost that cannot guide anyone is refused
-        except ValueError as exc:
-            raise BadInput(exc) from None
+        # the fields at t = 0: a cost that cannot guide anyone is refused before the run
+        sim = refuse_dead_start(sc, law=law, backend=backend, duration=duration)
     with run_directory(out, overwrite=overwrite) as stage:
         with Progress(name, enabled=talk) as progress:
             try:
@@ -156,21 +153,6 @@ def run(
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "
         f"{result.wall_time_s:.2f} s -> {printable(str(out))}"
     )
-
-
-def check_duration(duration: float, dt: float) -> None:
-    """``--duration``: finite, at least one time step, at most MAX_STEPS of them."""
-    from ..sim.simulator import MAX_STEPS
-
-    if not math.isfinite(duration):
-        raise BadInput(f"--duration: must be a finite number of seconds (got {duration:g})")
-    if 0 < duration < dt:
-        raise BadInput(f"--duration: {duration:g} is shorter than the time step dt = {dt:g}")
-    if duration / dt > MAX_STEPS:
-        raise BadInput(
-            f"--duration: {duration:g} s would take {duration / dt:.3g} steps of dt = {dt:g} "
-            f"(at most {MAX_STEPS:,})"
-        )
 
 
 @main.command()

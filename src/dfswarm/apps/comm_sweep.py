@@ -111,6 +111,8 @@ def _ranges(text: str) -> list[float]:
 def _command():
     import click
 
+    from .common import check_duration, handled, load
+
     @click.command(name="comm-sweep")
     @click.argument("scenario", default="relay")
     @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("comm_range.png"),
@@ -120,20 +122,16 @@ def _command():
                   help="Override the simulated duration [s].")  # fmt: skip
     @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None,
                   help="Also write the numbers as JSON.")  # fmt: skip
+    @handled
     def comm_sweep(scenario: str, out: Path, ranges: str, duration, json_out) -> None:
         """Final cost / global final cost against the communication range (neighbors and
         gossip, with and without 20 % loss) for SCENARIO (default: the bundled relay)."""
         import json
-        import sys
-
-        from ..mission.load import load_scenario
 
         rr = _ranges(ranges)
-        try:
-            sc = load_scenario(scenario)
-        except (ValueError, OSError) as exc:
-            click.echo(f"error: {' '.join(str(exc).split())}", err=True)
-            sys.exit(2)
+        sc = load(scenario)
+        if duration is not None:
+            check_duration(duration, sc.dt)
         res = sweep(sc, rr, duration=duration, log=click.echo)
         plot(res, out)
         if json_out is not None:

@@ -151,6 +151,35 @@ def load(scenario: str):
         raise BadInput(exc) from None
 
 
+def check_duration(duration: float, dt: float) -> None:
+    """``--duration``: finite, at least one time step, at most MAX_STEPS of them."""
+    from ..sim.simulator import MAX_STEPS
+
+    if not math.isfinite(duration):
+        raise BadInput(f"--duration: must be a finite number of seconds (got {duration:g})")
+    if 0 < duration < dt:
+        raise BadInput(f"--duration: {duration:g} is shorter than the time step dt = {dt:g}")
+    if duration / dt > MAX_STEPS:
+        raise BadInput(
+            f"--duration: {duration:g} s would take {duration / dt:.3g} steps of dt = {dt:g} "
+            f"(at most {MAX_STEPS:,})"
+        )
+
+
+def refuse_dead_start(scenario: Any, **simulator: Any) -> Any:
+    """Build the run's :class:`Simulator` and refuse (bad input) a mission whose cost cannot
+    guide anyone at t = 0 (:func:`dfswarm.mission.start.check_start`); returns the simulator."""
+    from ..mission.start import check_start
+    from ..sim.simulator import Simulator
+
+    sim = Simulator(scenario, **simulator)
+    try:
+        check_start(sim)
+    except ValueError as exc:
+        raise BadInput(exc) from None
+    return sim
+
+
 def out_path(ctx, param, value):
     """``--out``: the raw string must name something (``--out ""`` is not the current dir)."""
     if value is None:

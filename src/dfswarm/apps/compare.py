@@ -34,13 +34,15 @@ def compare(
     *,
     out: str | os.PathLike | None = None,
     duration: float | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[str], Callable[[int, int], None] | None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``mission`` (a bundled name, a TOML file or a Scenario) once per law and return one
     row of measures per law; with ``out``, write comparison.md/.json/.png there.
 
     Each law takes its gains from the mission's [controller] table (keys it does not read are
-    ignored); the groups' own laws are overridden.
+    ignored); the groups' own laws are overridden. ``progress(stage)`` is called before each
+    law (``stage`` is its name) and before the files are written (``"writing"``); what it
+    returns, if anything, is given the law's steps as ``(step, steps)``.
     """
     from ..mission.load import load_scenario
     from ..output.comparison import write_comparison
@@ -61,11 +63,12 @@ def compare(
         sc, gains = load_scenario(mission), _controller_gains(mission)
     rows, results = [], {}
     for name in laws:
-        if progress is not None:
-            progress(name)
-        res = simulate(sc, law=make_law(name, **gains), duration=duration)
+        steps = progress(name) if progress is not None else None
+        res = simulate(sc, law=make_law(name, **gains), duration=duration, progress=steps)
         results[name] = res
         rows.append({"law": name, **run_metrics(res)})
+    if progress is not None:
+        progress("writing")
     if out is not None:  # complete or untouched, like a run directory
         from ..output.io import run_directory
 
@@ -79,7 +82,16 @@ def command():
     import click
 
     from ..output.io import check_output_dir
-    from .common import EXIT_WRITE_FAILED, BadInput, handled, load, one_line
+    from .common import (
+        EXIT_WRITE_FAILED,
+        BadInput,
+        Progress,
+        check_duration,
+        handled,
+        load,
+        one_line,
+        refuse_dead_start,
+    )
 
     @click.command(name="compare")
     @click.argument("mission")
@@ -104,18 +116,35 @@ def command():
         if bad or not names:
             what = f"unknown law {bad[0]!r}" if bad else "name at least one law"
             raise BadInput(f"--laws: {what} (choose from {', '.join(LAWS)})")
-        load(mission)  # a bad file is bad input, before anything runs
+        sc = load(mission)  # a bad file is bad input, before anything runs
+        if duration is not None:
+            check_duration(duration, sc.dt)
+        refuse_dead_start(sc)
         check_output_dir(out, overwrite=True)  # an OutputError is bad input (exit 2)
 
-        def say(name: str) -> None:
-            if not quiet:
-                click.echo(f"running {name} ...", err=True)
+        bars: list[Progress] = []
+
+        def say(stage: str) -> Progress | None:
+            for bar in bars:
+                bar.close()
+            if quiet:
+                return None
+            if stage == "writing":
+                click.echo("writing comparison.md, comparison.json, comparison.png", err=True)
+                return None
+            k = len(bars) + 1
+            click.echo(f"running {stage} ({k}/{len(names)}) ...", err=True)
+            bars.append(Progress(f"{stage} ({k}/{len(names)})"))
+            return bars[-1]
 
         try:
             rows = compare(mission, names, out=out, duration=duration, progress=say)
         except OSError as exc:
             click.echo(f"error: cannot write {out}: {one_line(exc)}", err=True)
             raise SystemExit(EXIT_WRITE_FAILED) from None
+        finally:
+            for bar in bars:
+                bar.close()
         click.echo(markdown_table(rows), nl=False)
         click.echo(f"-> {out}/comparison.md, comparison.json, comparison.png")
 

@@ -26,6 +26,8 @@ class FileInputs:
         p = Path(name).expanduser()
         p = p if p.is_absolute() else self.base / p
         if not p.is_file():
+            if p.exists():  # /dev/zero, a directory, a pipe: never read (it may not end)
+                raise Invalid(loc, f"not a regular file: {p} is {file_kind(p)}")
             raise Invalid(loc, f"file not found: {p}")
         return p
 
@@ -81,3 +83,17 @@ class FileInputs:
         if img.size == 0 or not np.isfinite(img).all() or (img < 0).any():
             raise Invalid(loc, f"raster {path} must be non-empty with finite values >= 0")
         return img
+
+
+def file_kind(path: Path) -> str:
+    """What a path that is not a regular file is, in a few words (for an error message)."""
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        return f"cannot be read: {exc.strerror or exc}"
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+             (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a named pipe"),
+             (stat.S_ISSOCK, "a socket"))  # fmt: skip
+    return next((what for test, what in kinds if test(mode)), "not a regular file")

@@ -25,6 +25,7 @@ from pydantic import ValidationError
 
 from ..sim.scenario import Scenario
 from .build import Builder
+from .build_files import file_kind
 from .spec import Invalid, ScenarioSpec, _problem, key_path
 
 
@@ -86,12 +87,19 @@ def load_scenario(source: str | os.PathLike) -> Scenario:
             path = bundled_path(source)
             label = str(path)
         elif path.exists():
-            raise ScenarioError(label, "", "not a file")
+            raise ScenarioError(label, "", f"not a regular file ({file_kind(path)})")
         else:
             raise ScenarioError("", "", _not_found(str(source)))
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                label, "", f"too large for a scenario file: {size:,} bytes (at most "
+                f"{MAX_FILE_BYTES:,}; put large arrays in .npy files it names)"
+            )  # fmt: skip
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        data = tomllib.loads(raw.decode("utf-8").removeprefix("\ufeff"))  # a BOM is no statement
     except tomllib.TOMLDecodeError as exc:
         raise _toml_error(label, exc) from None
     except RecursionError:  # tomllib recurses once per nesting level
@@ -147,6 +155,7 @@ def scenario_from_dict(
 
 
 MAX_DEPTH = 32  # tables and lists inside each other: a scenario needs about 6
+MAX_FILE_BYTES = 64 * 1024 * 1024  # 64 MiB of TOML: about two million agents' positions
 
 
 def _too_deep(data: Any) -> tuple | None:

@@ -25,7 +25,6 @@ from .text import printable
 if TYPE_CHECKING:
     from ..sim.result import Result
 
-MAX_NUMBERED = 30  # agents labelled with their number (more would hide the picture)
 TRAIL = 12  # frames of trail behind each agent
 
 
@@ -79,7 +78,7 @@ class _Scene:
         from matplotlib.collections import LineCollection
         from matplotlib.figure import Figure
 
-        from .plot_base import _colour, _extent, _thin_agents
+        from .plot_base import MAX_NUMBERED, _colour, _extent, _thin_agents
 
         self.result = result
         sc = result.scenario

@@ -56,16 +56,42 @@ def json_table(rows: Sequence[Mapping[str, Any]], mission: str) -> str:
     return json.dumps(doc, indent=2) + "\n"
 
 
+# Laws get dark colours, each with its own line style and marker, so that they never look
+# like the agents (bright tab10/tab20 colours, numbered) in the panels below.
+LAW_STYLES = (
+    ("#000000", "-", "o"),
+    ("#8c510a", "--", "s"),
+    ("#35978f", "-.", "^"),
+    ("#762a83", ":", "D"),
+    ("#b2182b", (0, (5, 1.5, 1, 1.5, 1, 1.5)), "v"),
+    ("#4d4d4d", (0, (8, 2)), "P"),
+)
+
+
+_SYMBOLS = {"o": "○", "s": "□", "^": "△", "D": "◇", "v": "▽", "P": "+"}  # in panel titles
+
+
+def law_style(i: int) -> dict[str, Any]:
+    """The ``i``-th law's colour, line style and marker (repeating past six laws)."""
+    colour, ls, marker = LAW_STYLES[i % len(LAW_STYLES)]
+    return {"color": colour, "ls": ls, "marker": marker}
+
+
 def comparison_figure(results: Mapping[str, Result], title: str = "") -> Figure:
-    """Every law's cost J against time (top), and each law's final configuration below."""
-    from .plot import _pyplot, plot_trajectories
+    """Every law's cost J against time (top), and each law's final configuration below (its
+    frame and title in the law's colour and marker; the agents numbered in their own colours,
+    as in figure.png); one legend for the markers of the panels."""
+    from matplotlib.lines import Line2D
+
+    from .plot import _pyplot, legend_handles, plot_trajectories
+    from .text import printable
 
     plt = _pyplot()
     n = len(results)
     cols = min(n, 3)
     rows = math.ceil(n / cols)
-    fig = plt.figure(figsize=(4.0 * cols, 3.2 + 3.6 * rows), layout="constrained")
-    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[0.9] + [1.0] * rows)
+    fig = plt.figure(figsize=(4.0 * cols, 3.6 + 3.6 * rows), layout="constrained")
+    grid = fig.add_gridspec(rows + 2, cols, height_ratios=[0.9] + [1.0] * rows + [0.12])
     ax = fig.add_subplot(grid[0, :])
     import numpy as np
 
@@ -73,19 +99,39 @@ def comparison_figure(results: Mapping[str, Result], title: str = "") -> Figure:
     floor = 1e-12  # a cost of exactly 0 (every target met) is drawn at the floor
     log = costs.max() > 100 * max(costs.min(), floor)
     for i, (law, res) in enumerate(results.items()):
-        ax.plot(res.time, np.maximum(res.cost, floor) if log else res.cost,
-                color=f"C{i}", lw=1.8, label=law)  # fmt: skip
+        style = law_style(i)
+        every = max(1, len(res.time) // 8)
+        ax.plot(res.time, np.maximum(res.cost, floor) if log else res.cost, lw=1.8, ms=5,
+                markevery=(i * every // max(n, 1), every), mfc="white", label=law,
+                **style)  # fmt: skip
     if log:
         ax.set_yscale("log")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("mission cost J" + (f" (floored at {floor:g})" if log else ""))
-    ax.set_title(title or "cost against time", loc="left")
+    ax.set_title(printable(title) or "cost against time", loc="left")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.legend(title="law", fontsize="small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    handles: dict[str, Any] = {}
     for i, (law, res) in enumerate(results.items()):
         sub = fig.add_subplot(grid[1 + i // cols, i % cols])
-        plot_trajectories(res, sub, background="desired", legend=False)
-        sub.set_title(f"{law}: J = {res.cost[-1]:.3g}", fontsize="medium")
+        art = plot_trajectories(res, sub, background="desired", legend=False)
+        for h in legend_handles(res, art):
+            handles.setdefault(h.get_label(), h)
+        style = law_style(i)
+        for spine in sub.spines.values():
+            spine.set_edgecolor(style["color"])
+            spine.set_linewidth(2.0)
+        mark = _SYMBOLS.get(style["marker"], "")
+        sub.set_title(f"{mark} {law}: J = {res.cost[-1]:.3g}".strip(), fontsize="medium",
+                      color=style["color"], fontweight="bold")  # fmt: skip
+    handles["agent i (colour, number)"] = Line2D([], [], color="C0", lw=1.6, marker="o",
+                                                 mfc="white", label="agent track")  # fmt: skip
+    ax_key = fig.add_subplot(grid[-1, :])
+    ax_key.axis("off")
+    key = "panels: each agent in its colour with its number at its start"
+    ax_key.legend(handles=list(handles.values()), labels=list(handles), loc="center",
+                  ncol=min(len(handles), 4), fontsize="small", frameon=False,
+                  title=key)  # fmt: skip
     return fig
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..sim.laws import GRADIENT, POTENTIAL
 from ..sim.state import Mode, Status
-from .plot_base import _MODE_CATS, _axes, _check_task, _extent
+from .plot_base import _MODE_CATS, MAX_NUMBERED, _axes, _check_task, _colour, _extent
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -89,8 +89,12 @@ def _raster(ax: Axes, result: Result, codes: np.ndarray, colours: list, labels: 
     ax.set_ylabel("agent")
     from matplotlib.ticker import MaxNLocator
 
-    if n <= 6:
+    if n <= MAX_NUMBERED:  # every row named, in its agent's colour on the tracks
         ax.set_yticks(range(n))
+        ax.tick_params(axis="y", labelsize="small" if n > 12 else "medium")
+        for i, tick in enumerate(ax.get_yticklabels()):
+            tick.set_color(_colour(i, n))
+            tick.set_fontweight("bold")
     else:
         ax.yaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
     present = np.unique(codes)

@@ -23,6 +23,7 @@ from .panels import plot_cost, plot_error_surface, plot_membership, plot_modes
 from .plot_base import (
     _DPI,
     MAX_CONTOUR_CELLS,
+    MAX_NUMBERED,
     MAX_TRACK_POINTS,
     MAX_TRACKS,
     _axes,
@@ -35,6 +36,7 @@ from .plot_base import (
     _reach,
     _thin_agents,
 )
+from .text import printable
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -56,12 +58,12 @@ def plot_trajectories(
 
     ``background``: ``"current"`` (the final coverage D, default), ``"desired"`` (D*),
     ``"error"`` (E = D* − D) or None. The desired DF is outlined at half its maximum either
-    way. Tracks start at a circle and end at a square, or at a cross for a lost agent; moving
+    way. Tracks start at a circle (with the agent's number, up to MAX_NUMBERED agents) and end
+    at a square, or at a cross for a lost agent; moving
     targets' paths are dashed; an agent that turned has an arrow for its final heading.
     Returns the artists by kind (a dict of lists).
     """
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle, Patch
+    from matplotlib.patches import Circle
     from matplotlib.patheffects import withStroke
 
     ax = _axes(ax)
@@ -81,6 +83,7 @@ def plot_trajectories(
         "targets": [],
         "reach": [],
         "target_paths": [],
+        "numbers": [],
     }
 
     if background is not None:
@@ -170,6 +173,7 @@ def plot_trajectories(
     span = max(x1 - x0, y1 - y0)
     drawn = _thin_agents(n)
     few = len(drawn) == n
+    numbered = n <= MAX_NUMBERED
     if not few:  # a huge swarm: every agent's end in one artist, a sample of the tracks
         _swarm_ends(ax, pos, lost, artists)
     step = max(1, len(pos) // MAX_TRACK_POINTS)
@@ -197,6 +201,12 @@ def plot_trajectories(
         (e,) = ax.plot(*last, ls="none", **end)
         artists["starts"].append(s)
         artists["ends"].append(e)
+        if numbered:  # its number at its start, as in the mode panel's rows
+            halo = [withStroke(linewidth=2.5, foreground="white")]
+            label = ax.annotate(str(int(a)), first, xytext=(4, 4), textcoords="offset points",
+                                color=c, fontsize="small", fontweight="bold", zorder=7.5,
+                                path_effects=halo)  # fmt: skip
+            artists["numbers"].append(label)
         th = result.headings[ok, a]
         if oriented[a]:  # its DF turns with it: show where it faces at the end
             arrow = ax.annotate(
@@ -215,36 +225,9 @@ def plot_trajectories(
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     name = f" — task {result.task_names[task]}" if len(result.task_names) > 1 else ""
-    ax.set_title(f"{sc.name}: trajectories ({result.law}){name}")
+    ax.set_title(f"{printable(sc.name)}: trajectories ({result.law}){name}")
     if legend:
-        handles = [
-            Line2D([], [], marker="o", ls="none", mfc="white", mec="0.2", label="start"),
-            Line2D([], [], marker="s", ls="none", mfc="0.5", mec="black", label="end"),
-        ]
-        if lost.any():
-            handles.append(
-                Line2D([], [], marker="X", ls="none", mfc="0.5", mec="black", ms=8, label="lost")
-            )
-        if artists["targets"]:
-            handles.append(
-                Line2D([], [], marker="x", ls="none", color="black", mew=2, label="target")
-            )
-        if artists["target_paths"]:
-            handles.append(Line2D([], [], ls="--", color="black", label="target path"))
-        if artists["reach"]:
-            handles.append(
-                Line2D(
-                    [], [], ls=":", color="black", marker="o", ms=11, mfc="none", mew=0,
-                    label="target DF reach (σ or support)",
-                )
-            )  # fmt: skip
-        for k, name in enumerate(result.task_names):
-            if multi and result.final_desired[k].max() > 0:
-                handles.append(Line2D([], [], ls="--", color=f"C{k}", label=f"D* {name} (outline)"))
-        if artists["zones"]:
-            handles.append(Patch(fc="0.35", ec="black", hatch="//", label="keep-out zone"))
-        if artists["desired"] and not multi:
-            handles.append(Line2D([], [], ls="--", color="#c0392b", label="D* (outline)"))
+        handles = legend_handles(result, artists)
         # below the axes: the legend never hides a target or a track
         artists["legend"] = ax.legend(
             handles=handles,
@@ -255,6 +238,43 @@ def plot_trajectories(
             frameon=False,
         )
     return artists
+
+
+def legend_handles(result: Result, artists: dict[str, Any]) -> list:
+    """The legend entries of a trajectory panel: what its markers and lines mean (start, end,
+    lost, target, paths, reach, zones, D* outlines), for the kinds drawn in ``artists``."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    multi = len(result.task_names) > 1
+    lost = result.status[-1] == Status.LOST
+    handles = [
+        Line2D([], [], marker="o", ls="none", mfc="white", mec="0.2", label="start"),
+        Line2D([], [], marker="s", ls="none", mfc="0.5", mec="black", label="end"),
+    ]
+    if lost.any():
+        handles.append(
+            Line2D([], [], marker="X", ls="none", mfc="0.5", mec="black", ms=8, label="lost")
+        )
+    if artists["targets"]:
+        handles.append(Line2D([], [], marker="x", ls="none", color="black", mew=2, label="target"))
+    if artists["target_paths"]:
+        handles.append(Line2D([], [], ls="--", color="black", label="target path"))
+    if artists["reach"]:
+        handles.append(
+            Line2D(
+                [], [], ls=":", color="black", marker="o", ms=11, mfc="none", mew=0,
+                label="target DF reach (σ or support)",
+            )
+        )  # fmt: skip
+    for k, name in enumerate(result.task_names):
+        if multi and result.final_desired[k].max() > 0:
+            handles.append(Line2D([], [], ls="--", color=f"C{k}", label=f"D* {name} (outline)"))
+    if artists["zones"]:
+        handles.append(Patch(fc="0.35", ec="black", hatch="//", label="keep-out zone"))
+    if artists["desired"] and not multi:
+        handles.append(Line2D([], [], ls="--", color="#c0392b", label="D* (outline)"))
+    return handles
 
 
 def _swarm_ends(ax: Axes, pos: np.ndarray, lost: np.ndarray, artists: dict) -> None:
@@ -385,6 +405,7 @@ __all__ = [
     "MAX_TRACKS",
     "MAX_TRACK_POINTS",
     "figure_for",
+    "legend_handles",
     "plot_communication_graph",
     "plot_cost",
     "plot_error_surface",

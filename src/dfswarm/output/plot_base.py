@@ -28,6 +28,7 @@ _DPI = 130
 MAX_TRACKS = 500  # a huge swarm: this many tracks drawn (evenly chosen), every agent's end
 MAX_TRACK_POINTS = 400  # samples per drawn track
 MAX_CONTOUR_CELLS = 1000  # per axis, for the D* outline
+MAX_NUMBERED = 30  # agents labelled with their number on tracks, mode rows and animations
 
 
 def _pyplot():
