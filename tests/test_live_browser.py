@@ -65,15 +65,74 @@ def _until(predicate, limit: float = 10.0):
 
 
 def _to_px(page, x, y):
-    """Page coordinates of domain point (x, y) on the field canvas (domain [-10, 10]^2)."""
+    """Page coordinates of domain point (x, y) on the field canvas (the page's own mapping
+    into its plot box, scaled from canvas pixels to the canvas' size on the page)."""
     box = page.locator("#field").bounding_box()
-    return box["x"] + (x + 10) / 20 * box["width"], box["y"] + (10 - y) / 20 * box["height"]
+    cx, cy, width, height = page.evaluate(
+        "([x, y]) => [...toPx(x, y), field.width, field.height]", [x, y]
+    )
+    return box["x"] + cx * box["width"] / width, box["y"] + cy * box["height"] / height
+
+
+# pixels of a canvas region that are dark (a drawn line or dot), per column of the region
+_DARK_COLUMNS = """([id, left, top, right, bottom]) => {
+  const c = document.getElementById(id);
+  const d = c.getContext("2d").getImageData(left, top, right - left, bottom - top).data;
+  const w = right - left, cols = new Array(w).fill(0);
+  for (let p = 0; p < d.length / 4; p++) {
+    if (d[4 * p] < 90 && d[4 * p + 1] < 90 && d[4 * p + 2] < 90) cols[p % w]++;
+  }
+  return cols;
+}"""
 
 
 def test_page_loads_without_console_errors(page):
     page.wait_for_timeout(300)
     assert page.errors == []
     assert "dfswarm live: example" in page.text_content("#title")
+
+
+def test_field_has_axes_scale_bar_and_colour_legend(page):
+    """The plot box sits inside the canvas with room for tick labels; the domain's corners map
+    onto its corners; the legend shows both colour scales with the frame's largest value."""
+    left, top, w, h = page.evaluate(
+        "(() => { const b = plotBox(); return [b.left, b.top, b.w, b.h]; })()"
+    )
+    assert left >= 40 and top >= 0 and w > 500 and abs(w - h) < 1  # a square domain: square box
+    assert page.evaluate("toPx(-10, 10)") == [left, top]
+    assert page.evaluate("toPx(10, -10)") == [left + w, top + h]
+    # tick labels and axis titles are drawn in the margins (dark pixels left of and below it)
+    margin_left = page.evaluate(_DARK_COLUMNS, ["field", 0, int(top), int(left) - 2, int(top + h)])
+    below = page.evaluate(_DARK_COLUMNS, ["field", int(left), int(top + h) + 6, int(left + w),
+                                          int(top + h) + 36])  # fmt: skip
+    assert sum(margin_left) > 100 and sum(below) > 100
+    for key in ("legend-dstar-max", "legend-error-max"):
+        assert float(page.text_content(f"#{key}")) > 0
+    assert "linear-gradient" in page.eval_on_selector("#legend-dstar", "e => e.style.background")
+
+
+def test_cost_chart_draws_from_the_first_frame(live, page):
+    """A page opened on a paused mission draws J from its first frame (a dot with axes); once
+    running, the J line spans the chart."""
+    _api(live, "/api/run", {"action": "pause"})
+    fresh = page.context.browser.new_page(viewport={"width": 1000, "height": 860})
+    try:
+        fresh.goto(live.url("/"))
+        fresh.wait_for_function("document.getElementById('status').textContent.includes('paused')")
+        fresh.wait_for_function("history.length >= 1")
+        box = fresh.evaluate("[CM.left, CM.top, chart.width - CM.right, chart.height - CM.bottom]")
+        inside = [int(box[0]) + 2, int(box[1]) + 2, int(box[2]) - 2, int(box[3]) - 2]
+        assert sum(fresh.evaluate(_DARK_COLUMNS, ["chart", *inside])) > 0  # the first J
+        axis = fresh.evaluate(_DARK_COLUMNS, ["chart", 0, 0, int(box[0]) - 2, int(box[3])])
+        assert sum(axis) > 20  # the y tick labels and the axis title
+        _api(live, "/api/run", {"action": "resume"})
+        fresh.wait_for_function("history.length >= 20")
+        cols = fresh.evaluate(_DARK_COLUMNS, ["chart", *inside])
+        drawn = [i for i, c in enumerate(cols) if c]
+        assert drawn and drawn[-1] - drawn[0] > 0.8 * len(cols)  # from the first time to now
+    finally:
+        _api(live, "/api/run", {"action": "pause"})
+        fresh.close()
 
 
 def test_canvas_moves_while_running_and_not_while_paused(page, live):

@@ -200,11 +200,24 @@ def reproduce(names: tuple[str, ...], out: Path, quiet: bool, overwrite: bool) -
     from ..output.io import run_directory
     from ..paper.reproduce import reproduce as _reproduce
 
+    if not quiet and not kernels_compiled():
+        click.echo("compiling the numerical kernels (first run only, cached afterwards)", err=True)
+    bars: list[Progress] = []
+
+    def bar(label: str) -> Progress:
+        for b in bars:
+            b.close()
+        bars.append(Progress(label))
+        return bars[-1]
+
     with run_directory(out, overwrite=overwrite) as stage:
         try:  # no names, or "all": every figure (reproduce.figure_names decides)
-            report = _reproduce(list(names) or None, stage, quiet=quiet)
+            report = _reproduce(list(names) or None, stage, quiet=quiet, progress=bar)
         except (ValueError, LookupError) as exc:  # an unknown name, a scenario that fails
             raise BadInput(exc) from None
+        finally:
+            for b in bars:
+                b.close()
     click.echo(f"reproduction report: {out / Path(report).name}")
 
 

@@ -94,15 +94,21 @@ def scenarios_for(figures: Iterable[str]) -> list[str]:
 
 
 def run_scenarios(
-    names: Iterable[str], log: Callable[[str], None] | None = None
+    names: Iterable[str],
+    log: Callable[[str], None] | None = None,
+    progress: Callable[[str], Callable[[int, int], None] | None] | None = None,
 ) -> dict[str, Result]:
-    """Load and simulate each bundled scenario; ``log`` gets one line per run."""
+    """Load and simulate each bundled scenario; ``log`` gets one line per run;
+    ``progress(label)`` may return a ``(step, steps)`` callback for that run."""
     from ..mission.load import load_scenario
     from ..sim.simulate import simulate
 
     results = {}
-    for name in names:
-        res = simulate(load_scenario(name))
+    names = list(names)
+    for k, name in enumerate(names):
+        steps = progress(f"{name} ({k + 1}/{len(names)})") if progress is not None else None
+        res = simulate(load_scenario(name), progress=steps)
+        getattr(steps, "close", lambda: None)()  # a bar ends before the run's line
         results[name] = res
         if log is not None:
             log(
@@ -386,10 +392,17 @@ def write_report(
     return write_atomic(out / REPORT, lambda p: p.write_text(text, encoding="utf-8"))
 
 
-def reproduce(names: list[str] | None, out: Path, *, quiet: bool = False) -> Path:
+def reproduce(
+    names: list[str] | None,
+    out: Path,
+    *,
+    quiet: bool = False,
+    progress: Callable[[str], Callable[[int, int], None] | None] | None = None,
+) -> Path:
     """Run the figures asked for (None or ["all"]: every one), save each run under
     ``out/<name>/`` with its paper-style picture ``<name>.png``, and write ``out/REPRODUCTION.md``.
-    Returns the report's path."""
+    Returns the report's path. Unless ``quiet``, a line on stderr says what each stage does;
+    ``progress(label)`` may return a ``(step, steps)`` callback for each run."""
     from ..output.plot import save_figure
     from .figures import comparison_figure, scenario_figure
 
@@ -402,13 +415,15 @@ def reproduce(names: list[str] | None, out: Path, *, quiet: bool = False) -> Pat
             print(msg, file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    results = run_scenarios(scenarios_for(figures), log)
-    for name, res in results.items():
+    results = run_scenarios(scenarios_for(figures), log, None if quiet else progress)
+    for k, (name, res) in enumerate(results.items()):
+        log(f"{name}: writing its run and pictures ({k + 1}/{len(results)}) ...")
         res.save(out / name)
         fig = scenario_figure(name, res)
         save_figure(fig, out / name / f"{name}.png")
     for f in figures:
         if f in COMPARISONS:
+            log(f"{f}: drawing the comparison of {', '.join(COMPARISONS[f])} ...")
             (out / f).mkdir(exist_ok=True)
             save_figure(comparison_figure(f, results), out / f / f"{f}.png")
             runs = ", ".join(f"../{r}/" for r in COMPARISONS[f])
@@ -417,6 +432,7 @@ def reproduce(names: list[str] | None, out: Path, *, quiet: bool = False) -> Pat
                 "this figure has no run of its own.\n",
                 encoding="utf-8",
             )
+    log("checking the paper's claims and writing REPRODUCTION.md ...")
     claims = check_claims(results)
     wanted = set(figures)
     claims = [c for c in claims if c.figure in wanted]

@@ -102,17 +102,89 @@ function connect() {
 }
 
 // ------------------------------------------------------------------ drawing
-function toPx(x, y) {
+// The domain is drawn in a plot box inside the canvas (equal scale on both axes), with axes
+// around it: ticks in domain units on the left and at the bottom.
+const MARGIN = { left: 52, right: 10, top: 10, bottom: 40 };
+function plotBox() {
   const [[x0, x1], [y0, y1]] = state.domain.bounds;
-  return [((x - x0) / (x1 - x0)) * field.width, ((y1 - y) / (y1 - y0)) * field.height];
+  const aw = field.width - MARGIN.left - MARGIN.right, ah = field.height - MARGIN.top - MARGIN.bottom;
+  const k = Math.min(aw / (x1 - x0), ah / (y1 - y0));
+  const w = k * (x1 - x0), h = k * (y1 - y0);
+  return { left: MARGIN.left + (aw - w) / 2, top: MARGIN.top + (ah - h) / 2, w, h, k };
+}
+function toPx(x, y) {
+  const [[x0], [, y1]] = state.domain.bounds;
+  const b = plotBox();
+  return [b.left + (x - x0) * b.k, b.top + (y1 - y) * b.k];
 }
 function toWorld(px, py) {
-  const [[x0, x1], [y0, y1]] = state.domain.bounds;
-  return [x0 + (px / field.width) * (x1 - x0), y1 - (py / field.height) * (y1 - y0)];
+  const [[x0], [, y1]] = state.domain.bounds;
+  const b = plotBox();
+  return [x0 + (px - b.left) / b.k, y1 - (py - b.top) / b.k];
 }
-function scale() {
-  const [[x0, x1]] = state.domain.bounds;
-  return field.width / (x1 - x0);
+function scale() { return plotBox().k; }  // canvas pixels per domain unit
+function niceStep(span, count) {  // 1, 2 or 5 times a power of ten, about span / count
+  const raw = span / Math.max(count, 1), p = 10 ** Math.floor(Math.log10(raw));
+  return [1, 2, 5, 10].map((m) => m * p).find((v) => v >= raw) || 10 * p;
+}
+function ticks(lo, hi, count) {
+  const step = niceStep(hi - lo, count), out = [];
+  for (let v = Math.ceil(lo / step - 1e-9) * step; v <= hi + 1e-9 * step; v += step) out.push(Math.abs(v) < 1e-12 * step ? 0 : v);
+  return out;
+}
+function label(v) { return Math.abs(v) >= 1e4 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(1) : String(+v.toPrecision(6)); }
+
+function drawAxes() {
+  const [[x0, x1], [y0, y1]] = state.domain.bounds;
+  const b = plotBox();
+  ctx.fillStyle = "#fff";  // the margins: a white frame around the plot box
+  ctx.fillRect(0, 0, field.width, b.top); ctx.fillRect(0, b.top + b.h, field.width, field.height);
+  ctx.fillRect(0, 0, b.left, field.height); ctx.fillRect(b.left + b.w, 0, field.width, field.height);
+  ctx.strokeStyle = "#444"; ctx.lineWidth = 1; ctx.strokeRect(b.left, b.top, b.w, b.h);
+  ctx.fillStyle = "#222"; ctx.font = "11px system-ui, sans-serif";
+  ctx.textAlign = "center"; ctx.textBaseline = "top";
+  for (const v of ticks(x0, x1, 6)) {
+    const [px] = toPx(v, y0);
+    ctx.beginPath(); ctx.moveTo(px, b.top + b.h); ctx.lineTo(px, b.top + b.h + 4); ctx.stroke();
+    ctx.fillText(label(v), px, b.top + b.h + 6);
+  }
+  ctx.fillText("x [domain units]", b.left + b.w / 2, b.top + b.h + 22);
+  ctx.textAlign = "right"; ctx.textBaseline = "middle";
+  for (const v of ticks(y0, y1, 6)) {
+    const [, py] = toPx(x0, v);
+    ctx.beginPath(); ctx.moveTo(b.left - 4, py); ctx.lineTo(b.left, py); ctx.stroke();
+    ctx.fillText(label(v), b.left - 6, py);
+  }
+  ctx.save(); ctx.translate(12, b.top + b.h / 2); ctx.rotate(-Math.PI / 2);
+  ctx.textAlign = "center"; ctx.fillText("y [domain units]", 0, 0); ctx.restore();
+  // a scale bar in the plot's lower left corner: about a fifth of its width, a round length
+  const len = niceStep((x1 - x0) / 5, 1), px = len * b.k;
+  const sx = b.left + 12, sy = b.top + b.h - 14;
+  ctx.fillStyle = "rgba(255,255,255,0.8)"; ctx.fillRect(sx - 6, sy - 16, px + 12, 24);
+  ctx.strokeStyle = "#111"; ctx.lineWidth = 2;
+  ctx.beginPath(); ctx.moveTo(sx, sy - 4); ctx.lineTo(sx, sy); ctx.lineTo(sx + px, sy); ctx.lineTo(sx + px, sy - 4); ctx.stroke();
+  ctx.lineWidth = 1; ctx.fillStyle = "#111"; ctx.textAlign = "center"; ctx.textBaseline = "bottom";
+  ctx.fillText(`${label(len)} unit${len === 1 ? "" : "s"}`, sx + px / 2, sy - 3);
+  ctx.textAlign = "start"; ctx.textBaseline = "alphabetic";
+}
+
+// the heat map's colours: D* as blue over white, max(0, E) as orange over that
+function heatColour(a, b) {
+  const blue = [255 - a * 195, 255 - a * 135, 255 - a * 35];
+  return [blue[0] * (1 - b) + 235 * b, blue[1] * (1 - b) + 110 * b, blue[2] * (1 - b) + 20 * b];
+}
+function showLegend(f) {  // the colour scales beside the field, in the frame's values
+  const top = Math.max(f.dmax, f.emax, 1e-12);
+  const ramp = (which) => {
+    const stops = [0, 0.25, 0.5, 0.75, 1].map((q) => {
+      const c = which === "d" ? heatColour(0.75 * q, 0) : heatColour(0, 0.85 * q);
+      return `rgb(${c.map(Math.round).join(",")}) ${100 * q}%`;
+    });
+    return `linear-gradient(to right, ${stops.join(", ")})`;
+  };
+  $("legend-dstar").style.background = ramp("d");
+  $("legend-error").style.background = ramp("e");
+  for (const id of ["legend-dstar-max", "legend-error-max"]) $(id).textContent = top.toPrecision(3);
 }
 
 function draw() {
@@ -125,17 +197,16 @@ function draw() {
   const top = Math.max(f.dmax, f.emax, 1e-12);
   const ds = f.dmax / top, es = f.emax / top;
   for (let p = 0; p < f.mw * f.mh; p++) {
-    const a = 0.75 * Math.min(1, (f.dstar[p] / 255) * ds);
-    const b = 0.85 * Math.min(1, (f.error[p] / 255) * es);
-    const blue = [255 - a * 195, 255 - a * 135, 255 - a * 35];
-    img.data[4 * p] = blue[0] * (1 - b) + 235 * b;
-    img.data[4 * p + 1] = blue[1] * (1 - b) + 110 * b;
-    img.data[4 * p + 2] = blue[2] * (1 - b) + 20 * b;
+    const c = heatColour(0.75 * Math.min(1, (f.dstar[p] / 255) * ds), 0.85 * Math.min(1, (f.error[p] / 255) * es));
+    img.data[4 * p] = c[0]; img.data[4 * p + 1] = c[1]; img.data[4 * p + 2] = c[2];
     img.data[4 * p + 3] = 255;
   }
   hctx.putImageData(img, 0, 0);
   ctx.imageSmoothingEnabled = true;
-  ctx.drawImage(heat, 0, 0, field.width, field.height);
+  const box = plotBox();
+  ctx.save();
+  ctx.beginPath(); ctx.rect(box.left, box.top, box.w, box.h); ctx.clip();  // agents stay inside
+  ctx.drawImage(heat, box.left, box.top, box.w, box.h);
   const s = scale();
   // keep-out zones and the communication graph, when the mission has them
   ctx.fillStyle = "rgba(80,80,80,0.35)";
@@ -189,6 +260,9 @@ function draw() {
     ctx.beginPath(); ctx.moveTo(px - 6, py - 6); ctx.lineTo(px + 6, py + 6);
     ctx.moveTo(px + 6, py - 6); ctx.lineTo(px - 6, py + 6); ctx.stroke(); ctx.lineWidth = 1;
   });
+  ctx.restore();
+  drawAxes();
+  showLegend(f);
   if (drag && drag.box) {
     ctx.strokeStyle = "#000"; ctx.setLineDash([4, 3]);
     ctx.strokeRect(drag.box[0], drag.box[1], drag.box[2] - drag.box[0], drag.box[3] - drag.box[1]);
@@ -199,28 +273,50 @@ function draw() {
     `${act} active of ${f.n} agents  ${f.running ? "running" : "paused"}${state.error ? "  " + state.error : ""}`;
 }
 
+// The cost chart: J (black) and each task's J_k (colours) against time, with axes; drawn from
+// the first frame on (one sample is a dot), its y axis from 0 to the largest cost seen.
+const CM = { left: 52, right: 12, top: 18, bottom: 30 };
 function drawChart() {
   const w = chart.width, h = chart.height;
   cctx.fillStyle = "#fff"; cctx.fillRect(0, 0, w, h);
-  if (history.length < 2) return;
-  const t0 = history[0][0], t1 = history[history.length - 1][0];
+  if (!history.length) return;
+  const pw = w - CM.left - CM.right, ph = h - CM.top - CM.bottom;
+  const t0 = history[0][0], t1 = Math.max(history[history.length - 1][0], t0 + 1e-9);
   let top = 0;
   for (const [, c, tc] of history) top = Math.max(top, c, ...tc);
-  top = top > 0 ? top : 1;
+  top = top > 0 ? top * 1.05 : 1;
+  const X = (t) => CM.left + ((t - t0) / (t1 - t0)) * pw;
+  const Y = (v) => CM.top + ph - (v / top) * ph;
+  cctx.strokeStyle = "#444"; cctx.lineWidth = 1; cctx.strokeRect(CM.left, CM.top, pw, ph);
+  cctx.fillStyle = "#222"; cctx.font = "11px system-ui, sans-serif";
+  cctx.textAlign = "right"; cctx.textBaseline = "middle";
+  for (const v of ticks(0, top, 3)) {
+    cctx.strokeStyle = "#e4e4e4"; cctx.beginPath(); cctx.moveTo(CM.left, Y(v)); cctx.lineTo(CM.left + pw, Y(v)); cctx.stroke();
+    cctx.fillText(label(v), CM.left - 5, Y(v));
+  }
+  cctx.textAlign = "center"; cctx.textBaseline = "top";
+  const span = t1 - t0 > 1e-6 ? ticks(t0, t1, 6) : [t0];
+  for (const t of span) cctx.fillText(label(t), X(t), CM.top + ph + 4);
+  cctx.fillText("time [s]", CM.left + pw / 2, CM.top + ph + 16);
+  cctx.save(); cctx.translate(11, CM.top + ph / 2); cctx.rotate(-Math.PI / 2);
+  cctx.fillText("cost J", 0, 0); cctx.restore();
   const line = (get, colour) => {
-    cctx.strokeStyle = colour; cctx.beginPath();
-    history.forEach((row, k) => {
-      const x = ((row[0] - t0) / Math.max(t1 - t0, 1e-9)) * (w - 10) + 5;
-      const y = h - 15 - (get(row) / top) * (h - 25);
-      k ? cctx.lineTo(x, y) : cctx.moveTo(x, y);
-    });
+    cctx.strokeStyle = colour; cctx.fillStyle = colour; cctx.lineWidth = 1.5;
+    if (history.length === 1) {  // one sample: a dot, so the chart is never blank
+      cctx.beginPath(); cctx.arc(X(t0), Y(get(history[0])), 3, 0, 2 * Math.PI); cctx.fill();
+      return;
+    }
+    cctx.beginPath();
+    history.forEach((row, k) => { k ? cctx.lineTo(X(row[0]), Y(get(row))) : cctx.moveTo(X(row[0]), Y(get(row))); });
     cctx.stroke();
   };
   const tasks = history[history.length - 1][2].length;
   if (tasks > 1) for (let k = 0; k < tasks; k++) line((r) => r[2][k] || 0, TASK_COLOURS[k % TASK_COLOURS.length]);
   line((r) => r[1], "#000");
-  cctx.fillStyle = "#333";
-  cctx.fillText(`J max ${top.toPrecision(3)}   t ${t0.toFixed(1)}–${t1.toFixed(1)} s`, 8, h - 3);
+  const last = history[history.length - 1];
+  cctx.fillStyle = "#000"; cctx.textAlign = "right"; cctx.textBaseline = "bottom";  // above the box
+  cctx.fillText(`J = ${last[1].toPrecision(4)} at t = ${last[0].toFixed(2)} s`, CM.left + pw, CM.top - 3);
+  cctx.textAlign = "start"; cctx.textBaseline = "alphabetic"; cctx.lineWidth = 1;
 }
 
 function showState() {
