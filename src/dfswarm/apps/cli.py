@@ -9,6 +9,7 @@ directory is complete or untouched (see :func:`dfswarm.output.io.run_directory`)
 
 from __future__ import annotations
 
+import functools
 import signal
 import sys
 
@@ -242,21 +243,57 @@ def bench(json_out: bool, plot: Path | None, quick: bool, threads: int | None) -
         check_output_file(plot)  # before the bench, not after it
 
     extra = {} if threads is None else {"threads": threads}
-    _bench(json_out=json_out, plot=plot, quick=quick, **extra)
+    _bench(json_out=json_out, plot=None if plot is None else str(plot), quick=quick, **extra)
 
 
 @main.command()
 @click.argument("name")
+@click.option(
+    "--out",
+    "out",
+    callback=out_path,
+    default=None,
+    help="Write NAME.toml and the data files it names into this directory (made if needed).",
+)
+@click.option("--overwrite", is_flag=True, help="Replace files already in --out.")
 @handled
-def show(name: str) -> None:
-    """Print the bundled scenario NAME's TOML (a file to start from: dfswarm show example)."""
-    from ..mission.load import bundled_path
+def show(name: str, out: Path | None, overwrite: bool) -> None:
+    """Print the bundled scenario NAME's TOML (a file to start from: dfswarm show example), or
+    with --out write it and every data file it reads (rasters, σ images) into a directory."""
+    import tomllib
+
+    from ..mission.load import bundled_path, data_files
 
     try:
         path = bundled_path(name)
     except ValueError as exc:
         raise BadInput(exc) from None
-    click.echo(path.read_text(encoding="utf-8"), nl=False)
+    text = path.read_text(encoding="utf-8")
+    files = data_files(tomllib.loads(text))
+    if out is None:
+        if files:  # the TOML alone does not validate without them
+            click.echo(f"# It reads {', '.join(files)} beside this file: "
+                       f"`dfswarm show {name} --out DIR` writes them all.")  # fmt: skip
+        click.echo(text, nl=False)
+        return
+    from ..output.io import write_atomic
+
+    targets = [(path, out / f"{name}.toml")]
+    targets += [(path.parent / f, out / f) for f in files]
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out} exists and is not a directory")
+    taken = [str(dst) for _, dst in targets if dst.exists() or dst.is_symlink()]
+    if taken and not overwrite:
+        raise BadInput(f"--out: {taken[0]} already exists (--overwrite replaces it)")
+    for _, dst in targets:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+    for src, dst in targets[::-1]:  # the data first: the scenario last, once it can validate
+        write_atomic(dst, functools.partial(_copy_bytes, src.read_bytes()))
+    click.echo(f"{name}: wrote {', '.join(str(dst) for _, dst in targets)}")
+
+
+def _copy_bytes(data: bytes, path: Path) -> None:
+    path.write_bytes(data)
 
 
 # The other commands, each in its own module (built on .common, never on this one): one line

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -52,6 +52,14 @@ from .spec import (
     _show,
     given,
 )
+
+_T = TypeVar("_T")
+
+
+def _given(value: _T | None) -> _T:
+    """A key the shape requires (checked just before, from the spec's ``_*_REQUIRED``)."""
+    assert value is not None
+    return value
 
 
 class Builder(FileInputs, SafetyInputs):
@@ -150,7 +158,7 @@ class Builder(FileInputs, SafetyInputs):
             )
         return grid
 
-    def _inside(self, points: Sequence[Sequence[float]], loc: Loc) -> np.ndarray:
+    def _inside(self, points: Sequence[Sequence[float]] | np.ndarray, loc: Loc) -> np.ndarray:
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         ok = self.grid.contains(p)
         if not ok.all():
@@ -177,15 +185,15 @@ class Builder(FileInputs, SafetyInputs):
         self._within_domain(f.radius, (*loc, "radius"))
         try:
             if f.shape == "gaussian":
-                return GaussianFootprint(f.amplitude, f.sigma, f.radius)
+                return GaussianFootprint(f.amplitude, _given(f.sigma), f.radius)
             if f.shape == "disk":
-                return DiskFootprint(f.amplitude, f.radius, f.edge)
+                return DiskFootprint(f.amplitude, _given(f.radius), f.edge)
         except ValueError as exc:
             raise Invalid(loc, str(exc)) from None
-        path = self._path(f.file, (*loc, "file"))
+        path = self._path(_given(f.file), (*loc, "file"))
         values = self._raster(path, (*loc, "file"))
         try:
-            return RasterFootprint(values * f.scale, f.cell, f.oriented, source=str(path))
+            return RasterFootprint(values * f.scale, _given(f.cell), f.oriented, source=str(path))
         except ValueError as exc:
             raise Invalid((*loc, "file"), str(exc)) from None
 
@@ -325,7 +333,8 @@ class Builder(FileInputs, SafetyInputs):
                 raise Invalid((*loc, key), f"missing required key (for a {r.shape!r} region)")
         sched = self._schedule(r, loc)
         if r.shape == "disk":
-            return DiskRegion((r.center[0], r.center[1]), r.radius, r.level, sched)
+            center = _given(r.center)
+            return DiskRegion((center[0], center[1]), _given(r.radius), r.level, sched)
         if r.shape == "polygon":
             return PolygonRegion(np.asarray(r.vertices, dtype=float), r.level, sched)
         bounds = None
@@ -334,7 +343,7 @@ class Builder(FileInputs, SafetyInputs):
             if not (x0 < x1 and y0 < y1):
                 raise Invalid((*loc, "bounds"), f"min must be < max (got {_show(r.bounds)})")
             bounds = ((x0, x1), (y0, y1))
-        img = self._image(r.file, (*loc, "file"))
+        img = self._image(_given(r.file), (*loc, "file"))
         return RasterRegion(img, r.level, bounds, sched)
 
     # ---------------------------------------------------------------- agents and laws

@@ -55,9 +55,10 @@ class FileInputs:
                     with Image.open(path) as img:  # reads the header only
                         shape = img.size
             except Image.DecompressionBombError:
+                bomb = 2 * (Image.MAX_IMAGE_PIXELS or 0)  # Pillow refuses past twice its limit
                 raise Invalid(
                     loc,
-                    f"raster {path} is too large: over {2 * Image.MAX_IMAGE_PIXELS:,} pixels "
+                    f"raster {path} is too large: over {bomb:,} pixels "
                     f"(at most {limit:,} for this {self.grid.nx} x {self.grid.ny} grid)",
                 ) from None
             except (OSError, UnidentifiedImageError) as exc:

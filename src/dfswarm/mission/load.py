@@ -66,6 +66,33 @@ def bundled_description(name: str) -> str:
     return text.splitlines()[0] if text else ""
 
 
+def data_files(data: Mapping[str, Any]) -> list[str]:
+    """The relative file names a parsed scenario reads (rasters of footprints and regions, σ
+    images), in file order, each once; absolute names are left out (they travel by themselves)."""
+    names: list[str] = []
+
+    def add(value: Any) -> None:
+        if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
+            if value not in names:
+                names.append(value)
+
+    def tables(value: Any) -> list[Mapping[str, Any]]:
+        return [t for t in value if isinstance(t, Mapping)] if isinstance(value, list) else []
+
+    footprints = data.get("footprints")
+    for fp in footprints.values() if isinstance(footprints, Mapping) else ():
+        if isinstance(fp, Mapping):
+            add(fp.get("file"))
+    tasks = [data, *tables(data.get("tasks"))]
+    for task in tasks:
+        for region in tables(task.get("regions")):
+            add(region.get("file"))
+    for settings in [data.get("task"), *tables(data.get("tasks"))]:
+        if isinstance(settings, Mapping):
+            add(settings.get("sigma"))
+    return names
+
+
 def _not_found(source: str) -> str:
     names = bundled_scenarios()
     return (
@@ -203,6 +230,7 @@ __all__ = [
     "ScenarioSpec",
     "bundled_path",
     "bundled_scenarios",
+    "data_files",
     "key_path",
     "load_scenario",
     "scenario_from_dict",

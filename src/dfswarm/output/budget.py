@@ -22,6 +22,7 @@ GRID_BYTES_PER_CELL = 80  # ten float64 grids per task while stepping (measured:
 BASE_BYTES = 200_000_000  # the process itself: Python, NumPy, SciPy, Numba and its kernels
 SAMPLE_BYTES_PER_AGENT = 8 * 3 + 1 + 1  # position (2) + heading as float64, mode, status
 ANNOUNCE_BYTES = 1 << 30  # say what a run takes once it passes 1 GiB (memory or output)
+TABLE_BYTES_PER_PAIR = 32  # what agent i knows of agent j: stamp, position (2), heading
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,9 @@ def estimate(scenario: Scenario, duration: float | None = None) -> Budget:
     record = samples * per_sample
     final = 2 * tasks * cells * 8
     memory = BASE_BYTES + tasks * cells * GRID_BYTES_PER_CELL + 2 * record + final
+    comm = getattr(scenario, "communication", None)
+    if comm is not None and not comm.is_global:  # n x n tables, and `delay` more in flight
+        memory += TABLE_BYTES_PER_PAIR * n * n * (2 + comm.delay)
     return Budget(memory=int(memory), output=int(record + final), samples=samples)
 
 
@@ -99,7 +103,14 @@ def check_budget(
         tasks = max(1, len(scenario.tasks))
         grid_bytes = tasks * (GRID_BYTES_PER_CELL + 16)
         fit_cells = (0.8 * avail - (b.memory - tasks * g.size * GRID_BYTES_PER_CELL)) / grid_bytes
-        if fit_cells >= 1:
+        comm = getattr(scenario, "communication", None)
+        n = scenario.n_agents + sum(len(e.add) for e in scenario.events if e.add is not None)
+        tables = 0 if comm is None or comm.is_global else TABLE_BYTES_PER_PAIR * n * n
+        if comm is not None and tables * (2 + comm.delay) > b.memory / 2:
+            hint = (f"the agents' communication tables take {_size(tables)} each, "
+                    f"{2 + comm.delay:,} of them with communication.delay = {comm.delay:,}: "
+                    "a shorter delay or fewer agents would fit")  # fmt: skip
+        elif fit_cells >= 1:
             hint = f"a domain.spacing of {math.sqrt(area / fit_cells):.3g} or more would fit"
         else:
             hint = "even the coarsest grid would not fit: record fewer samples or agents"

@@ -3,7 +3,7 @@ control mode and of task membership, and the final error surface."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -81,7 +81,7 @@ def _raster(ax: Axes, result: Result, codes: np.ndarray, colours: list, labels: 
         origin="lower",
         aspect="auto",
         interpolation="nearest",
-        extent=[t0, t1, -0.5, n - 0.5],
+        extent=(t0, t1, -0.5, n - 0.5),
         cmap=cmap,
         norm=norm,
     )
@@ -139,7 +139,8 @@ def plot_membership(result: Result, ax: Axes | None = None):
     combos = np.unique(bits)
     codes = np.searchsorted(combos, bits)
     names = result.task_names
-    labels, colours = [], []
+    labels: list[str] = []
+    colours: list[Any] = []
     tab = mpl.colormaps["tab10"]
     extra = len(names)  # one task: its colour (as in the cost plot); several: the next ones
     for b in combos:
@@ -168,7 +169,8 @@ def plot_error_surface(result: Result, ax: Axes | None = None, task: int = 0):
     lim = float(np.max(np.abs(E))) or 1.0
     title = f"final error E = D* − D ({result.task_names[task]})"
     if getattr(ax, "name", "") == "3d":
-        art = ax.plot_surface(
+        ax3d: Any = ax  # an Axes3D (mpl_toolkits.mplot3d)
+        art = ax3d.plot_surface(
             X,
             Y,
             E,
@@ -180,7 +182,7 @@ def plot_error_surface(result: Result, ax: Axes | None = None, task: int = 0):
             rcount=min(120, E.shape[0]),
             ccount=min(120, E.shape[1]),
         )
-        ax.set_zlabel("E")
+        ax3d.set_zlabel("E")
     else:
         art = ax.imshow(
             E.T,

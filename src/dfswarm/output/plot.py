@@ -191,7 +191,7 @@ def plot_trajectories(
         artists["tracks"].append(ln)
         if not few:
             continue
-        (s,) = ax.plot(*first, marker="o", ms=6, mfc="white", mec=c, mew=1.6, zorder=5)
+        (start,) = ax.plot(*first, marker="o", ms=6, mfc="white", mec=c, mew=1.6, zorder=5)
         # a lost agent's cross stays on top: it is the one thing not to miss
         end = (
             {"marker": "X", "ms": 9, "mfc": c, "mec": "black", "mew": 0.8, "zorder": 7}
@@ -199,14 +199,14 @@ def plot_trajectories(
             else {"marker": "s", "ms": 6, "mfc": c, "mec": "black", "mew": 0.6, "zorder": 6}
         )
         (e,) = ax.plot(*last, ls="none", **end)
-        artists["starts"].append(s)
+        artists["starts"].append(start)
         artists["ends"].append(e)
         if numbered:  # its number at its start, as in the mode panel's rows
             halo = [withStroke(linewidth=2.5, foreground="white")]
-            label = ax.annotate(str(int(a)), first, xytext=(4, 4), textcoords="offset points",
-                                color=c, fontsize="small", fontweight="bold", zorder=7.5,
-                                path_effects=halo)  # fmt: skip
-            artists["numbers"].append(label)
+            number = ax.annotate(str(int(a)), first, xytext=(4, 4), textcoords="offset points",
+                                 color=c, fontsize="small", fontweight="bold", zorder=7.5,
+                                 path_effects=halo)  # fmt: skip
+            artists["numbers"].append(number)
         th = result.headings[ok, a]
         if oriented[a]:  # its DF turns with it: show where it faces at the end
             arrow = ax.annotate(
@@ -216,7 +216,8 @@ def plot_trajectories(
                 arrowprops={"arrowstyle": "-|>", "color": c, "lw": 1.6, "shrinkA": 0},
                 zorder=6,
             )
-            arrow.arrow_patch.set_path_effects([withStroke(linewidth=3.2, foreground="white")])
+            if arrow.arrow_patch is not None:
+                arrow.arrow_patch.set_path_effects([withStroke(linewidth=3.2, foreground="white")])
             artists["headings"].append(arrow)
 
     ax.set_xlim(x0, x1)
@@ -248,7 +249,7 @@ def legend_handles(result: Result, artists: dict[str, Any]) -> list:
 
     multi = len(result.task_names) > 1
     lost = result.status[-1] == Status.LOST
-    handles = [
+    handles: list[Any] = [
         Line2D([], [], marker="o", ls="none", mfc="white", mec="0.2", label="start"),
         Line2D([], [], marker="s", ls="none", mfc="0.5", mec="black", label="end"),
     ]
@@ -283,22 +284,25 @@ def _swarm_ends(ax: Axes, pos: np.ndarray, lost: np.ndarray, artists: dict) -> N
     idx = np.where(seen.any(axis=0), len(pos) - 1 - np.argmax(seen[::-1], axis=0), 0)
     last = pos[idx, np.arange(pos.shape[1])]
     ok = seen.any(axis=0)
-    for mask, style in (
+    styles: tuple[tuple[np.ndarray, dict[str, Any]], ...] = (
         (ok & ~lost, {"marker": "s", "ms": 2.5, "mfc": "0.25", "mec": "none", "zorder": 6}),
         (ok & lost, {"marker": "X", "ms": 5, "mfc": "black", "mec": "none", "zorder": 7}),
-    ):
+    )
+    for mask, style in styles:
         if mask.any():
             artists["ends"].append(ax.plot(last[mask, 0], last[mask, 1], ls="none", **style)[0])
 
 
 def _draw_zones(ax: Axes, scenario) -> list:
     """The keep-out zones of ``[[obstacles]]`` (grey, hatched)."""
-    from matplotlib.patches import Circle, Polygon
+    from matplotlib.patches import Circle, Patch, Polygon
 
     cfg = getattr(scenario, "safety", None)
     out = []
     for z in cfg.zones if cfg is not None else ():
-        style = {"fc": "0.35", "ec": "black", "hatch": "//", "alpha": 0.6, "zorder": 3.5}
+        style: dict[str, Any] = {"fc": "0.35", "ec": "black", "hatch": "//", "alpha": 0.6,
+                                 "zorder": 3.5}  # fmt: skip
+        patch: Patch
         if hasattr(z, "radius"):
             patch = Circle(z.center, z.radius, **style)
         else:
@@ -326,7 +330,7 @@ def plot_communication_graph(result: Result, ax: Axes | None = None, sample: int
     d2 = ((q[:, None, :] - q[None, :, :]) ** 2).sum(-1)
     i, j = np.nonzero(np.triu(d2 <= c.range**2, 1))
     label = f"communication (range {c.range:g})"
-    lines = LineCollection(np.stack([q[i], q[j]], axis=1), colors="0.25", linewidths=0.5,
+    lines = LineCollection(list(np.stack([q[i], q[j]], axis=1)), colors="0.25", linewidths=0.5,
                            alpha=0.45, zorder=2, label=label)  # fmt: skip
     ax.add_collection(lines)
     return lines

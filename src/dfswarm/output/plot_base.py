@@ -77,9 +77,9 @@ def _circle_visible(centre, radius: float, bounds) -> bool:
     return bool(np.isfinite(radius) and near <= radius <= far)
 
 
-def _extent(result: Result) -> list[float]:
+def _extent(result: Result) -> tuple[float, float, float, float]:
     (x0, x1), (y0, y1) = result.scenario.grid.bounds
-    return [x0, x1, y0, y1]
+    return (x0, x1, y0, y1)
 
 
 def _reach(footprint) -> float:

@@ -41,7 +41,7 @@ def _umask() -> int:
     return mask
 
 
-def write_atomic(path: str | Path, write: Callable[[Path], None]) -> Path:
+def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp)`` and move the result to ``path`` only if it returns."""
     with atomic_path(path) as tmp:
         write(tmp)

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..core.tasks import DiskRegion
 from .measures import (
     COVER_TOL,
     covered,
@@ -161,9 +162,10 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
         far = far_agents(d)
         reached = bool(far) and all(inside_need(d, d.positions[-1, a]) for a in far)
         disk = d.scenario.tasks[0].regions[0]
-        dist = [float(np.linalg.norm(d.positions[-1, a] - disk.center)) for a in far]
+        assert isinstance(disk, DiskRegion)  # fig2d's region is a disk
+        gaps = [float(np.linalg.norm(d.positions[-1, k] - disk.center)) for k in far]
         add(Claim("fig2d", "under the switching law the far agent reaches the region",
-                  f"agent(s) {far} end {', '.join(f'{x:.2f}' for x in dist)} from the centre "
+                  f"agent(s) {far} end {', '.join(f'{x:.2f}' for x in gaps)} from the centre "
                   f"(region radius {disk.radius:g})", len(far) == 1 and reached))  # fmt: skip
         if "fig2b" in r:
             jb, jd = r["fig2b"].cost[-1], d.cost[-1]
@@ -201,10 +203,10 @@ def check_claims(results: Mapping[str, Result]) -> list[Claim]:
         add(Claim("fig4a", "a plateau in the cost while one agent uses the potential field and "
                   "the others already cover their targets; then the cost falls again", text,
                   bool(p is not None and p[1] - p[0] >= 5.0 and falls), "behaviour"))  # fmt: skip
-        gain, a, w, holder, t = detour(res)
+        gain, first, w, holder, t = detour(res)
         cov = covered(res)
         add(Claim("fig4a", "although initially more agents go to the same target, full "
-                  "assignment is achieved", f"agent {a} first closes {gain:.1f} on target {w} "
+                  "assignment is achieved", f"agent {first} first closes {gain:.1f} on target {w} "
                   f"(closest at {t:.1f} s), which agent {holder} takes; "
                   f"{int(cov.sum())}/{len(cov)} targets covered",
                   bool(gain >= 2.0 and cov.all()), "behaviour"))  # fmt: skip
@@ -389,7 +391,11 @@ def write_report(
                       f"[`{f}/trajectory.nc`]({f}/trajectory.nc), "
                       f"[overview figure]({pics[1]}).", ""]  # fmt: skip
     text = "\n".join(lines)
-    return write_atomic(out / REPORT, lambda p: p.write_text(text, encoding="utf-8"))
+    return write_atomic(out / REPORT, lambda p: _write(p, text))
+
+
+def _write(path: Path, text: str) -> None:
+    path.write_text(text, encoding="utf-8")
 
 
 def reproduce(
