@@ -53,7 +53,8 @@ class SingleIntegrator:
     def move(self, grid, positions, headings, velocities, command, turn, dt):
         speed = np.inf if self.max_speed is None else self.max_speed
         norm = np.hypot(command[:, 0], command[:, 1])
-        scale = np.where(norm > speed, speed / np.where(norm > 0, norm, 1.0), 1.0)
+        # speed / norm only where it is used: a tiny (subnormal) norm must not overflow
+        scale = np.divide(speed, norm, out=np.ones_like(norm), where=norm > speed)
         # (dt·u)·scale, in this order: the arithmetic of the earlier releases, bit for bit
         new = grid.clip(positions + dt * command * scale[:, None])
         return new, headings + dt * turn, command * scale[:, None]

@@ -115,6 +115,9 @@ class AssignmentLaw:
                 u[row] = self.assign_gain * (goals[goal_of[a]] - p[row])
         if self.assign_speed is not None:
             norm = np.hypot(u[:, 0], u[:, 1])
-            u *= np.minimum(1.0, self.assign_speed / np.maximum(norm, 1e-300))[:, None]
+            # the cap only where it binds: an agent on its goal (norm 0) must not overflow
+            cap = np.divide(self.assign_speed, norm, out=np.ones_like(norm),
+                            where=norm > self.assign_speed)  # fmt: skip
+            u *= cap[:, None]
         new = AssignmentState(baseline_modes(len(agents)), key, goal_of, peaks)
         return u, np.zeros(len(agents)), new
