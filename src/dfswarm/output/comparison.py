@@ -84,6 +84,7 @@ def comparison_figure(results: Mapping[str, Result], title: str = "") -> Figure:
     from matplotlib.lines import Line2D
 
     from .plot import _pyplot, legend_handles, plot_trajectories
+    from .plot_base import MAX_NUMBERED
     from .text import printable
 
     plt = _pyplot()
@@ -124,11 +125,12 @@ def comparison_figure(results: Mapping[str, Result], title: str = "") -> Figure:
         mark = _SYMBOLS.get(style["marker"], "")
         sub.set_title(f"{mark} {law}: J = {res.cost[-1]:.3g}".strip(), fontsize="medium",
                       color=style["color"], fontweight="bold")  # fmt: skip
-    handles["agent i (colour, number)"] = Line2D([], [], color="C0", lw=1.6, marker="o",
-                                                 mfc="white", label="agent track")  # fmt: skip
+    numbered = max(r.positions.shape[1] for r in results.values()) <= MAX_NUMBERED
+    track = "agent i (colour, number)" if numbered else "agent track (its colour)"
+    handles[track] = Line2D([], [], color="C0", lw=1.6, marker="o", mfc="white")
     ax_key = fig.add_subplot(grid[-1, :])
     ax_key.axis("off")
-    key = "panels: each agent in its colour with its number at its start"
+    key = "panels: each agent in its own colour" + (", numbered at its start" if numbered else "")
     ax_key.legend(handles=list(handles.values()), labels=list(handles), loc="center",
                   ncol=min(len(handles), 4), fontsize="small", frameon=False,
                   title=key)  # fmt: skip
