@@ -215,8 +215,9 @@ def test_bad_option_is_a_usage_error(tmp_path):
 def test_reproduce_is_wired(tmp_path, monkeypatch):
     calls = []
 
-    def fake(names, out, *, quiet=False):
+    def fake(names, out, *, quiet=False, progress=None):
         calls.append((names, Path(out), quiet))
+        assert quiet or callable(progress)  # a bar per run, unless --quiet
         (Path(out) / "REPRODUCTION.md").write_text(f"{names}")
         return Path(out) / "REPRODUCTION.md"
 

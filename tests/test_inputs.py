@@ -545,3 +545,14 @@ def test_reproduce_and_compare_say_what_they_do(tmp_path):
     assert "writing comparison.md, comparison.json, comparison.png" in said
     assert math.isfinite(json.loads((tmp_path / "c" / "comparison.json").read_text())
                          ["rows"][0]["final_cost"])  # fmt: skip
+
+
+def test_names_are_bounded_and_long_keys_shortened_in_messages(tmp_path):
+    path = tmp_path / "m.toml"
+    path.write_text(BASE.replace('name = "tiny"', 'name = "' + "x" * 201 + '"'))
+    _one_error(_invoke("validate", path), 2, "m.toml: name: takes at most 200 characters (got 201)")
+    path.write_text(BASE.replace("[footprints.sensor]", "[footprints." + "s" * 5000 + "]"))
+    line = _one_error(_invoke("validate", path), 2, "the name takes at most 200 characters")
+    assert len(line) < 250 and '"' + "s" * 57 + '..."' in line
+    path.write_text(BASE.replace("[footprints.sensor]", '[footprints.""]'))
+    _one_error(_invoke("validate", path), 2, 'footprints."": the name must not be empty')

@@ -111,7 +111,8 @@ def run(
     from ..sim.simulate import simulate
     from ..sim.simulator import SimulationError
 
-    sc = load(scenario)
+    with phase(f"loading {printable(scenario)}", enabled=not quiet):  # a huge file takes a while
+        sc = load(scenario)
     name = printable(sc.name)
     if duration is not None:
         check_duration(duration, sc.dt)

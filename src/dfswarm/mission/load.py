@@ -171,7 +171,10 @@ def scenario_from_dict(
         problem = _problem(err)
         if err["type"] == "extra_forbidden":
             problem += _did_you_mean(err["loc"][-1])
-        raise ScenarioError(source, key_path(tuple(err["loc"])), problem) from None
+        loc = tuple(err["loc"])
+        if loc and loc[-1] == "[key]":  # pydantic's mark for a table's key: the name itself
+            loc, problem = loc[:-1], f"the name {problem}"
+        raise ScenarioError(source, key_path(loc), problem) from None
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     try:
         return Builder(spec, source, base).build()

@@ -126,7 +126,8 @@ Angle = Annotated[float, ANGLE]
 Seed = Annotated[int, Field(ge=0), SEED]
 Index = Annotated[int, Field(ge=0), INDEX]
 Steps = Annotated[int, Field(ge=1), COUNT]
-Name = Annotated[str, Field(min_length=1)]
+MAX_NAME = 200  # characters: a name is shown on every progress line and in titles
+Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME)]
 Coordinate = Annotated[float, COORDINATE]
 Point = Annotated[list[Coordinate], _exactly(2, "a point [x, y]")]
 Points = Annotated[list[Point], Field(min_length=1)]
@@ -195,13 +196,13 @@ class VehicleSpec(_Table):
 
 class AgentSpec(_Table):
     footprint: Name | None = None
-    tasks: dict[str, Name] | None = None
+    tasks: dict[Name, Name] | None = None
     primary: Name | None = None
-    weights: dict[str, Weight] | None = None
+    weights: dict[Name, Weight] | None = None
     positions: Points
     headings: Any = None  # a number or one per agent: checked when the group is built
     max_speed: Speed | None = None
-    name: str = ""
+    name: Annotated[str, Field(max_length=MAX_NAME)] = ""
     controller: ControllerSpec | None = None
     vehicle: VehicleSpec | None = None
 
@@ -250,7 +251,7 @@ class SimulationSpec(_Table):
 
 class ReassignSpec(_Table):
     agents: Annotated[list[Index], Field(min_length=1)]
-    tasks: dict[str, Name] | None = None
+    tasks: dict[Name, Name] | None = None
     footprint: Name | None = None
     primary: Name | None = None
 
@@ -299,7 +300,7 @@ class ScenarioSpec(_Table):
     name: Name | None = None
     description: str = ""
     domain: DomainSpec
-    footprints: dict[str, FootprintSpec]
+    footprints: dict[Name, FootprintSpec]
     agents: Annotated[list[AgentSpec], Field(min_length=1)]
     targets: list[TargetSpec] | None = None
     regions: list[RegionSpec] | None = None
@@ -348,6 +349,8 @@ def key_path(loc: Loc) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
+            if len(part) > 60:  # a hostile key: enough of it to find it
+                part = part[:57] + "..."
             name = part if re.fullmatch(r"[A-Za-z0-9_-]+", part) else f'"{part}"'
             out += f".{name}" if out else name
     return out
@@ -420,6 +423,8 @@ def _problem(err: Mapping[str, Any]) -> str:
         return f"needs at least {ctx['min_length']} items (got {ctx['actual_length']})"
     if kind == "too_long":
         return f"takes at most {ctx['max_length']} items (got {ctx['actual_length']})"
+    if kind == "string_too_long":  # (the value itself is not repeated: it is long)
+        return f"takes at most {ctx['max_length']} characters (got {len(err.get('input', ''))})"
     if kind == "string_too_short":
         return "must not be empty"
     if kind == "literal_error":
