@@ -247,7 +247,7 @@ def test_reproduce_is_wired(tmp_path, monkeypatch):
 
 
 def test_reproduce_unknown_name_is_bad_input(tmp_path, monkeypatch):
-    def fake(names, out, *, quiet=False):
+    def fake(names, out, *, quiet=False, progress=None):
         raise ValueError(f"unknown figure {names[0]!r}")
 
     monkeypatch.setitem(

@@ -851,7 +851,7 @@ def run(quick: bool = False, log=print, threads: int | None = None) -> dict:
     return res
 
 
-def main(json_out: bool = False, plot: str | None = None, quick: bool = False,
+def main(json_out: bool = False, plot: str | Path | None = None, quick: bool = False,
          threads: int | None = None) -> dict:  # fmt: skip
     """``dfswarm bench``: run, print the table (or JSON with ``json_out``), optionally plot."""
     log = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if json_out else print

@@ -244,7 +244,7 @@ def bench(json_out: bool, plot: Path | None, quick: bool, threads: int | None) -
         check_output_file(plot)  # before the bench, not after it
 
     extra = {} if threads is None else {"threads": threads}
-    _bench(json_out=json_out, plot=None if plot is None else str(plot), quick=quick, **extra)
+    _bench(json_out=json_out, plot=plot, quick=quick, **extra)
 
 
 @main.command()
