@@ -611,7 +611,7 @@ def test_multi_task_figure_has_one_panel_per_task(tmp_path):
 def test_interrupted_reproduce_leaves_nothing(tmp_path, monkeypatch):
     import types
 
-    def fake(names, out, *, quiet=False):
+    def fake(names, out, *, quiet=False, progress=None):
         (Path(out) / "fig2a").mkdir()
         (Path(out) / "fig2a" / "summary.json").write_text("{}")
         raise KeyboardInterrupt  # before REPRODUCTION.md

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from ..common import handled
+
 
 @click.command()
 @click.argument("scenario", default="example")
@@ -31,6 +33,7 @@ import click
     show_default=True,
     help="Where the page's 'save on server' buttons write.",
 )
+@handled  # a warning as one line, a bug as one line (exit 70); the rest is handled here
 def serve(scenario: str, port: int, host: str, no_browser: bool, save_dir: Path) -> None:
     """Run SCENARIO live in the browser: paint demand, drag targets, add and lose agents,
     change the law and its gains while the swarm moves."""
