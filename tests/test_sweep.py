@@ -124,15 +124,16 @@ def test_a_failed_run_is_recorded_and_the_sweep_goes_on(base, cluster):
     pa = pytest.importorskip("pyarrow.parquet")
     f = _sweep(base, """
 [parameters]
-"controller.alpha" = [1.0, 1e300]
+"controller.alpha" = [1.0, 1e9]
 controller.law = ["switching", "gradient"]
 """)  # fmt: skip
     res = sweep(f, base / "out", scheduler=cluster.scheduler_address)
     assert res["runs"] == 4 and res["failed"] == 2
     runs = _runs(base / "out")
     bad = [r for r in runs if r["status"] == "failed"]
-    # alpha = 1e300 passes validation but throws the agents out of any domain when run
-    assert {r["params"]["controller.alpha"] for r in bad} == {1e300}
+    # alpha = 1e9 (the largest allowed) passes validation but throws the agents out of any
+    # domain when run
+    assert {r["params"]["controller.alpha"] for r in bad} == {1e9}
     assert all("SimulationError" in r["error"] for r in bad)
     assert all("\n" not in r["error"] for r in bad)
     table = pa.read_table(base / "out" / "table.parquet").to_pydict()
