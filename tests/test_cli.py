@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from _cli_output import messages
 from dfswarm.apps.cli import main
 
 MISSION = """\
@@ -69,7 +70,7 @@ def _invoke(*args: str):
 
 def _one_error_line(res, *needles: str) -> None:
     assert res.exit_code == 2, res.output
-    lines = res.stderr.strip().splitlines()
+    lines = messages(res.stderr)
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("error: ")
     for n in needles:
@@ -125,7 +126,10 @@ def test_run_writes_result_and_reports(mission, tmp_path):
     assert "\n" not in line
     assert f"final cost {s['final_cost']:.6g}" in line and "10 steps" in line
     assert str(out) in line
-    assert res.stderr == ""  # not a terminal: no progress bar
+    # not a terminal: no bar, only plain lines (a phase that took over 2 s on a busy machine)
+    assert "\r" not in res.stderr and "\x1b" not in res.stderr
+    for ln in res.stderr.splitlines():
+        assert ln.startswith(("tiny: ", "writing ")) and ln.endswith((" ...", " s)")), ln
 
 
 def test_run_overrides(mission, tmp_path):
@@ -212,8 +216,9 @@ def test_bad_option_is_a_usage_error(tmp_path):
 def test_reproduce_is_wired(tmp_path, monkeypatch):
     calls = []
 
-    def fake(names, out, *, quiet=False):
+    def fake(names, out, *, quiet=False, progress=None):
         calls.append((names, Path(out), quiet))
+        assert quiet or callable(progress)  # a bar per run, unless --quiet
         (Path(out) / "REPRODUCTION.md").write_text(f"{names}")
         return Path(out) / "REPRODUCTION.md"
 
@@ -243,7 +248,7 @@ def test_reproduce_is_wired(tmp_path, monkeypatch):
 
 
 def test_reproduce_unknown_name_is_bad_input(tmp_path, monkeypatch):
-    def fake(names, out, *, quiet=False):
+    def fake(names, out, *, quiet=False, progress=None):
         raise ValueError(f"unknown figure {names[0]!r}")
 
     monkeypatch.setitem(

@@ -130,15 +130,16 @@ def test_a_failed_run_is_recorded_and_the_sweep_goes_on(base, cluster):
     pa = pytest.importorskip("pyarrow.parquet")
     f = _sweep(base, """
 [parameters]
-"controller.alpha" = [1.0, 1e300]
+"controller.alpha" = [1.0, 1e9]
 controller.law = ["switching", "gradient"]
 """)  # fmt: skip
     res = sweep(f, base / "out", scheduler=cluster.scheduler_address)
     assert res["runs"] == 4 and res["failed"] == 2
     runs = _runs(base / "out")
     bad = [r for r in runs if r["status"] == "failed"]
-    # alpha = 1e300 passes validation but throws the agents out of any domain when run
-    assert {r["params"]["controller.alpha"] for r in bad} == {1e300}
+    # alpha = 1e9 (the largest allowed) passes validation but throws the agents out of any
+    # domain when run
+    assert {r["params"]["controller.alpha"] for r in bad} == {1e9}
     assert all("SimulationError" in r["error"] for r in bad)
     assert all("\n" not in r["error"] for r in bad)
     table = pa.read_table(base / "out" / "table.parquet").to_pydict()
@@ -406,31 +407,13 @@ def test_dry_run_counts_times_one_run_and_submits_nothing(base, cluster):
     assert len(os.listdir(out / "runs")) == 4  # the dry run ran nothing into the sweep
 
 
-def test_progress_lines_when_stderr_is_not_a_terminal(monkeypatch, capsys):
-    from dfswarm.apps import common
-
-    clock = [100.0]
-    monkeypatch.setattr(common.time, "monotonic", lambda: clock[0])
-    p = common.ProgressLines("sweep", "runs")
-    for done in range(1, 101):  # 100 runs, 0.1 s apart: the first, then a line at each 10 %
-        clock[0] += 0.1
-        p(done, 100)
-    lines = capsys.readouterr().err.splitlines()
-    assert [ln.split()[1] for ln in lines] == ["1/100"] + [f"{k}/100" for k in range(10, 101, 10)]
-    assert lines[1] == "sweep: 10/100 runs (10 %), 1 s"
-    p = common.ProgressLines("sweep", "runs")
-    for done in range(1, 6):  # 1000 runs, 6 s apart: a line every 10 s instead
-        clock[0] += 6.0
-        p(done, 1000)
-    got = [ln.split()[1] for ln in capsys.readouterr().err.splitlines()]
-    assert got == ["1/1000", "3/1000", "5/1000"]
-
-
 def test_the_cli_prints_progress_lines_without_a_terminal(base, cluster):
     f = _sweep(base, "[parameters]\nseed = {range = 4}\n")
     env = {"DFSWARM_SCHEDULER": cluster.scheduler_address}
     r = CliRunner().invoke(main, ["sweep", str(f), "--out", str(base / "o")], env=env)
     assert r.exit_code == 0, r.output
     progress = [ln for ln in r.output.splitlines() if ln.startswith("sweep: ")]
-    assert [ln.split()[1] for ln in progress] == ["1/4", "2/4", "3/4", "4/4"]
+    # plain lines (dfswarm.apps.common.Progress: none in the first 2 s, then per 10 % or
+    # 10 s; tested with a fake clock in test_inputs.py), the last one at the end
+    assert progress and progress[-1].startswith("sweep: 100 % (4/4 runs, "), r.output
     assert "\r" not in r.output  # lines, not a bar

@@ -9,6 +9,7 @@ directory is complete or untouched (see :func:`dfswarm.output.io.run_directory`)
 
 from __future__ import annotations
 
+import functools
 import signal
 import sys
 
@@ -32,6 +33,7 @@ from .common import (  # noqa: E402
     BadInput,
     Progress,
     RunFailed,
+    check_duration,
     handled,
     interrupt_in_callback,
     interruptible,
@@ -39,6 +41,9 @@ from .common import (  # noqa: E402
     load,
     one_line,
     out_path,
+    phase,
+    printable,
+    refuse_dead_start,
 )
 
 
@@ -134,10 +139,12 @@ def run(
     from ..sim.simulate import simulate
     from ..sim.simulator import SimulationError
 
-    sc = load(scenario)
+    with phase(f"loading {printable(scenario)}", enabled=not quiet):  # a huge file takes a while
+        sc = load(scenario)
+    name = printable(sc.name)
     formats = _export_formats(export, sc, scenario)
-    if duration is not None and 0 < duration < sc.dt:
-        raise BadInput(f"--duration: {duration:g} is shorter than the time step dt = {sc.dt:g}")
+    if duration is not None:
+        check_duration(duration, sc.dt)
     check_output_dir(out, overwrite)
     if animate == "mp4":
         from matplotlib.animation import FFMpegWriter
@@ -150,40 +157,38 @@ def run(
         raise BadInput(exc) from None
     talk = not quiet
     if talk and note:
-        click.echo(note, err=True)
-    if talk and backend == "fast" and not kernels_compiled():
+        click.echo(printable(note), err=True)
+    compiling = backend == "fast" and not kernels_compiled()
+    if talk and compiling:
         click.echo("compiling the numerical kernels (first run only, cached afterwards)", err=True)
+    with phase(f"{name}: preparing the run", enabled=talk and not compiling):
+        # the fields at t = 0: a cost that cannot guide anyone is refused before the run
+        sim = refuse_dead_start(sc, law=law, backend=backend, duration=duration)
     with run_directory(out, overwrite=overwrite) as stage:
-        progress = Progress(sc.name) if talk and sys.stderr.isatty() else None
-        try:
-            result = simulate(sc, law=law, backend=backend, duration=duration,
-                              progress=interruptible(progress))  # fmt: skip
-        except SimulationError as exc:
-            raise RunFailed(exc) from None
-        except ValueError as exc:  # the file was validated: only --duration can be refused here
-            if duration is None:
-                raise
-            raise BadInput(f"--duration: {exc}") from None
-        finally:
-            if progress is not None:
-                progress.close()
-        if talk and not no_figure and (result.positions.shape[1] > 2000 or sc.grid.size > 4e6):
-            n, (nx, ny) = result.positions.shape[1], sc.grid.shape
-            click.echo(f"drawing the figure ({n:,} agents, {nx} x {ny} cells)", err=True)
-        write_result_files(result, stage, figure=not no_figure)
+        with Progress(name, enabled=talk) as progress:
+            try:
+                result = simulate(sc, simulator=sim, progress=interruptible(progress))
+            except SimulationError as exc:
+                raise RunFailed(exc) from None
+        files = "summary.json, trajectory.nc" + ("" if no_figure else ", figure.png")
+        with phase(f"writing {files}", enabled=talk):
+            write_result_files(result, stage, figure=not no_figure)
         if animate:
             from ..output.animate import animate as _animate
 
-            _animate(result, stage / f"animation.{animate}", progress=talk)
+            frames = Progress(f"encoding animation.{animate}", unit="frame", enabled=talk)
+            with frames:
+                _animate(result, stage / f"animation.{animate}", progress=frames)
         if formats:
             from ..output.export import read_run, write_exports
 
-            (stage / "export").mkdir()
-            write_exports(read_run(stage), formats, stage / "export", sc)
+            with phase("exporting " + ", ".join(formats), enabled=talk):
+                (stage / "export").mkdir()
+                write_exports(read_run(stage), formats, stage / "export", sc)
     click.echo(
-        f"{sc.name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
+        f"{name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "
-        f"{result.wall_time_s:.2f} s -> {out}"
+        f"{result.wall_time_s:.2f} s -> {printable(str(out))}"
     )
 
 
@@ -246,11 +251,24 @@ def reproduce(names: tuple[str, ...], out: Path, quiet: bool, overwrite: bool) -
     from ..output.io import run_directory
     from ..paper.reproduce import reproduce as _reproduce
 
+    if not quiet and not kernels_compiled():
+        click.echo("compiling the numerical kernels (first run only, cached afterwards)", err=True)
+    bars: list[Progress] = []
+
+    def bar(label: str) -> Progress:
+        for b in bars:
+            b.close()
+        bars.append(Progress(label))
+        return bars[-1]
+
     with run_directory(out, overwrite=overwrite) as stage:
         try:  # no names, or "all": every figure (reproduce.figure_names decides)
-            report = _reproduce(list(names) or None, stage, quiet=quiet)
+            report = _reproduce(list(names) or None, stage, quiet=quiet, progress=bar)
         except (ValueError, LookupError) as exc:  # an unknown name, a scenario that fails
             raise BadInput(exc) from None
+        finally:
+            for b in bars:
+                b.close()
     click.echo(f"reproduction report: {out / Path(report).name}")
 
 
@@ -280,16 +298,52 @@ def bench(json_out: bool, plot: Path | None, quick: bool, threads: int | None) -
 
 @main.command()
 @click.argument("name")
+@click.option(
+    "--out",
+    "out",
+    callback=out_path,
+    default=None,
+    help="Write NAME.toml and the data files it names into this directory (made if needed).",
+)
+@click.option("--overwrite", is_flag=True, help="Replace files already in --out.")
 @handled
-def show(name: str) -> None:
-    """Print the bundled scenario NAME's TOML (a file to start from: dfswarm show example)."""
-    from ..mission.load import bundled_path
+def show(name: str, out: Path | None, overwrite: bool) -> None:
+    """Print the bundled scenario NAME's TOML (a file to start from: dfswarm show example), or
+    with --out write it and every data file it reads (rasters, σ images) into a directory."""
+    import tomllib
+
+    from ..mission.load import bundled_path, data_files
 
     try:
         path = bundled_path(name)
     except ValueError as exc:
         raise BadInput(exc) from None
-    click.echo(path.read_text(encoding="utf-8"), nl=False)
+    text = path.read_text(encoding="utf-8")
+    files = data_files(tomllib.loads(text))
+    if out is None:
+        if files:  # the TOML alone does not validate without them
+            click.echo(f"# It reads {', '.join(files)} beside this file: "
+                       f"`dfswarm show {name} --out DIR` writes them all.")  # fmt: skip
+        click.echo(text, nl=False)
+        return
+    from ..output.io import write_atomic
+
+    targets = [(path, out / f"{name}.toml")]
+    targets += [(path.parent / f, out / f) for f in files]
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: {out} exists and is not a directory")
+    taken = [str(dst) for _, dst in targets if dst.exists() or dst.is_symlink()]
+    if taken and not overwrite:
+        raise BadInput(f"--out: {taken[0]} already exists (--overwrite replaces it)")
+    for _, dst in targets:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+    for src, dst in targets[::-1]:  # the data first: the scenario last, once it can validate
+        write_atomic(dst, functools.partial(_copy_bytes, src.read_bytes()))
+    click.echo(f"{name}: wrote {', '.join(str(dst) for _, dst in targets)}")
+
+
+def _copy_bytes(data: bytes, path: Path) -> None:
+    path.write_bytes(data)
 
 
 # The other commands, each in its own module (built on .common, never on this one): one line

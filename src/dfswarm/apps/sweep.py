@@ -122,21 +122,22 @@ def sweep(
     runs_dir = out / "runs"
     ids, todo = _todo(sw, runs_dir)
     scheduler = scheduler or os.environ.get(SCHEDULER_ENV) or None
-    bar = None
     if progress is True:
-        from tqdm import tqdm
+        from .common import Progress
 
-        bar = tqdm(total=len(ids), initial=len(ids) - len(todo), desc="sweep", unit="run")
+        progress = Progress(
+            "sweep", unit="run", quiet_start=0.0
+        )  # a bar on a terminal, else plain lines
     report = progress if callable(progress) else None
-    done = [len(ids) - len(todo)]
+    done = [len(ids) - len(todo)]  # the runs done before count from the first new result on
 
     def on_result(rid: str, rec: dict[str, Any]) -> None:
         _write_json(runs_dir / f"{rid}.json", {"id": rid, "params": _plain(params[rid]), **rec})
         done[0] += 1
-        if bar is not None:
-            bar.update(1)
         if report is not None:
             report(done[0], len(ids))
+
+    bar = getattr(report, "bar", None)  # a Progress's tqdm bar, cleared around a message
 
     def say(line: str) -> None:
         if notify is None:
@@ -158,8 +159,8 @@ def sweep(
         exc.count(len(ids) - exc.left, exc.left)
         raise
     finally:
-        if bar is not None:
-            bar.close()
+        if callable(getattr(report, "close", None)):
+            report.close()  # type: ignore[union-attr]
     rows = []
     for rid, p in zip(ids, sw.runs, strict=True):
         rec = json.loads((runs_dir / f"{rid}.json").read_text())
@@ -249,11 +250,10 @@ def estimate(
 def command():
     """The ``dfswarm sweep`` click command (built on demand: it uses the CLI's helpers)."""
     import shlex
-    import sys
 
     import click
 
-    from .common import BadInput, ClusterError, ProgressLines, check_out_dir, handled
+    from .common import BadInput, ClusterError, Progress, check_out_dir, handled
     from .sweep_spec import SweepError
 
     @click.command(name="sweep")
@@ -308,7 +308,7 @@ def command():
                 return
             progress: bool | Callable[[int, int], None] = False
             if not quiet:
-                progress = True if sys.stderr.isatty() else ProgressLines("sweep", "runs")
+                progress = Progress("sweep", unit="run", quiet_start=0.0)
             res = sweep(sw, out, scheduler=where, workers=workers, progress=progress,
                         reconnect=reconnect, notify=lambda s: click.echo(s, err=True))  # fmt: skip
         except ClusterLost as exc:

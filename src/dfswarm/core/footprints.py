@@ -30,6 +30,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from .limits import LENGTH, LEVEL
 from .params import Bounds, Param, check_params, param, params_of
 from .registry import Registry
 
@@ -90,10 +91,12 @@ class Footprint(ABC):
 class GaussianFootprint(Footprint):
     """``a·exp(−|q−p|²/σ²)`` for ``|q−p| < radius`` (Eq. 19; Eq. 22 is σ² → 1.8 σ²)."""
 
-    amplitude: float = param(1.0, gt=0, doc="Peak value of the DF.")
-    sigma: float = param(1.0, gt=0, required=True, doc="Width σ of exp(−d²/σ²) (Eq. 19) [length].")
+    amplitude: float = param(1.0, gt=0, doc="Peak value of the DF.", limit=LEVEL)
+    sigma: float = param(
+        1.0, gt=0, required=True, doc="Width σ of exp(−d²/σ²) (Eq. 19) [length].", limit=LENGTH
+    )
     radius: float | None = param(
-        None, gt=0, doc="Truncation radius (omitted: untruncated) [length]."
+        None, gt=0, doc="Truncation radius (omitted: untruncated) [length].", limit=LENGTH
     )
     kind: ClassVar[int] = GAUSSIAN
 
@@ -143,12 +146,13 @@ class DiskFootprint(Footprint):
     move a uniform footprint at all. ``edge=None`` uses the grid cell size.
     """
 
-    amplitude: float = param(1.0, gt=0, doc="Value of the DF inside the disk.")
-    radius: float = param(1.0, gt=0, required=True, doc="The disk's radius [length].")
+    amplitude: float = param(1.0, gt=0, doc="Value of the DF inside the disk.", limit=LEVEL)
+    radius: float = param(1.0, gt=0, required=True, doc="The disk's radius [length].", limit=LENGTH)
     edge: float | None = param(
         None,
         gt=0,
         doc="Width of the edge ramp that gives the disk a gradient (default: one cell) [length].",
+        limit=LENGTH,
     )
     kind: ClassVar[int] = DISK
 
@@ -206,7 +210,7 @@ class RasterFootprint(Footprint):
     """
 
     values: np.ndarray
-    cell: float = param(gt=0)
+    cell: float = param(gt=0, limit=LENGTH)
     oriented: bool = False
     source: str = field(default="<array>")
     kind: ClassVar[int] = RASTER
@@ -394,14 +398,25 @@ register_footprint(
                 "above with the agent at the centre heading +x."
             ),
         ),
-        Param("cell", float, bounds=Bounds(gt=0, doc="The size of one pixel [length].")),
+        Param(
+            "cell",
+            float,
+            bounds=Bounds(
+                gt=0, le=LENGTH.le, why=LENGTH.why, doc="The size of one pixel [length]."
+            ),
+        ),
         Param(
             "oriented",
             bool,
             False,
             bounds=Bounds(doc="The picture turns with the agent's heading."),
         ),
-        Param("scale", float, 1.0, bounds=Bounds(gt=0, doc="A factor on the image's values.")),
+        Param(
+            "scale",
+            float,
+            1.0,
+            bounds=Bounds(gt=0, le=LEVEL.le, why=LEVEL.why, doc="A factor on the image's values."),
+        ),
     ),
     build=_raster_from_table,
 )

@@ -26,7 +26,10 @@ import types
 import typing
 from collections.abc import Sequence
 from dataclasses import MISSING, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .limits import Bound
 
 KINDS = (float, int, bool, str)
 _META = "dfswarm.param"
@@ -53,6 +56,7 @@ class Bounds:
     choices: tuple[str, ...] | None = None
     required: bool = False  # a mission file must give it, even though Python has a default
     doc: str = ""
+    why: str = ""  # the reason for ``le`` (a :class:`dfswarm.core.limits.Bound`'s)
 
 
 @dataclass(frozen=True)
@@ -81,9 +85,15 @@ def param(
     choices: Sequence[str] | None = None,
     required: bool = False,
     doc: str = "",
+    limit: Bound | None = None,
 ) -> Any:
-    """A dataclass field declared as a parameter (``default`` omitted: a required one)."""
-    b = Bounds(gt, ge, lt, le, tuple(choices) if choices is not None else None, required, doc)
+    """A dataclass field declared as a parameter (``default`` omitted: a required one).
+    ``limit``: a :class:`dfswarm.core.limits.Bound` (its ``le`` and the reason for it)."""
+    why = ""
+    if limit is not None:
+        le, why = limit.le if le is None else min(le, limit.le), limit.why
+    b = Bounds(gt, ge, lt, le, tuple(choices) if choices is not None else None, required, doc,
+               why)  # fmt: skip
     return dataclasses.field(default=default, metadata={_META: b})
 
 
@@ -178,7 +188,8 @@ def problem(p: Param, value: Any) -> str | None:
         if bound is not None and not (math.isfinite(v) and ok(v, bound)):
             if p.kind is int:
                 return f"must be an integer{_range(b)} (got {value!r})"
-            return f"must be {op} {bound:g} (got {value})"
+            why = f": {b.why}" if op == "<=" and b.why else ""
+            return f"must be {op} {bound:g} (got {value}){why}"
     if not math.isfinite(v):
         return f"must be a finite number (got {value})"
     return None

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -33,7 +33,10 @@ from .plugins import require, validate_params
 from .spec import (
     _REGION_COMMON,
     _REGION_KEYS,
+    ANGLE,
+    LEVEL,
     MAX_CELLS,
+    MAX_EXTENT,
     AgentSpec,
     ControllerSpec,
     FootprintSpec,
@@ -47,7 +50,13 @@ from .spec import (
     given,
 )
 
-MAX_EXTENT = 1e12  # |coordinate| limit: keeps widths, cell areas and costs finite
+_T = TypeVar("_T")
+
+
+def _given(value: _T | None) -> _T:
+    """A key the shape requires (checked just before, from the spec's ``_*_REQUIRED``)."""
+    assert value is not None
+    return value
 
 
 class Builder(FileInputs, SafetyInputs):
@@ -202,9 +211,11 @@ class Builder(FileInputs, SafetyInputs):
             raise Invalid(files.failed or loc, str(exc)) from None
 
     def _finite_cost(self) -> None:
-        """Refuse a task whose cost is infinite from the start: D* peaks at about the largest
-        target amplitude (or region level) and one cell alone then costs peak^p · cell area."""
+        """Refuse a task whose cost is infinite or vanishes from the start: D* peaks at about
+        the largest target amplitude (or region level) and one cell alone then costs
+        peak^p · cell area, which must neither overflow nor underflow."""
         top = math.log(np.finfo(float).max)
+        bottom = math.log(np.finfo(float).tiny)
         for k, task in enumerate(self.tasks):
             peaks = [tg.footprint.peak for tg in task.targets]
             peaks += [r.level for r in task.regions]
@@ -216,6 +227,14 @@ class Builder(FileInputs, SafetyInputs):
                     (*loc, "penalty_power"),
                     f"the cost is infinite at t = 0: D* reaches {peak:.3g} and "
                     f"{peak:.3g}^{p:g} overflows (lower the target amplitudes or penalty_power)",
+                )
+            if peak > 0 and p * math.log(peak) + math.log(self.grid.cell_area) < bottom:
+                loc = ("tasks", k) if self.spec.tasks is not None else ("task",)
+                raise Invalid(
+                    (*loc, "penalty_power"),
+                    f"the cost vanishes at t = 0: D* reaches at most {peak:.3g} and "
+                    f"{peak:.3g}^{p:g} · cell area underflows to 0 (raise the target amplitudes "
+                    "or lower penalty_power)",
                 )
 
     def _named_footprint(self, name: str, loc: Loc) -> Footprint:
@@ -277,6 +296,8 @@ class Builder(FileInputs, SafetyInputs):
             raise Invalid(loc, f"must be a finite number (got {_show(value)})")
         if value < 0:
             raise Invalid(loc, f"must be >= 0 (got {_show(value)})")
+        if value > LEVEL.le:
+            raise Invalid(loc, f"must be <= {LEVEL.le:g} (got {_show(value)}): {LEVEL.why}")
         return float(value)
 
     def _schedule(self, spec: TargetSpec | RegionSpec, loc: Loc) -> Schedule:
@@ -333,8 +354,8 @@ class Builder(FileInputs, SafetyInputs):
             if getattr(r, key) is not None:
                 raise Invalid((*loc, key), "only for a GeoTIFF (.tif) in a georeferenced mission")
         if r.shape == "disk":
-            assert r.center is not None and r.radius is not None  # required just above
-            return DiskRegion((r.center[0], r.center[1]), r.radius, r.level, sched)
+            center = _given(r.center)
+            return DiskRegion((center[0], center[1]), _given(r.radius), r.level, sched)
         if r.shape == "polygon":
             return PolygonRegion(np.asarray(r.vertices, dtype=float), r.level, sched)
         bounds = None
@@ -343,8 +364,7 @@ class Builder(FileInputs, SafetyInputs):
             if not (x0 < x1 and y0 < y1):
                 raise Invalid((*loc, "bounds"), f"min must be < max (got {_show(r.bounds)})")
             bounds = ((x0, x1), (y0, y1))
-        assert r.file is not None  # required just above
-        img = self._image(r.file, (*loc, "file"))
+        img = self._image(_given(r.file), (*loc, "file"))
         return RasterRegion(img, r.level, bounds, sched)
 
     # ---------------------------------------------------------------- agents and laws
@@ -452,6 +472,8 @@ class Builder(FileInputs, SafetyInputs):
                 raise Invalid(where, f"expected a number (got {_show(v)})")
             if not math.isfinite(v):
                 raise Invalid(where, f"must be a finite number (got {_show(v)})")
+            if abs(v) > ANGLE.le:
+                raise Invalid(where, f"must lie within ±{ANGLE.le:g} (got {_show(v)}): {ANGLE.why}")
         if isinstance(value, list) and len(values) != n:
             raise Invalid(
                 loc, f"expected one number or {n} (one per agent) (got {len(values)} numbers)"

@@ -27,6 +27,8 @@ class FileInputs:
         p = Path(name).expanduser()
         p = p if p.is_absolute() else self.base / p
         if not p.is_file():
+            if p.exists():  # /dev/zero, a directory, a pipe: never read (it may not end)
+                raise Invalid(loc, f"not a regular file: {p} is {file_kind(p)}")
             raise Invalid(loc, f"file not found: {p}")
         return p
 
@@ -103,3 +105,17 @@ class TableFiles:
         arr = self.inputs._raster(path, where)
         self.failed = where  # a ValueError the footprint raises now is about this file
         return arr, str(path)
+
+
+def file_kind(path: Path) -> str:
+    """What a path that is not a regular file is, in a few words (for an error message)."""
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        return f"cannot be read: {exc.strerror or exc}"
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+             (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a named pipe"),
+             (stat.S_ISSOCK, "a socket"))  # fmt: skip
+    return next((what for test, what in kinds if test(mode)), "not a regular file")

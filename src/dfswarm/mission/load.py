@@ -26,6 +26,7 @@ from pydantic import ValidationError
 from ..core.registry import load_entry_points
 from ..sim.scenario import Scenario
 from .build import Builder
+from .build_files import file_kind
 from .spec import Invalid, ScenarioSpec, _problem, key_path
 
 
@@ -66,6 +67,35 @@ def bundled_description(name: str) -> str:
     return text.splitlines()[0] if text else ""
 
 
+def data_files(data: Mapping[str, Any]) -> list[str]:
+    """The relative file names a parsed scenario reads (rasters of footprints and regions, σ
+    images), in file order, each once; absolute names are left out (they travel by themselves)."""
+    names: list[str] = []
+
+    def add(value: Any) -> None:
+        if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
+            if value not in names:
+                names.append(value)
+
+    def tables(value: Any) -> list[Mapping[str, Any]]:
+        return [t for t in value if isinstance(t, Mapping)] if isinstance(value, list) else []
+
+    footprints = data.get("footprints")
+    for fp in footprints.values() if isinstance(footprints, Mapping) else ():
+        if isinstance(fp, Mapping):
+            add(fp.get("file"))
+    tasks = [data, *tables(data.get("tasks"))]
+    for task in tasks:
+        for region in tables(task.get("regions")):
+            add(region.get("file"))
+    for settings in [data.get("task"), *tables(data.get("tasks"))]:
+        if isinstance(settings, Mapping):
+            add(settings.get("sigma"))
+    for layer in tables(data.get("layers")):  # GIS layers (a GeoTIFF region is a region file)
+        add(layer.get("file"))
+    return names
+
+
 def _not_found(source: str) -> str:
     names = bundled_scenarios()
     return (
@@ -83,7 +113,7 @@ def scenario_path(source: str | os.PathLike) -> Path:
     if isinstance(source, str) and source in bundled_scenarios():
         return bundled_path(source)
     if path.exists():
-        raise ScenarioError(str(source), "", "not a file")
+        raise ScenarioError(str(source), "", f"not a regular file ({file_kind(path)})")
     raise ScenarioError("", "", _not_found(str(source)))
 
 
@@ -106,8 +136,15 @@ def load_scenario(source: str | os.PathLike) -> Scenario:
     path = scenario_path(source)
     label = str(source) if Path(source).is_file() else str(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                label, "", f"too large for a scenario file: {size:,} bytes (at most "
+                f"{MAX_FILE_BYTES:,}; put large arrays in .npy files it names)"
+            )  # fmt: skip
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        data = tomllib.loads(raw.decode("utf-8").removeprefix("\ufeff"))  # a BOM is no statement
     except tomllib.TOMLDecodeError as exc:
         raise _toml_error(label, exc) from None
     except RecursionError:  # tomllib recurses once per nesting level
@@ -156,7 +193,10 @@ def scenario_from_dict(
         problem = _problem(err)
         if err["type"] == "extra_forbidden":
             problem += _did_you_mean(err["loc"][-1])
-        raise ScenarioError(source, key_path(tuple(err["loc"])), problem) from None
+        loc = tuple(err["loc"])
+        if loc and loc[-1] == "[key]":  # pydantic's mark for a table's key: the name itself
+            loc, problem = loc[:-1], f"the name {problem}"
+        raise ScenarioError(source, key_path(loc), problem) from None
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     try:
         return Builder(spec, source, base).build()
@@ -167,6 +207,7 @@ def scenario_from_dict(
 
 
 MAX_DEPTH = 32  # tables and lists inside each other: a scenario needs about 6
+MAX_FILE_BYTES = 64 * 1024 * 1024  # 64 MiB of TOML: about two million agents' positions
 
 
 def _too_deep(data: Any) -> tuple | None:
@@ -215,6 +256,7 @@ __all__ = [
     "ScenarioSpec",
     "bundled_path",
     "bundled_scenarios",
+    "data_files",
     "key_path",
     "load_scenario",
     "resolve_scenario",

@@ -110,6 +110,8 @@ def _param_schema(p: Any) -> dict[str, Any]:
         out["default"] = p.default
     if b.doc:
         out["description"] = " ".join(b.doc.split())
+    if b.why:
+        out["x-limit"] = b.why
     return out
 
 

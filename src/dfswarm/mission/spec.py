@@ -31,6 +31,8 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from ..core import limits
+
 if TYPE_CHECKING:
     from ..core.params import Param
     from ..core.registry import Registry
@@ -68,17 +70,107 @@ class _Items:
         return {**handler(core_schema), "minItems": self.n, "maxItems": self.n}
 
 
+class Limit:
+    """A bound of a numeric key and the reason it is there, as field metadata.
+
+    A value past it is refused with the reason (``must be <= 1e+09 (got 1e+308): <why>``); the
+    JSON schema shows it as ``minimum`` / ``maximum`` with the reason in ``x-limit``, so the
+    generated reference of every key lists it. Each bound keeps the arithmetic of a run finite.
+    """
+
+    def __init__(self, *, le: float, ge: float | None = None, why: str) -> None:
+        self.le, self.ge, self.why = le, ge, why
+
+    @classmethod
+    def of(cls, bound: limits.Bound) -> Limit:
+        """The schema's form of a :class:`dfswarm.core.limits.Bound`."""
+        return cls(le=bound.le, ge=bound.ge, why=bound.why)
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        from pydantic_core import core_schema
+
+        return core_schema.no_info_after_validator_function(self._check, handler(source))
+
+    def __get_pydantic_json_schema__(self, schema: Any, handler: Any) -> Any:
+        out = handler(schema)
+        out["maximum"] = min(self.le, out.get("maximum", self.le))
+        if self.ge is not None:
+            out["minimum"] = max(self.ge, out.get("minimum", self.ge))
+        out["x-limit"] = self.why
+        return out
+
+    def _check(self, value: float) -> float:
+        if value > self.le:
+            raise PydanticCustomError(
+                "limit", "must be <= {limit}", {"op": "<=", "limit": self.le, "why": self.why}
+            )
+        if self.ge is not None and value < self.ge:
+            raise PydanticCustomError(
+                "limit", "must be >= {limit}", {"op": ">=", "limit": self.ge, "why": self.why}
+            )
+        return value
+
+
+# The bounds, by what they keep finite (:mod:`dfswarm.core.limits`, shared with the plug-ins'
+# declared parameters), as the schema's field metadata.
+MAX_EXTENT = limits.MAX_EXTENT
+STEPS = limits.STEPS
+COORDINATE = Limit.of(limits.COORDINATE)
+LENGTH = Limit.of(limits.LENGTH)
+SPEED = Limit.of(limits.SPEED)
+ACCEL = Limit.of(limits.ACCEL)
+TIME = Limit.of(limits.TIME)
+RATE = Limit.of(limits.RATE)
+GAIN = Limit.of(limits.GAIN)
+LEVEL = Limit.of(limits.LEVEL)
+WEIGHT = Limit.of(limits.WEIGHT)
+POWER = Limit.of(limits.POWER)
+RATIO = Limit.of(limits.RATIO)
+ANGLE = Limit.of(limits.ANGLE)
+COST = Limit.of(limits.COST)
+COUNT = Limit.of(limits.COUNT)
+SEED = Limit.of(limits.SEED)
+INDEX = Limit.of(limits.INDEX)
+
 Number = float  # strict: int accepted, bool and str refused, inf/nan refused
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
-Index = Annotated[int, Field(ge=0)]
-Name = Annotated[str, Field(min_length=1)]
-Point = Annotated[list[float], _exactly(2, "a point [x, y]"), _Items(2)]
+Length = Annotated[float, Field(gt=0), LENGTH]
+NonNegativeLength = Annotated[float, Field(ge=0), LENGTH]
+Speed = Annotated[float, Field(gt=0), SPEED]
+NonNegativeSpeed = Annotated[float, Field(ge=0), SPEED]
+Gain = Annotated[float, Field(gt=0), GAIN]
+NonNegativeGain = Annotated[float, Field(ge=0), GAIN]
+Rate = Annotated[float, Field(gt=0), RATE]
+Level = Annotated[float, Field(gt=0), LEVEL]
+NonNegativeLevel = Annotated[float, Field(ge=0), LEVEL]
+Weight = Annotated[float, Field(ge=0), WEIGHT]
+Duration = Annotated[float, Field(ge=0), TIME]
+PositiveDuration = Annotated[float, Field(gt=0), TIME]
+Time = Annotated[float, TIME]
+Angle = Annotated[float, ANGLE]
+Seed = Annotated[int, Field(ge=0), SEED]
+Index = Annotated[int, Field(ge=0), INDEX]
+Steps = Annotated[int, Field(ge=1), COUNT]
+MAX_NAME = 200  # characters: a name is shown on every progress line and in titles
+Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME)]
+Coordinate = Annotated[float, COORDINATE]
+Point = Annotated[list[Coordinate], _exactly(2, "a point [x, y]"), _Items(2)]
 Points = Annotated[list[Point], Field(min_length=1)]
-Interval = Annotated[list[float], _exactly(2, "[min, max]"), _Items(2)]
+VELOCITY = Limit(ge=-SPEED.le, le=SPEED.le, why=SPEED.why)
+Velocity = Annotated[
+    list[Annotated[float, VELOCITY]], _exactly(2, "a velocity [vx, vy]"), _Items(2)
+]
+Interval = Annotated[list[Coordinate], _exactly(2, "[min, max]"), _Items(2)]
 Bounds = Annotated[list[Interval], _exactly(2, "[[xmin, xmax], [ymin, ymax]]"), _Items(2)]
-_NUMBERS: dict[str, Any] = {"type": "array", "items": {"type": "number"}, "minItems": 1}
-Waypoint = Annotated[list[float], _exactly(3, "a row [t, x, y]"), _Items(3)]
+WAYPOINT = Limit(ge=-MAX_EXTENT, le=MAX_EXTENT, why="times (s) and coordinates lie within ±1e12")
+Waypoint = Annotated[list[Annotated[float, WAYPOINT]], _exactly(3, "a row [t, x, y]"), _Items(3)]
+
+
+# headings: one angle or one per agent (checked against ANGLE when the group is built)
+_ANGLE: dict[str, Any] = {"type": "number", "minimum": limits.ANGLE.ge, "maximum": limits.ANGLE.le,
+                          "x-limit": limits.ANGLE.why}  # fmt: skip
+_NUMBERS: dict[str, Any] = {"type": "array", "items": _ANGLE, "minItems": 1}
 
 
 class _Table(BaseModel):
@@ -92,12 +184,14 @@ class DomainSpec(_Table):
 
     bounds: Bounds
     """The rectangle Q: [[xmin, xmax], [ymin, ymax]] [length]."""
-    spacing: Positive
+    spacing: Length
     """Grid cell size (the grid is cell-centred) [length]."""
     # georeferencing (dfswarm.mission.geo): a projected CRS in metres, or a WGS 84 origin
     crs: Name | None = None
     """A projected CRS in metres that pyproj knows (e.g. "EPSG:32632"); bounds are in it."""
-    origin: Annotated[list[float], _exactly(2, "[lat, lon]")] | None = None
+    origin: (
+        Annotated[list[Annotated[float, Field(ge=-180, le=180)]], _exactly(2, "[lat, lon]")] | None
+    ) = None
     """[lat, lon] (WGS 84) of a local tangent plane; bounds are metres east/north of it [deg]."""
 
 
@@ -109,6 +203,8 @@ def field_type(p: Param) -> Any:
         t: Any = bool
     elif p.kind is str:
         t = Literal[b.choices] if b.choices else Annotated[str, Field(min_length=1)]
+    elif b.why and b.le is not None:  # a bound with its reason, refused as the file's own
+        t = Annotated[p.kind, Field(gt=b.gt, ge=b.ge, lt=b.lt), Limit(le=b.le, why=b.why)]
     else:
         t = Annotated[p.kind, Field(gt=b.gt, ge=b.ge, lt=b.lt, le=b.le)]
     return t | None
@@ -216,11 +312,11 @@ class VehicleSpec(_Table):
 class ExportSpec(_Table):
     """``[agents.export]``: how the group's tracks become vehicle plans (dfswarm.output.export)."""
 
-    altitude: NonNegative | None = None
+    altitude: NonNegativeLength | None = None
     """Altitude above home of the plans, when the run has no altitude of its own [m]."""
-    speed: Positive | None = None
+    speed: Speed | None = None
     """Speed the vehicles fly the plan at [m/s]."""
-    tolerance: Positive | None = None
+    tolerance: Length | None = None
     """The waypoints stay this close to the track [m]."""
     finish: Literal["land", "return"] | None = None
     """The plan's last item: land where the track ends, or return to launch."""
@@ -236,23 +332,23 @@ class AgentSpec(_Table):
 
     footprint: Name | None = None
     """Single task: the name of this group's footprint (a key of [footprints])."""
-    tasks: dict[str, Name] | None = None
+    tasks: dict[Name, Name] | None = None
     """Several tasks: task name → this group's footprint for that task."""
     primary: Name | None = None
     """The one task this group moves for (its DFs still count in every task it serves)."""
-    weights: dict[str, NonNegative] | None = None
+    weights: dict[Name, Weight] | None = None
     """Task name → weight ω_ik of that task in this group's command (default: the tasks'
     weights)."""
     positions: Points | None = None
     """Initial positions, one [x, y] per agent (required unless lonlat is given) [length]."""
     lonlat: LonLat | None = None
     """On a map: initial positions as [lon, lat] (WGS 84) instead of positions [deg]."""
-    headings: Any = Field(None, json_schema_extra={"anyOf": [{"type": "number"}, _NUMBERS]})
+    headings: Any = Field(None, json_schema_extra={"anyOf": [_ANGLE, _NUMBERS]})
     # a number or one per agent: checked when the group is built
     """Initial heading: one number for the group or one per agent (default 0) [rad]."""
-    max_speed: Positive | None = None
+    max_speed: Speed | None = None
     """Speed limit of this group's single integrators (omitted: none) [length/s]."""
-    name: str = ""
+    name: Annotated[str, Field(max_length=MAX_NAME)] = ""
     """A name for the group, used in outputs."""
     controller: ControllerSpec | None = None
     """This group's own law and gains (the keys of [controller]); unset keys fall back to the
@@ -271,15 +367,15 @@ class TargetSpec(_Table):
     (Eq. 17)."""
     positions: Points | None = None
     """Fixed target positions, one [x, y] per target [length]."""
-    velocity: Point | None = None
+    velocity: Velocity | None = None
     """Constant velocity [vx, vy] of every target of this group from t = 0 [length/s]."""
     waypoints: Annotated[list[Waypoint], Field(min_length=1)] | None = None
     """A moving target: rows [t, x, y], linearly interpolated (instead of positions)."""
-    heading: Number = 0.0
+    heading: Angle = 0.0
     """The targets' heading, for oriented footprints [rad]."""
-    appear: Number | None = None
+    appear: Time | None = None
     """Time at which the targets appear (omitted: from the start) [s]."""
-    vanish: Number | None = None
+    vanish: Time | None = None
     """Time at which the targets vanish (omitted: never) [s]."""
     lonlat: LonLat | None = None
     """On a map: positions as [lon, lat], or waypoints as rows [t, lon, lat] [deg]."""
@@ -292,7 +388,7 @@ class RegionSpec(_Table):
     """The region's form: a disk, a polygon, or a raster image over the domain."""
     center: Point | None = None
     """Disk: the centre [x, y] (required) [length]."""
-    radius: Positive | None = None
+    radius: Length | None = None
     """Disk: the radius (required) [length]."""
     vertices: Annotated[list[Point], Field(min_length=3)] | None = None
     """Polygon: at least three [x, y] points of a simple polygon (required) [length]."""
@@ -300,20 +396,20 @@ class RegionSpec(_Table):
     """Raster: a .npy array or greyscale PNG stretched over the domain or over bounds (required)."""
     bounds: Bounds | None = None
     """Raster: [[xmin, xmax], [ymin, ymax]] the image covers (default: the domain) [length]."""
-    level: NonNegative = 1.0
+    level: NonNegativeLevel = 1.0
     """The desired DF's value inside the region (a raster: the factor on its values)."""
-    appear: Number | None = None
+    appear: Time | None = None
     """Time at which the region appears (omitted: from the start) [s]."""
-    vanish: Number | None = None
+    vanish: Time | None = None
     """Time at which the region vanishes (omitted: never) [s]."""
     lonlat: LonLat | None = None
     """On a map: a disk's center as [lon, lat], or a polygon's vertices as [lon, lat] rows [deg]."""
     # a GeoTIFF region in a georeferenced mission (dfswarm.mission.geo_files)
-    band: Annotated[int, Field(ge=1)] | None = None
+    band: Annotated[int, Field(ge=1), INDEX] | None = None
     """GeoTIFF: the band to read (default 1)."""
     resampling: Literal["nearest", "bilinear", "cubic", "average", "max", "min"] | None = None
     """GeoTIFF: how it is resampled onto the mission grid (default bilinear)."""
-    scale: NonNegative | None = None
+    scale: Annotated[float, Field(ge=0), LEVEL] | None = None
     """GeoTIFF: a factor on its values (after nodata → 0)."""
 
 
@@ -322,14 +418,22 @@ class TaskSettings(_Table):
 
     name: Name = "task"
     """The task's name, used by [[agents]] tasks, primary and weights."""
-    weight: NonNegative = 1.0
+    weight: Weight = 1.0
     """Weight w_k of the task in the mission cost J = Σ w_k J_k."""
-    penalty_power: Annotated[float, Field(gt=1)] = 2.0
+    penalty_power: Annotated[float, Field(gt=1), POWER] = 2.0
     """Exponent p of the penalty f(t) = max(0, t)^p in the cost (Eq. 7)."""
     sigma: Any = Field(
         default=1.0,
         json_schema_extra={
-            "anyOf": [{"type": "number", "minimum": 0}, {"type": "string", "minLength": 1}]
+            "anyOf": [
+                {
+                    "type": "number",
+                    "minimum": 0,
+                    "maximum": limits.LEVEL.le,
+                    "x-limit": limits.LEVEL.why,
+                },
+                {"type": "string", "minLength": 1},
+            ]
         },
     )
     # a number >= 0 or an image file: checked when the task is built
@@ -351,13 +455,13 @@ class TaskSpec(TaskSettings):
 class SimulationSpec(_Table):
     """``[simulation]``: time step, duration and recording."""
 
-    dt: Positive = 0.05
+    dt: PositiveDuration = 0.05
     """Time step [s]."""
-    duration: NonNegative = 40.0
+    duration: Duration = 40.0
     """Simulated time [s]."""
-    stop_tolerance: NonNegative | None = None
+    stop_tolerance: Annotated[float, Field(ge=0), COST] | None = None
     """Stop once the cost J is at most this (omitted: run for the whole duration)."""
-    record_every: Annotated[int, Field(ge=1)] = 1
+    record_every: Steps = 1
     """Keep every n-th step in the recording [steps]."""
 
 
@@ -366,7 +470,7 @@ class ReassignSpec(_Table):
 
     agents: Annotated[list[Index], Field(min_length=1)]
     """Agent indices, in file order (agents added by events follow)."""
-    tasks: dict[str, Name] | None = None
+    tasks: dict[Name, Name] | None = None
     """Several tasks: the agents' new task name → footprint map."""
     footprint: Name | None = None
     """Single task: the agents' new footprint."""
@@ -377,7 +481,7 @@ class ReassignSpec(_Table):
 class EventSpec(_Table):
     """``[[events]]``: losses, reinforcements and reassignments at a given time."""
 
-    time: Number
+    time: Time
     """When the event happens (within [0, duration]) [s]."""
     lose: list[Index] = []
     """Agent indices lost at that time, in file order (agents added by events follow)."""
@@ -390,22 +494,22 @@ class EventSpec(_Table):
 class LossesSpec(_Table):
     """``[losses]``: random agent losses at a constant rate, seeded."""
 
-    rate: NonNegative
+    rate: Annotated[float, Field(ge=0), RATE]
     """Probability per agent per second that an agent is lost [1/s]."""
-    seed: Index = 0
+    seed: Seed = 0
     """Seed of the random losses (the same seed, the same losses)."""
-    start: NonNegative = 0.0
+    start: Duration = 0.0
     """Time from which agents may be lost [s]."""
 
 
 class SafetySpec(_Table):
     """``[safety]``: the separation the filter keeps and how it reports agents it holds."""
 
-    min_separation: Positive | None = None
+    min_separation: Length | None = None
     """No two agents ever closer than this (omitted: keep-out zones only) [length]."""
     decay: Annotated[float, Field(gt=0, le=1)] = 0.5  # CBF rate: h' >= (1 - decay) h per step
     """Barrier rate γ of the filter: h(next) ≥ (1 − γ) h(now), in (0, 1]."""
-    hold_time: Positive = 5.0  # s: an agent held still this long is reported (deadlock)
+    hold_time: PositiveDuration = 5.0  # s: an agent held still this long is reported (deadlock)
     """Agents the filter holds still this long are reported as deadlocked [s]."""
     filter: Name = "cbf"  # a registered safety filter (dfswarm.sim.safety.SAFETY_FILTERS)
     """The safety filter: a registered one (built in: cbf, a control-barrier-function QP)."""
@@ -425,7 +529,7 @@ class ObstacleSpec(_Table):
     """The zone's form: a disk or a simple polygon."""
     center: Point | None = None
     """Disk: the centre [x, y] (required) [length]."""
-    radius: Positive | None = None
+    radius: Length | None = None
     """Disk: the radius (required) [length]."""
     vertices: Annotated[list[Point], Field(min_length=3)] | None = None
     """Polygon: at least three [x, y] points; edges may not cross (required) [length]."""
@@ -447,7 +551,7 @@ class LayerSpec(_Table):
     """An OGR SQL condition on the features' properties, e.g. "kind = 'school'"."""
     crs: Name | None = None
     """The file's CRS, for a file that states none."""
-    level: NonNegative | Name | None = None
+    level: NonNegativeLevel | Name | None = None
     """Demand: the desired DF's value inside, a number or the name of a numeric property."""
     footprint: Name | None = None
     """Targets: the name of the targets' DF (a key of [footprints])."""
@@ -461,17 +565,17 @@ class CommunicationSpec(_Table):
     knowledge: Name = "global"  # a registered knowledge model (dfswarm.sim.information)
     """What each agent acts on: the true error (global), its one-hop neighbours' poses (neighbors),
     relayed tables (gossip), or another registered knowledge model."""
-    range: NonNegative | None = None  # length units; omitted: everyone hears everyone
+    range: NonNegativeLength | None = None  # length units; omitted: everyone hears everyone
     """Disk graph: i hears j when |p_i − p_j| ≤ range (omitted: unlimited) [length]."""
     loss: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability a message is dropped
     """Probability that one message on one link is dropped."""
-    delay: Annotated[int, Field(ge=0)] = 0  # steps
+    delay: Annotated[int, Field(ge=0), COUNT] = 0  # steps
     """Steps a message takes [steps]."""
-    period: Annotated[int, Field(ge=1)] = 1  # steps between broadcasts
+    period: Steps = 1  # steps between broadcasts
     """An agent broadcasts every period steps [steps]."""
-    max_age: NonNegative | None = None  # s; omitted: never forgotten
+    max_age: Duration | None = None  # s; omitted: never forgotten
     """An entry older than this is forgotten (omitted: never) [s]."""
-    seed: Index = 0
+    seed: Seed = 0
     """Seed of the message losses."""
 
     @field_validator("knowledge")
@@ -491,7 +595,7 @@ class ScenarioSpec(_Table):
     """Free text; its first line is shown by dfswarm list."""
     domain: DomainSpec
     """The rectangle Q and its grid."""
-    footprints: dict[str, FootprintSpec]
+    footprints: dict[Name, FootprintSpec]
     """Descriptor functions by name; agents and targets refer to them."""
     agents: Annotated[list[AgentSpec], Field(min_length=1)]
     """Agent groups, one table each (at least one)."""
@@ -539,6 +643,8 @@ def key_path(loc: Loc) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
+            if len(part) > 60:  # a hostile key: enough of it to find it
+                part = part[:57] + "..."
             name = part if re.fullmatch(r"[A-Za-z0-9_-]+", part) else f'"{part}"'
             out += f".{name}" if out else name
     return out
@@ -603,12 +709,16 @@ def _problem(err: Mapping[str, Any]) -> str:
     if kind in bounds:
         key, op = bounds[kind]
         return f"must be {op} {_num(ctx[key])}{got}"
+    if kind == "limit":  # a Limit: the bound and the reason it exists
+        return f"must be {ctx['op']} {_num(ctx['limit'])}{got}: {ctx['why']}"
     if kind == "too_short":
         if ctx.get("min_length") == 1:
             return "must not be empty"
         return f"needs at least {ctx['min_length']} items (got {ctx['actual_length']})"
     if kind == "too_long":
         return f"takes at most {ctx['max_length']} items (got {ctx['actual_length']})"
+    if kind == "string_too_long":  # (the value itself is not repeated: it is long)
+        return f"takes at most {ctx['max_length']} characters (got {len(err.get('input', ''))})"
     if kind == "string_too_short":
         return "must not be empty"
     if kind == "literal_error":

@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from ..core.grid import Grid
+from ..core.limits import ACCEL, GAIN, RATE, SPEED
 from ..core.params import check_params, param
 from ..core.registry import Registry
 
@@ -53,7 +54,9 @@ class Vehicle(Protocol):
 class SingleIntegrator:
     """ṗ = u (Eq. 1), |u| clipped to ``max_speed``; θ̇ = the law's heading rate."""
 
-    max_speed: float | None = param(None, gt=0, doc="Speed limit (omitted: none) [length/s].")
+    max_speed: float | None = param(
+        None, gt=0, doc="Speed limit (omitted: none) [length/s].", limit=SPEED
+    )
     name: ClassVar[str] = "single_integrator"
 
     def __post_init__(self) -> None:
@@ -64,7 +67,8 @@ class SingleIntegrator:
         leave it. Returns (positions, headings, velocities)."""
         speed = np.inf if self.max_speed is None else self.max_speed
         norm = np.hypot(command[:, 0], command[:, 1])
-        scale = np.where(norm > speed, speed / np.where(norm > 0, norm, 1.0), 1.0)
+        # speed / norm only where it is used: a tiny (subnormal) norm must not overflow
+        scale = np.divide(speed, norm, out=np.ones_like(norm), where=norm > speed)
         # (dt·u)·scale, in this order: the arithmetic of the earlier releases, bit for bit
         new = grid.clip(positions + dt * command * scale[:, None])
         return new, headings + dt * turn, command * scale[:, None]
@@ -90,11 +94,11 @@ class Unicycle:
     exactly (a step that would leave Q ends on its edge, shorter).
     """
 
-    max_speed: float = param(gt=0, doc="Largest forward speed [length/s].")
-    max_turn_rate: float = param(gt=0, doc="Largest turn rate [rad/s].")
-    min_speed: float = param(0.0, ge=0, doc="Least forward speed [length/s].")
+    max_speed: float = param(gt=0, doc="Largest forward speed [length/s].", limit=SPEED)
+    max_turn_rate: float = param(gt=0, doc="Largest turn rate [rad/s].", limit=RATE)
+    min_speed: float = param(0.0, ge=0, doc="Least forward speed [length/s].", limit=SPEED)
     heading_gain: float = param(
-        2.0, gt=0, doc="ω = clip(heading_gain · wrap(∠u − θ), ±max_turn_rate) [1/s]."
+        2.0, gt=0, doc="ω = clip(heading_gain · wrap(∠u − θ), ±max_turn_rate) [1/s].", limit=GAIN
     )
     name: ClassVar[str] = "unicycle"
 
@@ -126,8 +130,10 @@ class DoubleIntegrator:
     max_speed), p' = p + dt v' (semi-implicit Euler). ``SimState.velocities`` is v. The
     heading follows the law's heading rate, as for the single integrator."""
 
-    max_accel: float = param(gt=0, doc="Largest acceleration [length/s²].")
-    max_speed: float | None = param(None, gt=0, doc="Speed limit (omitted: none) [length/s].")
+    max_accel: float = param(gt=0, doc="Largest acceleration [length/s²].", limit=ACCEL)
+    max_speed: float | None = param(
+        None, gt=0, doc="Speed limit (omitted: none) [length/s].", limit=SPEED
+    )
     name: ClassVar[str] = "double_integrator"
 
     def __post_init__(self) -> None:

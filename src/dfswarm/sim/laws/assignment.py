@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from ...core.limits import GAIN, SPEED
 from ...core.params import check_params, param
 from .base import Gains
 from .baseline import baseline_modes, demand
@@ -86,10 +87,10 @@ class AssignmentLaw(Gains):
     agents or the goals change."""
 
     assign_gain: float = param(
-        2.0, gt=0, doc="Assignment: go-to-goal gain towards the assigned goal [1/s]."
+        2.0, gt=0, doc="Assignment: go-to-goal gain towards the assigned goal [1/s].", limit=GAIN
     )
     assign_speed: float | None = param(
-        None, gt=0, doc="Assignment: speed cap (default: the vehicle's) [length/s]."
+        None, gt=0, doc="Assignment: speed cap (default: the vehicle's) [length/s].", limit=SPEED
     )
     name: ClassVar[str] = "assignment"
 
@@ -125,6 +126,9 @@ class AssignmentLaw(Gains):
                 u[row] = self.assign_gain * (goals[goal_of[a]] - p[row])
         if self.assign_speed is not None:
             norm = np.hypot(u[:, 0], u[:, 1])
-            u *= np.minimum(1.0, self.assign_speed / np.maximum(norm, 1e-300))[:, None]
+            # the cap only where it binds: an agent on its goal (norm 0) must not overflow
+            cap = np.divide(self.assign_speed, norm, out=np.ones_like(norm),
+                            where=norm > self.assign_speed)  # fmt: skip
+            u *= cap[:, None]
         new = AssignmentState(baseline_modes(len(agents)), key, goal_of, peaks)
         return u, np.zeros(len(agents)), new

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ...core.ergodic import CosineBasis
+from ...core.limits import SPEED
 from ...core.params import check_params, param
 from .base import Gains
 from .baseline import baseline_modes, demand
@@ -50,7 +51,9 @@ class ErgodicLaw(Gains):
     ergodic_coefficients: int = param(
         10, ge=1, le=64, doc="Ergodic: cosine basis functions per axis."
     )
-    ergodic_speed: float = param(1.0, gt=0, doc="Ergodic: the agents' speed [length/s].")
+    ergodic_speed: float = param(
+        1.0, gt=0, doc="Ergodic: the agents' speed [length/s].", limit=SPEED
+    )
     name: ClassVar[str] = "ergodic"
 
     def __post_init__(self) -> None:

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...core.limits import GAIN
 from ...core.params import check_params, param
 from .base import GRADIENT, Gains, LawState
 
@@ -20,11 +21,14 @@ class GradientLaw(Gains):
     """Steepest descent of the mission cost. ``alpha_heading`` turns oriented footprints
     (θ̇ = −α_θ ∂J/∂θ); it defaults to ``alpha``."""
 
-    alpha: float = param(1.0, gt=0, doc="Gain α of the gradient law u = −α ∂J/∂p (Eq. 8).")
+    alpha: float = param(
+        1.0, gt=0, doc="Gain α of the gradient law u = −α ∂J/∂p (Eq. 8).", limit=GAIN
+    )
     alpha_heading: float | None = param(
         None,
         ge=0,
         doc="Gain α_θ of an oriented footprint's heading under the gradient law (default: alpha).",
+        limit=GAIN,
     )
     name: ClassVar[str] = "gradient"
 

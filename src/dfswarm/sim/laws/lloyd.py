@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...core.limits import GAIN
 from ...core.params import check_params, param
 from ...core.voronoi import voronoi_cells
 from .base import Gains, LawState
@@ -32,7 +33,10 @@ class LloydLaw(Gains):
     Voronoi cell under the density φ (D*, or max(0, E))."""
 
     lloyd_gain: float = param(
-        1.0, gt=0, doc="Lloyd: gain towards the centroid of the agent's Voronoi cell [1/s]."
+        1.0,
+        gt=0,
+        doc="Lloyd: gain towards the centroid of the agent's Voronoi cell [1/s].",
+        limit=GAIN,
     )
     lloyd_density: str = param(
         "desired",

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...core.limits import GAIN
 from ...core.params import check_params, param
 from .base import POTENTIAL, Gains, LawState
 
@@ -35,17 +36,22 @@ class PotentialLaw(Gains):
         DEFAULT_BETA,
         gt=0,
         doc="Overall gain β of the potential-field law (β = 1 is the paper's Eq. 15).",
+        limit=GAIN,
     )
     gamma_pf: float = param(
-        1.0, gt=0, doc="γ_PF of the potential-field kernel γ_PF ρ / (d (γ_D + γ_PF² d²)) (Eq. 15)."
+        1.0,
+        gt=0,
+        doc="γ_PF of the potential-field kernel γ_PF ρ / (d (γ_D + γ_PF² d²)) (Eq. 15).",
+        limit=GAIN,
     )
     gamma_d: float = param(
         1e-6,
         gt=0,
         doc="γ_D of the potential-field kernel: keeps it finite near the agent (Eq. 15).",
+        limit=GAIN,
     )
     turn_gain: float = param(
-        2.0, ge=0, doc="How fast an oriented agent turns to face where it moves [1/s]."
+        2.0, ge=0, doc="How fast an oriented agent turns to face where it moves [1/s].", limit=GAIN
     )
     name: ClassVar[str] = "potential"
 

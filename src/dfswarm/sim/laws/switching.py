@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from ...core.limits import LENGTH, RATIO, SPEED
 from ...core.params import check_params, param
 from .base import GRADIENT, POTENTIAL, Gains, LawState
 from .gradient import GradientLaw
@@ -51,16 +52,23 @@ class SwitchingLaw(Gains):
     its neighbourhood (0: the paper's law)."""
 
     gamma: float = param(
-        0.4, ge=0, doc="Switching threshold γ: potential field when C_i^R ≤ γ ∫ D_i dq (Eq. 16)."
+        0.4,
+        ge=0,
+        doc="Switching threshold γ: potential field when C_i^R ≤ γ ∫ D_i dq (Eq. 16).",
+        limit=RATIO,
     )
     neighborhood: float = param(
-        2.0, gt=0, doc="Switching neighbourhood R over which C_i^R is integrated (Eq. 16) [length]."
+        2.0,
+        gt=0,
+        doc="Switching neighbourhood R over which C_i^R is integrated (Eq. 16) [length].",
+        limit=LENGTH,
     )
     cruise_speed: float = param(
         DEFAULT_CRUISE_SPEED,
         ge=0,
         doc="Least speed of a potential-field agent with no demand within R/2 (0: the paper's "
         "law) [length/s].",
+        limit=SPEED,
     )
     gradient: GradientLaw = field(default_factory=GradientLaw)
     potential: PotentialLaw = field(default_factory=PotentialLaw)
