@@ -5,8 +5,9 @@
 
 which descends the locational cost H = Σ_i ∫_{V_i} ‖q − p_i‖² φ dq. φ is the mission's desired
 DF D* (``lloyd_density = "desired"``) or its unmet part max(0, E) (``"error"``). An agent whose
-cell holds no demand (M_i = 0) stays where it is: Lloyd has no pull from afar. The cells are
-found on the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`), O(G) per step.
+cell holds no demand (M_i = 0) stays where it is: Lloyd has no pull from afar. The cells'
+masses and centroids count the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`:
+compiled, O(G + N·G/64²) per step, on the engine's threads).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...core.jit import use_threads
 from ...core.voronoi import voronoi_cells
 from .base import LawState, check_gain
 from .baseline import DENSITIES, baseline_modes, demand
@@ -47,11 +49,9 @@ class LloydLaw:
         """The agents' Voronoi cells (on the cells where φ > 0) and φ itself."""
         phi = demand(field, self.lloyd_density)
         grid = field.engine.grid
-        support = np.flatnonzero(phi > 0.0)
-        X, Y = field.engine.mesh()
-        centres = np.column_stack([X.ravel()[support], Y.ravel()[support]])
         p = field.positions[np.asarray(agents)]
-        return voronoi_cells(grid, p, phi.ravel()[support], centres), phi
+        use_threads(field.engine.threads, grid.size)
+        return voronoi_cells(grid, p, phi, positive=True), phi
 
     def step(
         self, state: LawState, field: FieldState, agents: np.ndarray
