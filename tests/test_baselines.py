@@ -9,10 +9,14 @@ import pytest
 
 import dfswarm as dfs
 from dfswarm.core.ergodic import CosineBasis
-from dfswarm.core.voronoi import locational_cost, voronoi_cells
+from dfswarm.core.footprints import DiskFootprint, GaussianFootprint
+from dfswarm.core.grid import Grid
+from dfswarm.core.tasks import RasterRegion, Task
+from dfswarm.core.voronoi import geometric_centroids, locational_cost, voronoi_cells
 from dfswarm.mission.load import ScenarioError, scenario_from_dict
 from dfswarm.sim.laws import AssignmentLaw, ErgodicLaw, LloydLaw, make_law
 from dfswarm.sim.laws.baseline import demand
+from dfswarm.sim.laws.goals import demand_goals
 from dfswarm.sim.state import Mode
 
 
@@ -76,6 +80,45 @@ def test_lloyd_cost_never_increases_and_agents_end_at_centroids():
     assert set(sim.evaluate(last).mode.tolist()) == {int(Mode.BASELINE)}
 
 
+def test_lloyd_agents_with_empty_cells_stay_or_head_for_their_cells_centroid():
+    """Agents far from the demand hold empty cells: with lloyd_empty = "stay" they wait (until
+    their cell gains demand as the others move); with "centroid" (CoverageControl's rule) they
+    set off at once for their cells' geometric centroids. H never increases either way."""
+    far = np.vstack([START[:3], [[-4.5, 4.5], [4.5, 4.5], [-4.5, -4.5]]])
+    out = {}
+    for rule in ("stay", "centroid"):
+        sc = _mission("lloyd", far, lloyd_gain=4.0, lloyd_empty=rule, duration=15.0)
+        sim, states = _run(sc, 300)
+        phi = demand(sim.evaluate(states[0]).fields)
+        empty = voronoi_cells(sc.grid, far, phi, positive=True).mass == 0
+        assert empty.sum() >= 1
+        H = np.array([locational_cost(sc.grid, s.positions, phi) for s in states])
+        assert np.all(np.diff(H) <= 1e-9 * H[0]), np.diff(H).max()
+        moved = np.linalg.norm(states[1].positions - far, axis=1) > 0
+        out[rule] = (H[-1], empty, moved)
+    (h_stay, empty, moved_stay), (h_cent, _, moved_cent) = out["stay"], out["centroid"]
+    assert not moved_stay[empty].any() and moved_cent[empty].all()
+    assert moved_stay[~empty].all()
+    assert h_cent < 0.9 * h_stay  # 41.4 against 49.6: the empty agents found work
+    with pytest.raises(ScenarioError, match=r"controller\.lloyd_empty"):
+        _mission("lloyd", far, lloyd_empty="nearest")
+
+
+def test_geometric_centroids_are_the_means_of_the_cells_centres():
+    g = _mission("lloyd", START).grid
+    rng = np.random.default_rng(4)
+    p = rng.uniform(-6.0, 6.0, (40, 2))
+    cells = voronoi_cells(g, p, np.ones(g.shape))
+    X, Y = g.mesh()
+    n = np.bincount(cells.label, minlength=40)
+    with np.errstate(invalid="ignore"):
+        want = np.column_stack([np.bincount(cells.label, X.ravel(), 40),
+                                np.bincount(cells.label, Y.ravel(), 40)]) / n[:, None]  # fmt: skip
+    got = geometric_centroids(g, cells.label, 40)
+    np.testing.assert_array_equal(got[n > 0], want[n > 0])
+    assert np.isnan(got[n == 0]).all()
+
+
 def test_lloyd_on_the_unmet_demand_is_a_choice():
     law = make_law("lloyd", lloyd_density="error", lloyd_gain=2.0, alpha=3.0)
     assert isinstance(law, LloydLaw) and law.lloyd_density == "error"
@@ -126,12 +169,83 @@ def test_assignment_reaches_every_target():
     assert res.law == "assignment" or "assignment" in str(res.law)
 
 
-def test_assignment_without_targets_goes_to_demand_peaks():
+def test_assignment_without_targets_spreads_over_the_demand():
     sc = _mission("assignment", START, duration=6.0)
     res = dfs.simulate(sc)
     assert res.cost[-1] < 0.9 * res.cost[0]
     with pytest.raises(ValueError, match="assign_gain"):
         AssignmentLaw(assign_gain=0.0)
+
+
+def _shaped(fps, weight=1.5, n=4, seed=0):
+    """A raster demand (smooth bumps on noise, some cells without demand), two groups with
+    different DFs."""
+    rng = np.random.default_rng(seed)
+    grid = Grid(((0.0, 6.0), (0.0, 5.0)), 0.25)
+    X, Y = grid.mesh()
+    img = 0.3 * rng.random(grid.shape) * (rng.random(grid.shape) < 0.8)
+    for cx, cy, h in rng.uniform((1, 1, 0.5), (5, 4, 1.5), (4, 3)):
+        img += h * np.exp(-((X - cx) ** 2 + (Y - cy) ** 2) / 1.5)
+    task = Task("t", regions=[RasterRegion(img[:, ::-1].T)], weight=weight)
+    groups = [dfs.AgentGroup(positions=rng.uniform(0, 5, (n, 2)), footprints=fp) for fp in fps]
+    return dfs.Scenario(grid, groups, [task], law=AssignmentLaw(), dt=0.05, duration=3.0)
+
+
+def _pursuit_reference(sc):
+    """Agent after agent: the cell where Σ max(0, L)·D_q is largest (D_q: the agent's DF at
+    cell centre q, on the whole grid), stop when it is 0; L −= w·D_q. Dense, every cell."""
+    g = sc.grid
+    X, Y = g.mesh()
+    w = sc.tasks[0].weight
+    left = sc.fields(sc.initial_positions).desired[0] * w
+    goals = []
+    for grp in sc.agents:
+        fp = grp.footprints.resolve(min(g.dx, g.dy))
+        for _ in range(len(grp)):
+            pos = np.maximum(left, 0.0)
+            corr = np.array([np.sum(pos * fp.on_grid(g, (x, y)))
+                             for x, y in zip(X.ravel(), Y.ravel(), strict=True)])  # fmt: skip
+            i = int(np.argmax(corr))
+            if not corr[i] > 0:
+                return np.array(goals).reshape(-1, 2)
+            q = (X.ravel()[i], Y.ravel()[i])
+            goals.append(q)
+            left = left - w * fp.on_grid(g, q)
+    return np.array(goals).reshape(-1, 2)
+
+
+def test_goals_without_targets_are_the_matching_pursuit_of_the_demand():
+    """The FFT correlations, updated only where a pick changed them, pick the same cells as the
+    dense pursuit; two DFs (a Gaussian and a disk) in one swarm, a task weight of 1.5."""
+    sc = _shaped([GaussianFootprint(1.0, 0.5, 1.0), DiskFootprint(0.8, 0.6)])
+    sim = dfs.Simulator(sc)
+    fields = sim.evaluate(sim.reset()).fields
+    got = demand_goals(fields, np.arange(8))
+    want = _pursuit_reference(sc)
+    assert len(want) == 8
+    np.testing.assert_array_equal(got, want)
+    assert len({tuple(q) for q in got}) == 8
+
+
+def test_goals_stop_where_no_demand_is_left_and_the_others_stay():
+    """A small spot that one footprint covers: one goal, so one agent flies and five stay."""
+    doc = {
+        "domain": {"bounds": [[-5.0, 5.0], [-5.0, 5.0]], "spacing": 0.1},
+        "footprints": {"s": {"shape": "gaussian", "sigma": 0.5, "radius": 1.0}},
+        "agents": [{"footprint": "s", "positions": [list(map(float, p)) for p in START]}],
+        "regions": [{"shape": "disk", "center": [1.0, 0.5], "radius": 0.3, "level": 0.2}],
+        "controller": {"law": "assignment"},
+        "simulation": {"dt": 0.05, "duration": 4.0},
+    }
+    sc = scenario_from_dict(doc)
+    sim = dfs.Simulator(sc)
+    goals = demand_goals(sim.evaluate(sim.reset()).fields, np.arange(6))
+    assert len(goals) == 1 and np.hypot(*(goals[0] - (1.0, 0.5))) < 0.1
+    res = dfs.simulate(sc)
+    moved = np.linalg.norm(res.positions[-1] - res.positions[0], axis=1) > 0
+    assert moved.sum() == 1
+    assert np.linalg.norm(res.positions[-1][moved] - goals[0]) < 1e-3
+    assert res.cost[-1] == 0.0  # the footprint covers the spot: nothing left to do
 
 
 def test_ergodic_metric_decreases():

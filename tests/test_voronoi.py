@@ -125,4 +125,3 @@ def test_lloyd_runs_the_same_on_one_thread_and_all(monkeypatch):
     runs = [dfs.simulate(sc, threads=th) for th in (1, jit.MAX_THREADS)]
     np.testing.assert_array_equal(runs[0].positions, runs[1].positions)
     assert not np.array_equal(runs[0].positions[0], runs[0].positions[-1])
-

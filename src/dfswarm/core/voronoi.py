@@ -143,6 +143,33 @@ def cell_sums(xs, ys, phi, area, px, py, label, positive, mass, mx, my, cost):
             mass[k], mx[k], my[k], cost[k] = m, sx, sy, h
 
 
+@nb.njit(cache=True, nogil=True)
+def _cell_means(xs, ys, label, n):
+    """Per agent: the mean of its cells' centres (its grid cell's geometric centroid)."""
+    cnt = np.zeros(n)
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    for i in range(len(xs)):
+        for j in range(len(ys)):
+            k = label[i, j]
+            cnt[k] += 1.0
+            sx[k] += xs[i]
+            sy[k] += ys[j]
+    out = np.full((n, 2), np.nan)
+    for k in range(n):
+        if cnt[k] > 0:
+            out[k, 0] = sx[k] / cnt[k]
+            out[k, 1] = sy[k] / cnt[k]
+    return out
+
+
+def geometric_centroids(grid: Grid, label: np.ndarray, n: int) -> np.ndarray:
+    """(n, 2): each agent's Voronoi cell's centroid ignoring φ (the mean of its grid cells'
+    centres; NaN for an agent nearest to no cell), from :class:`Cells`' ``label``."""
+    lab = np.ascontiguousarray(np.asarray(label, np.int64).reshape(grid.shape))
+    return _cell_means(grid.xs, grid.ys, lab, int(n))
+
+
 def nearest_labels(grid: Grid, positions: np.ndarray) -> np.ndarray:
     """Index of the nearest of ``positions`` (n ≥ 1, finite) for every cell centre, flat (G,)."""
     p = _checked(positions)

@@ -18,7 +18,7 @@ LAWS = ("gradient", "potential", "switching", "lloyd", "assignment", "ergodic")
 DF_LAWS = ("gradient", "potential", "switching")  # the paper's descriptor-function laws
 # the gains each baseline reads from a flat [controller] table
 _BASELINE_KEYS = {
-    "lloyd": (LloydLaw, ("lloyd_gain", "lloyd_density")),
+    "lloyd": (LloydLaw, ("lloyd_gain", "lloyd_density", "lloyd_empty")),
     "assignment": (AssignmentLaw, ("assign_gain", "assign_speed")),
     "ergodic": (ErgodicLaw, ("ergodic_coefficients", "ergodic_speed")),
 }

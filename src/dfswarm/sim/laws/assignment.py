@@ -4,8 +4,8 @@ distance), then each flies straight at its goal, u_i = k (g_i − p_i) clipped t
 ``assign_speed`` (and to the vehicle's speed limit by the vehicle).
 
 Goals are the mission's active targets (followed if they move); a mission without targets
-(regions, rasters) gets demand peaks instead: greedily, the cell of largest remaining demand
-D* − Σ (footprints already placed), one per agent. The matching is kept while the active
+(regions, rasters) gets goals spread over its demand instead, one per agent, by a greedy
+matching pursuit of J (:mod:`dfswarm.sim.laws.goals`). The matching is kept while the active
 agents and the goal set stay the same and is recomputed on any change (an agent lost or
 added, a target appearing or vanishing, an edit of the tasks).
 """
@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from .base import check_gain
-from .baseline import baseline_modes, demand
+from .baseline import baseline_modes
+from .goals import demand_goals
 
 if TYPE_CHECKING:
     from ...core.engine import FieldState
@@ -53,28 +54,6 @@ def _targets(field: FieldState) -> tuple[list[Any], np.ndarray]:
     return live, pos
 
 
-def demand_peaks(field: FieldState, agents: np.ndarray) -> np.ndarray:
-    """One goal per agent: the cell of largest remaining demand, minus that agent's DF."""
-    eng = field.engine
-    left = demand(field, "desired").copy()
-    X, Y = eng.mesh()
-    fp_of: dict[int, Any] = {}
-    for grp in eng.groups:
-        for a in grp.agents:
-            fp_of.setdefault(int(a), (grp.footprint, eng.tasks[grp.task].weight))
-    peaks = []
-    for a in agents:
-        i = int(np.argmax(left))
-        if not left.flat[i] > 0:
-            break
-        q = np.array([X.flat[i], Y.flat[i]])
-        peaks.append(q)
-        if int(a) in fp_of:
-            fp, w = fp_of[int(a)]
-            left -= w * eng.splat(fp, q[None, :])
-    return np.array(peaks).reshape(-1, 2)
-
-
 @dataclass(frozen=True)
 class AssignmentLaw:
     assign_gain: float = 2.0  # 1/s near the goal
@@ -104,7 +83,7 @@ class AssignmentLaw:
         goal_of = state.goal_of
         if key != state.key:  # an event changed who or what: match again
             if not live:
-                peaks = demand_peaks(field, agents)
+                peaks = demand_goals(field, agents)
             match = optimal_assignment(p, goals if live or peaks is None else peaks)
             goal_of = {int(agents[r]): c for r, c in match.items()}
         if not live and peaks is not None:

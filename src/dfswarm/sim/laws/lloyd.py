@@ -5,7 +5,10 @@
 
 which descends the locational cost H = Σ_i ∫_{V_i} ‖q − p_i‖² φ dq. φ is the mission's desired
 DF D* (``lloyd_density = "desired"``) or its unmet part max(0, E) (``"error"``). An agent whose
-cell holds no demand (M_i = 0) stays where it is: Lloyd has no pull from afar. The cells'
+cell holds no demand (M_i = 0) has no centroid: by default it stays where it is (Lloyd has no
+pull from afar, ``lloyd_empty = "stay"``); with ``lloyd_empty = "centroid"`` it heads for its
+cell's geometric centroid, as CoverageControl's CVT controllers do, which moves it toward
+its neighbours' demand and never raises H (its cell held none). The cells'
 masses and centroids count the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`:
 compiled, O(G + N·G/64²) per step, on the engine's threads).
 """
@@ -18,18 +21,21 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ...core.jit import use_threads
-from ...core.voronoi import voronoi_cells
+from ...core.voronoi import geometric_centroids, voronoi_cells
 from .base import LawState, check_gain
 from .baseline import DENSITIES, baseline_modes, demand
 
 if TYPE_CHECKING:
     from ...core.engine import FieldState
 
+EMPTY = ("stay", "centroid")
+
 
 @dataclass(frozen=True)
 class LloydLaw:
     lloyd_gain: float = 1.0  # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
     lloyd_density: str = "desired"
+    lloyd_empty: str = "stay"  # an agent whose cell holds no demand: "stay" or "centroid"
     name: ClassVar[str] = "lloyd"
 
     def __post_init__(self) -> None:
@@ -37,6 +43,10 @@ class LloydLaw:
         if self.lloyd_density not in DENSITIES:
             raise ValueError(
                 f"lloyd_density must be one of {', '.join(DENSITIES)} (got {self.lloyd_density!r})"
+            )
+        if self.lloyd_empty not in EMPTY:
+            raise ValueError(
+                f"lloyd_empty must be one of {', '.join(EMPTY)} (got {self.lloyd_empty!r})"
             )
 
     def gains(self) -> dict[str, float | None]:
@@ -59,6 +69,11 @@ class LloydLaw:
         agents = np.asarray(agents)
         cells, _ = self.cells(field, agents)
         p = field.positions[agents]
-        u = self.lloyd_gain * (cells.centroid - p)
-        u[~np.isfinite(u).all(axis=1)] = 0.0  # no demand in the cell: stay
+        goal = cells.centroid
+        empty = ~(cells.mass > 0)
+        if self.lloyd_empty == "centroid" and empty.any():
+            goal = np.where(empty[:, None], geometric_centroids(field.engine.grid, cells.label,
+                                                                len(p)), goal)  # fmt: skip
+        u = self.lloyd_gain * (goal - p)
+        u[~np.isfinite(u).all(axis=1)] = 0.0  # no demand in the cell (or no cell): stay
         return u, np.zeros(len(agents)), LawState(baseline_modes(len(agents)))
