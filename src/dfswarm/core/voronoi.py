@@ -145,16 +145,25 @@ def cell_sums(xs, ys, phi, area, px, py, label, positive, mass, mx, my, cost):
 
 @nb.njit(cache=True, nogil=True)
 def _cell_means(xs, ys, label, n):
-    """Per agent: the mean of its cells' centres (its grid cell's geometric centroid)."""
+    """Per agent: the mean of its cells' centres (its grid cell's geometric centroid); runs
+    of one agent summed in registers, as in :func:`cell_sums`."""
     cnt = np.zeros(n)
     sx = np.zeros(n)
     sy = np.zeros(n)
     for i in range(len(xs)):
+        x = xs[i]
+        k = label[i, 0]
+        c, a, b = cnt[k], sx[k], sy[k]
         for j in range(len(ys)):
-            k = label[i, j]
-            cnt[k] += 1.0
-            sx[k] += xs[i]
-            sy[k] += ys[j]
+            kj = label[i, j]
+            if kj != k:
+                cnt[k], sx[k], sy[k] = c, a, b
+                k = kj
+                c, a, b = cnt[k], sx[k], sy[k]
+            c += 1.0
+            a += x
+            b += ys[j]
+        cnt[k], sx[k], sy[k] = c, a, b
     out = np.full((n, 2), np.nan)
     for k in range(n):
         if cnt[k] > 0:

@@ -89,7 +89,7 @@ class ControllerSpec(_Table):
     # the classical baselines' gains (see dfswarm.sim.laws.lloyd, assignment, ergodic)
     lloyd_gain: Positive | None = None
     lloyd_density: Literal["desired", "error"] | None = None
-    lloyd_empty: Literal["stay", "centroid"] | None = None
+    lloyd_empty: Literal["centroid", "stay"] | None = None
     assign_gain: Positive | None = None
     assign_speed: Positive | None = None
     ergodic_coefficients: Annotated[int, Field(ge=1, le=64)] | None = None

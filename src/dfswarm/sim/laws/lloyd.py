@@ -5,10 +5,10 @@
 
 which descends the locational cost H = Σ_i ∫_{V_i} ‖q − p_i‖² φ dq. φ is the mission's desired
 DF D* (``lloyd_density = "desired"``) or its unmet part max(0, E) (``"error"``). An agent whose
-cell holds no demand (M_i = 0) has no centroid: by default it stays where it is (Lloyd has no
-pull from afar, ``lloyd_empty = "stay"``); with ``lloyd_empty = "centroid"`` it heads for its
-cell's geometric centroid, as CoverageControl's CVT controllers do, which moves it toward
-its neighbours' demand and never raises H (its cell held none). The cells'
+cell holds no demand (M_i = 0) has no centroid: by default it heads for its cell's geometric
+centroid (``lloyd_empty = "centroid"``), as CoverageControl's CVT controllers do, which moves it
+toward its neighbours' demand and never raises H (its cell held none); with ``"stay"`` it
+waits where it is until its cell gains demand (Lloyd has no pull from afar). The cells'
 masses and centroids count the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`:
 compiled, O(G + N·G/64²) per step, on the engine's threads).
 """
@@ -28,14 +28,14 @@ from .baseline import DENSITIES, baseline_modes, demand
 if TYPE_CHECKING:
     from ...core.engine import FieldState
 
-EMPTY = ("stay", "centroid")
+EMPTY = ("centroid", "stay")
 
 
 @dataclass(frozen=True)
 class LloydLaw:
     lloyd_gain: float = 1.0  # 1/s; the discrete step moves a fraction k·dt of the way (≤ 1)
     lloyd_density: str = "desired"
-    lloyd_empty: str = "stay"  # an agent whose cell holds no demand: "stay" or "centroid"
+    lloyd_empty: str = "centroid"  # an agent whose cell holds no demand: "centroid" or "stay"
     name: ClassVar[str] = "lloyd"
 
     def __post_init__(self) -> None:
