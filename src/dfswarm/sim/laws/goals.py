@@ -1,24 +1,22 @@
 """Goals for the assignment law when the mission has no point targets: spread over the demand.
 
-Greedy matching pursuit of the cost J = ∫ max(0, E)² (Eq. 7, σ = 1): agent after agent, the
-goal is the cell where one more footprint lowers the remaining error the most, to first
-order: with L the demand left (φ = Σ_k w_k D*_k minus the footprints already placed) and K the
-agent's DF placed at q (times its task's weight w),
+A greedy matching pursuit of the cost J = ∫ max(0, E)² (Eq. 7, σ = 1). With L the demand left
+(φ = Σ_k w_k D*_k minus the footprints already placed), agent after agent the goal is the cell q
+where the agent's DF K_q overlaps the most of it, Σ_cells max(0, L)·K_q: the first-order fall
+of Σ max(0, L)² from placing the agent there (2w Σ max(0, L) K_q − w² Σ K_q², w its task's
+weight; the exact fall where L ≥ w K_q). Its footprint is then taken off L. Picking stops when
+no footprint would touch any demand left (the agents left over keep their place).
 
-    gain(q) = Σ_cells 2 max(0, L) w K_q − w² K_q²,
+The earlier rule took the highest remaining cell: after the first footprint came off the
+tallest feature, the ring left around it was still the highest, and goals stacked there. The
+correlation sees a footprint's worth of demand, so the next goal goes to the next feature: on
+CoverageControl's 1024² world (32 features, 32 robots, seed 0) the final locational cost ends
+at the start's (2.06e9) instead of 58 % above it, and J below the switching law's
+(docs/guide/baselines.md).
 
-which is the exact fall of Σ max(0, L)² where L ≥ w K_q and less than it elsewhere (overlap
-is charged, not ignored); the footprint is then taken off L. A goal never sits where the
-demand is already met: picking stops when no cell gains (the agents left over keep their
-place). Against the highest remaining cell (the earlier rule) the correlation with the
-footprint sees a whole feature, so later goals go to other features rather than to the ring
-left around the first: on CoverageControl's 1024² world (32 features, 32 robots) the final
-locational cost stays at the start's instead of rising by half, and J ends lower than the
-switching law's (docs/guide/baselines.md).
-
-The correlation max(0, L) ⋆ K is computed once by FFT (``scipy.signal.fftconvolve``) and,
-after each pick, again only where it changed (within two footprint radii), so the whole
-pursuit costs one FFT of the grid and one small FFT per agent.
+The correlation max(0, L) ⋆ K is one FFT of the grid (``scipy.signal.fftconvolve``); after each
+pick only its change, (change of max(0, L)) ⋆ K within two footprint radii, is added, by a small
+FFT with K's spectrum kept.
 """
 
 from __future__ import annotations
@@ -42,8 +40,6 @@ class _Kernel:
     max(0, L) on the grid, with each row's maximum (a pick then scans rows, not cells)."""
 
     def __init__(self, fp: Footprint, dx: float, dy: float) -> None:
-        from scipy.fft import next_fast_len, rfft2
-
         f = fp.resolve(min(dx, dy))
         self.r = max(0, int(np.ceil(f.support / dx)))
         self.s = max(0, int(np.ceil(f.support / dy)))
@@ -53,8 +49,6 @@ class _Kernel:
         self.corr = np.empty((0, 0))
         self.rowmax = np.empty(0)
         self._spectra: dict[tuple[int, int], tuple[tuple[int, int], np.ndarray]] = {}
-        self._rfft2 = rfft2
-        self._fast = next_fast_len
 
     def start(self, positive_left: np.ndarray, inner: tuple[slice, slice]) -> None:
         from scipy.signal import fftconvolve
@@ -64,15 +58,15 @@ class _Kernel:
 
     def add(self, change: np.ndarray, i: int, j: int) -> None:
         """corr += change ⋆ K, for a ``change`` of max(0, L) centred on cell (i, j)."""
-        from scipy.fft import irfft2
+        from scipy.fft import irfft2, next_fast_len, rfft2
 
         hr, hs = change.shape[0] // 2 + self.r, change.shape[1] // 2 + self.s
-        shape = (self._fast(2 * hr + 1, real=True), self._fast(2 * hs + 1, real=True))
         key = change.shape
         if key not in self._spectra:
-            self._spectra[key] = (shape, self._rfft2(self.K[::-1, ::-1], shape))
+            shape = (next_fast_len(2 * hr + 1, real=True), next_fast_len(2 * hs + 1, real=True))
+            self._spectra[key] = (shape, rfft2(self.K[::-1, ::-1], shape))
         shape, spec = self._spectra[key]
-        full = irfft2(self._rfft2(change, shape) * spec, shape)[: 2 * hr + 1, : 2 * hs + 1]
+        full = irfft2(rfft2(change, shape) * spec, shape)[: 2 * hr + 1, : 2 * hs + 1]
         nx, ny = self.corr.shape
         i0, i1, j0, j1 = max(0, i - hr), min(nx, i + hr + 1), max(0, j - hs), min(ny, j + hs + 1)
         self.corr[i0:i1, j0:j1] += full[i0 - i + hr : i1 - i + hr, j0 - j + hs : j1 - j + hs]
@@ -90,9 +84,10 @@ def demand_goals(field: FieldState, agents: np.ndarray) -> np.ndarray:
     eng = field.engine
     g = eng.grid
     fp_of: dict[int, tuple[Any, float]] = {}
-    for grp in eng.groups:
-        for a in grp.agents:
-            fp_of.setdefault(int(a), (grp.footprint, eng.tasks[grp.task].weight))
+    for grp in eng.groups:  # an agent's DF for the first task it serves that counts in J
+        w = eng.tasks[grp.task].weight
+        for a in grp.agents if w > 0 else ():
+            fp_of.setdefault(int(a), (grp.footprint, w))
     kernels: dict[int, _Kernel] = {}
     for fp, _ in fp_of.values():
         if id(fp) not in kernels:
