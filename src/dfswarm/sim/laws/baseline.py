@@ -29,11 +29,12 @@ def demand(field: Fields, kind: str = "desired") -> np.ndarray:
         )
     else:
         src = field.error
-    phi = np.zeros(field.engine.grid.shape)
+    phi = None  # the first term is the sum so far (0 + t = t): one pass less on a big grid
     for task, f in zip(tasks, src, strict=True):
         if task.weight > 0:
-            phi += task.weight * (f if kind == "desired" else np.maximum(f, 0.0))
-    return phi
+            term = task.weight * (f if kind == "desired" else np.maximum(f, 0.0))
+            phi = term if phi is None else np.add(phi, term, out=phi)
+    return np.zeros(field.engine.grid.shape) if phi is None else phi
 
 
 def baseline_modes(n: int) -> np.ndarray:

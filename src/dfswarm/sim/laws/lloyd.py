@@ -5,8 +5,12 @@
 
 which descends the locational cost H = Σ_i ∫_{V_i} ‖q − p_i‖² φ dq. φ is the mission's desired
 DF D* (``lloyd_density = "desired"``) or its unmet part max(0, E) (``"error"``). An agent whose
-cell holds no demand (M_i = 0) stays where it is: Lloyd has no pull from afar. The cells are
-found on the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`), O(G) per step.
+cell holds no demand (M_i = 0) has no centroid: by default it heads for its cell's geometric
+centroid (``lloyd_empty = "centroid"``), as CoverageControl's CVT controllers do, which moves it
+toward its neighbours' demand and never raises H (its cell held none); with ``"stay"`` it
+waits where it is until its cell gains demand (Lloyd has no pull from afar). The cells'
+masses and centroids count the grid cells where φ > 0 only (:mod:`dfswarm.core.voronoi`:
+compiled, O(G + N·G/64²) per step, on the engine's threads).
 """
 
 from __future__ import annotations
@@ -16,14 +20,17 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...core.jit import use_threads
 from ...core.limits import GAIN
 from ...core.params import check_params, param
-from ...core.voronoi import voronoi_cells
+from ...core.voronoi import geometric_centroids, voronoi_cells
 from .base import Gains, LawState
 from .baseline import DENSITIES, baseline_modes, demand
 
 if TYPE_CHECKING:
     from ...core.fields import Fields
+
+EMPTY = ("centroid", "stay")
 
 
 @dataclass(frozen=True)
@@ -42,6 +49,12 @@ class LloydLaw(Gains):
         "desired",
         choices=DENSITIES,
         doc="Lloyd: the cells' density φ, D* (desired) or max(0, E) (error).",
+    )
+    lloyd_empty: str = param(
+        "centroid",
+        choices=EMPTY,
+        doc="Lloyd: where an agent whose cell holds no demand goes, its cell's geometric "
+        "centroid (as CoverageControl does) or nowhere (stay).",
     )
     name: ClassVar[str] = "lloyd"
 
@@ -63,11 +76,9 @@ class LloydLaw(Gains):
         """The agents' Voronoi cells (on the cells where φ > 0) and φ itself."""
         phi = demand(field, self.lloyd_density)
         grid = field.engine.grid
-        support = np.flatnonzero(phi > 0.0)
-        X, Y = field.engine.mesh()
-        centres = np.column_stack([X.ravel()[support], Y.ravel()[support]])
         p = field.positions[np.asarray(agents)]
-        return voronoi_cells(grid, p, phi.ravel()[support], centres), phi
+        use_threads(field.engine.threads, grid.size)
+        return voronoi_cells(grid, p, phi, positive=True), phi
 
     def step(
         self, state: LawState, field: Fields, agents: np.ndarray
@@ -77,6 +88,11 @@ class LloydLaw(Gains):
         agents = np.asarray(agents)
         cells, _ = self.cells(field, agents)
         p = field.positions[agents]
-        u = self.lloyd_gain * (cells.centroid - p)
-        u[~np.isfinite(u).all(axis=1)] = 0.0  # no demand in the cell: stay
+        goal = cells.centroid
+        empty = ~(cells.mass > 0)
+        if self.lloyd_empty == "centroid" and empty.any():
+            goal = np.where(empty[:, None], geometric_centroids(field.engine.grid, cells.label,
+                                                                len(p)), goal)  # fmt: skip
+        u = self.lloyd_gain * (goal - p)
+        u[~np.isfinite(u).all(axis=1)] = 0.0  # no demand in the cell (or no cell): stay
         return u, np.zeros(len(agents)), LawState(baseline_modes(len(agents)))
