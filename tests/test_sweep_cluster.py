@@ -47,14 +47,14 @@ duration = 1.0
 """
 
 # 8 runs, one after another on one single-threaded worker (Dask runs the earlier submitted
-# first); the first fails by itself (alpha = 1e300 passes validation, then throws the agents
+# first); the first fails by itself (alpha = 1e9, the largest allowed, passes validation, then throws the agents
 # out of any domain): a result, recorded as failed
 SWEEP = """
 base = "base.toml"
 mode = "list"
 duration = 20.0
 [parameters]
-controller.alpha = [1e300, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+controller.alpha = [1e9, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
 seed = {range = 8}
 "agents[0].positions" = {random = 3}
 """
@@ -178,7 +178,7 @@ def _check_table(out: Path) -> None:
     assert len(table["id"]) == len(set(table["id"])) == N
     status = dict(zip(table["controller.alpha"], table["status"], strict=False))
     assert sorted(table["status"]) == ["failed"] + ["ok"] * (N - 1)
-    assert status[1e300] == "failed"
+    assert status[1e9] == "failed"
     assert (out / "table.csv").read_text().count("\n") == N + 1
 
 
@@ -196,7 +196,7 @@ def test_a_lost_scheduler_stops_the_sweep_and_the_same_command_finishes_it(
     cmd = _sweep_cmd(sweep_file, out, "--scheduler", address, "--reconnect", "3")
     run = Proc(*cmd)
     procs.append(run)
-    run.wait_for(rf"^sweep: 2/{N} runs")  # its 2nd result is written
+    run.wait_for(rf"^sweep: \d+ % \(2/{N} runs")  # its 2nd result is written
     sched.p.send_signal(signal.SIGKILL)
     killed = time.monotonic()
     sched.p.wait(WAIT)
@@ -222,7 +222,7 @@ def test_a_lost_scheduler_stops_the_sweep_and_the_same_command_finishes_it(
     assert not (out / "table.parquet").exists()
     # the run that failed by itself is among the results, recorded as failed
     (failed,) = [r for r in done.values() if r["status"] == "failed"]
-    assert failed["params"]["controller.alpha"] == 1e300 and "SimulationError" in failed["error"]
+    assert failed["params"]["controller.alpha"] == 1e9 and "SimulationError" in failed["error"]
     assert worker.p.wait(WAIT) is not None  # a worker ends when its scheduler is gone
 
     # a new scheduler at the same address: the same command runs what is left, nothing again
@@ -245,7 +245,7 @@ def test_a_scheduler_back_within_the_grace_period_lets_the_sweep_go_on(sweep_fil
     sched, _ = _cluster(procs, port)
     run = Proc(*_sweep_cmd(sweep_file, out, "--scheduler", address, "--reconnect", str(WAIT)))
     procs.append(run)
-    run.wait_for(rf"^sweep: 2/{N} runs")
+    run.wait_for(rf"^sweep: \d+ % \(2/{N} runs")
     sched.p.send_signal(signal.SIGKILL)
     sched.p.wait(WAIT)
     run.wait_for(r"^lost the Dask scheduler ")
@@ -263,7 +263,7 @@ def test_ctrl_c_stops_a_sweep_on_its_local_cluster_quietly(sweep_file, tmp_path,
     # its own session: the signal goes to the whole group, workers included, as Ctrl-C does
     run = Proc(*_sweep_cmd(sweep_file, out, "--workers", "2"), new_session=True)
     procs.append(run)
-    run.wait_for(rf"^sweep: 2/{N} runs")
+    run.wait_for(rf"^sweep: \d+ % \(2/{N} runs")
     os.killpg(run.p.pid, signal.SIGINT)
     assert run.wait() == 130, run.text()
     err = "\n".join(run.err)
