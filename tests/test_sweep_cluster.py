@@ -47,8 +47,8 @@ duration = 1.0
 """
 
 # 8 runs, one after another on one single-threaded worker (Dask runs the earlier submitted
-# first); the first fails by itself (alpha = 1e9, the largest allowed, passes validation, then throws the agents
-# out of any domain): a result, recorded as failed
+# first); the first fails by itself (alpha = 1e9, the largest allowed, passes validation,
+# then throws the agents out of any domain): a result, recorded as failed
 SWEEP = """
 base = "base.toml"
 mode = "list"
