@@ -46,7 +46,7 @@ _JIT: dict[str, Any] = {"cache": True, "nogil": True, "fastmath": False, "error_
 _PAR = njit_dual(**_JIT)
 # Only for loops that add up terms: reassociation (SIMD) and fused multiply-adds, nothing
 # that changes a comparison or a NaN.
-_SUM = dict(_JIT, fastmath={"reassoc", "nsz", "contract"})
+_SUM: dict[str, Any] = {**_JIT, "fastmath": {"reassoc", "nsz", "contract"}}
 # Inner loops index with unsigned integers: a signed index makes Numba emit the negative-index
 # wrap-around, which keeps LLVM from vectorising the loop (≈3–5× slower). Indices are ≥ 0 here.
 _U = nb.uint64

@@ -13,8 +13,8 @@ def frame(mission) -> np.ndarray:
     """(H, W, 3) uint8 image of the current state (y up, x to the right)."""
     sim, ev, state = mission.sim, mission.evaluation, mission.state
     fs = ev.fields
-    err = sum(np.maximum(e, 0.0) for e in fs.error)
-    des = sum(fs.desired)
+    err = np.asarray(sum(np.maximum(e, 0.0) for e in fs.error))
+    des = np.asarray(sum(fs.desired))
     e = err / max(float(err.max()), 1e-12)
     d = des / max(float(des.max()), 1e-12)
     rgb = np.ones((*err.shape, 3))

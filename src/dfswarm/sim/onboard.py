@@ -217,7 +217,8 @@ class Onboard:
         rows = [[self.agent, own[0], own[1], own[2], time]]
         if self.comm.knowledge == "gossip":
             for j in self.known():
-                rows.append([j, self.pos[j, 0], self.pos[j, 1], self.head[j], self.stamp[j]])
+                entry = (self.pos[j, 0], self.pos[j, 1], self.head[j], self.stamp[j])
+                rows.append([j, *map(float, entry)])
         return np.array(rows, dtype=float)
 
     def broadcasts_every(self, rate: float) -> int:
