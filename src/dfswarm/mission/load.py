@@ -8,7 +8,7 @@ while it builds the :mod:`dfswarm.scenario` objects. Any problem raises
 
     mission.toml: footprints.sensor.sigma: must be > 0 (got -1.0)
 
-The format itself is documented in the README ("Scenario files").
+The format itself is documented in docs/tutorials/first-mission.md and docs/reference/mission.md.
 """
 
 from __future__ import annotations

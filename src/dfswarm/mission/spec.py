@@ -2,7 +2,8 @@
 
 Every table refuses unknown keys, numbers must be finite and a string is never read as a
 number. What needs the whole file (names exist, points in the domain, events within the run)
-is checked while building, in :mod:`dfswarm.build`. The format is documented in the README.
+is checked while building, in :mod:`dfswarm.build`. The format is documented in
+docs/reference/mission.md (generated from these models).
 
 The plug-in tables take their keys from the registries (:mod:`dfswarm.mission.plugins`):
 ``[controller]`` the registered laws' gains (checked here, against :func:`gains_model`),
