@@ -13,6 +13,9 @@ nav:
       - Sweeps on a cluster: tutorials/sweeps.md
       - The live page: tutorials/live.md
       - Learning environments: tutorials/learning.md
+      - Real places: tutorials/real-places.md
+      - Onboard processes: tutorials/onboard.md
+      - Writing a plug-in: tutorials/plugin.md
   - How-to:
       - Tasks, teams and events: how-to/missions.md
       - Vehicles and safety: how-to/vehicles-and-safety.md

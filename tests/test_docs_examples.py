@@ -58,8 +58,11 @@ def test_python_blocks_of_a_page_run(page, tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     monkeypatch.chdir(tmp_path)
     scope: dict = {"__name__": "__docs__"}
-    for i, code in enumerate(_python_blocks(page)):
-        exec(compile(code, f"{page.relative_to(ROOT)} block {i}", "exec"), scope)
+    from dfswarm.testing import isolated_registries
+
+    with isolated_registries():  # a page that registers a plug-in leaves none behind
+        for i, code in enumerate(_python_blocks(page)):
+            exec(compile(code, f"{page.relative_to(ROOT)} block {i}", "exec"), scope)
     import matplotlib.pyplot as plt
 
     plt.close("all")

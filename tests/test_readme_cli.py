@@ -1,5 +1,5 @@
-"""The README's command examples print what it says: validate's error line as written, and
-the exit statuses it lists are the CLI's (each one that a test can cause, caused)."""
+"""The README's validate example prints the error line it shows, and the exit statuses that
+docs/how-to/outputs.md lists are the CLI's (each one that a test can cause, caused)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ from dfswarm.apps import common
 from dfswarm.apps.cli import main
 from dfswarm.mission.load import bundled_path
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+OUTPUTS = (ROOT / "docs" / "how-to" / "outputs.md").read_text()  # the exit statuses
 
 
 def _invoke(*args):
@@ -34,8 +36,8 @@ def test_validate_example_prints_the_readme_line(tmp_path, monkeypatch):
 
 
 def _documented_statuses() -> dict[int, str]:
-    para = re.search(r"Exit status: (.+?)\n\n", README, flags=re.S)
-    assert para, "the README's exit status paragraph is gone"
+    para = re.search(r"Exit status: (.+?)\n\n", OUTPUTS, flags=re.S)
+    assert para, "the exit status paragraph of docs/how-to/outputs.md is gone"
     parts = re.split(r"\*\*(\d+)\*\*", para.group(1))[1:]
     return {
         int(code): " ".join(what.split())
@@ -54,7 +56,7 @@ def test_the_documented_exit_statuses_are_the_cli_s():
     assert "interrupted" in documented[common.EXIT_INTERRUPTED]
 
 
-def test_the_exit_statuses_come_from_what_the_readme_says(tmp_path, monkeypatch):
+def test_the_exit_statuses_come_from_what_the_docs_say(tmp_path, monkeypatch):
     text = bundled_path("example").read_text()
     ok, bad, wild = (tmp_path / f"{n}.toml" for n in ("ok", "bad", "wild"))
     ok.write_text(text.replace("duration = 40.0", "duration = 0.5"))
