@@ -62,7 +62,9 @@ def test_python_blocks_of_a_page_run(page, tmp_path, monkeypatch):
 
     with isolated_registries():  # a page that registers a plug-in leaves none behind
         for i, code in enumerate(_python_blocks(page)):
-            exec(compile(code, f"{page.relative_to(ROOT)} block {i}", "exec"), scope)
+            where = f"{page.relative_to(ROOT)} block {i}"
+            # as a user's script runs it: without this module's `from __future__` flags
+            exec(compile(code, where, "exec", dont_inherit=True), scope)
     import matplotlib.pyplot as plt
 
     plt.close("all")
