@@ -363,6 +363,7 @@ def test_the_bundled_survey_runs_and_exports_everything(tmp_path):
     assert p.returncode == 0, p.stderr
     manifest = json.loads((tmp_path / "s" / "export" / "export.json").read_text())
     assert sorted(manifest["formats"]) == sorted(FORMATS)
+    assert manifest["run"] == "s"  # the run's directory, not where it was staged
     assert len(list((tmp_path / "s" / "export" / "plans").glob("*.plan"))) == 8
     plan = json.loads((tmp_path / "s" / "export" / "plans" / "agent_0.plan").read_text())
     assert plan["mission"]["items"][-1]["command"] == 20  # finish = "return"

@@ -184,7 +184,7 @@ def run(
 
             with phase("exporting " + ", ".join(formats), enabled=talk):
                 (stage / "export").mkdir()
-                write_exports(read_run(stage), formats, stage / "export", sc)
+                write_exports(read_run(stage), formats, stage / "export", sc, Path(out))
     click.echo(
         f"{name}: final cost {result.cost[-1]:.6g} (initial {result.cost[0]:.6g}), "
         f"{result.steps} steps{' (stopped early)' if result.stopped_early else ''}, "

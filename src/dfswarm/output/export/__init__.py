@@ -68,11 +68,17 @@ def check_formats(formats: Sequence[str], georeferenced: bool, where: str) -> No
 
 
 def write_exports(
-    run: RunData, formats: Sequence[str], directory: Path, scenario: Any = None
+    run: RunData,
+    formats: Sequence[str],
+    directory: Path,
+    scenario: Any = None,
+    run_path: Path | None = None,
 ) -> dict[str, Any]:
     """Write ``formats`` of ``run`` into the existing, empty ``directory``; returns the
     manifest (also written there as export.json). ``scenario``, the run's own, lets the bag
-    carry the fields over time (:func:`dfswarm.output.export.ros2bag.field_frames`)."""
+    carry the fields over time (:func:`dfswarm.output.export.ros2bag.field_frames`);
+    ``run_path``, where the run will be once it is in place (a run exported while it is
+    still being staged), is what the manifest names instead of ``run.path``."""
     from . import geojson, geotiff, qgc, ros2bag, wpl
 
     writers = {
@@ -83,7 +89,7 @@ def write_exports(
         "ros2bag": lambda: ros2bag.write(run, directory, scenario),
     }
     manifest: dict[str, Any] = {
-        "run": str(run.path),
+        "run": str(run_path if run_path is not None else run.path),
         "scenario": run.name,
         "frame": (run.geo or {}).get("frame"),
         "formats": {},
