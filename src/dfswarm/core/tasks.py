@@ -125,20 +125,45 @@ class RasterRegion:
     def values(self, grid: Grid) -> np.ndarray:
         """The region's D* term on every cell of ``grid``: the image, bilinearly interpolated
         over its bounds (the domain by default) and scaled by ``level``."""
-        from scipy.interpolate import RegularGridInterpolator
-
         img = np.asarray(self.image, float)[::-1, :].T  # to field layout [ix, iy]
         (x0, x1), (y0, y1) = self.bounds or grid.bounds
         m, n = img.shape
         xs = x0 + (np.arange(m) + 0.5) * (x1 - x0) / m
         ys = y0 + (np.arange(n) + 0.5) * (y1 - y0) / n
-        interp = RegularGridInterpolator(
-            (xs, ys), img, method="linear", bounds_error=False, fill_value=None
-        )
-        X, Y = grid.mesh()
-        inside = (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
-        v = interp(np.column_stack([X.ravel(), Y.ravel()])).reshape(grid.shape)
+        if m < 2 or n < 2:  # SciPy's interpolator says what it needs
+            from scipy.interpolate import RegularGridInterpolator
+
+            interp = RegularGridInterpolator(
+                (xs, ys), img, method="linear", bounds_error=False, fill_value=None
+            )
+            X, Y = grid.mesh()
+            v = interp(np.column_stack([X.ravel(), Y.ravel()])).reshape(grid.shape)
+        else:
+            v = _bilinear(xs, ys, img, grid.xs, grid.ys)
+        inside = ((grid.xs >= x0) & (grid.xs <= x1))[:, None] & ((grid.ys >= y0) & (grid.ys <= y1))
         return self.level * np.where(inside, np.clip(v, 0.0, None), 0.0)
+
+
+def _bilinear(xs: np.ndarray, ys: np.ndarray, img: np.ndarray, qx: np.ndarray,
+              qy: np.ndarray) -> np.ndarray:  # fmt: skip
+    """``img`` on the lattice (xs, ys) bilinearly interpolated (extrapolated outside) at every
+    (qx[i], qy[j]): SciPy's ``RegularGridInterpolator(method="linear", fill_value=None)`` on
+    the mesh, bit for bit (the same index, distance and four-term sum per point, tested), but
+    with each axis' index and distance found once rather than once per cell. On the image's
+    own lattice every weight is exactly 0 or 1, so a finite image comes back as it is."""
+    if np.array_equal(xs, qx) and np.array_equal(ys, qy) and np.isfinite(img).all():
+        return img.copy()
+    ix = np.clip(np.searchsorted(xs, qx) - 1, 0, len(xs) - 2)
+    iy = np.clip(np.searchsorted(ys, qy) - 1, 0, len(ys) - 2)
+    tx = ((qx - xs[ix]) / (xs[ix + 1] - xs[ix]))[:, None]
+    ty = ((qy - ys[iy]) / (ys[iy + 1] - ys[iy]))[None, :]
+    sx, sy = 1 - tx, 1 - ty
+    lo, hi = img.take(ix, axis=0), img.take(ix + 1, axis=0)
+    out = lo.take(iy, axis=1) * sx * sy
+    out += lo.take(iy + 1, axis=1) * sx * ty
+    out += hi.take(iy, axis=1) * tx * sy
+    out += hi.take(iy + 1, axis=1) * tx * ty
+    return out
 
 
 Region = DiskRegion | PolygonRegion | RasterRegion

@@ -158,25 +158,56 @@ def demand_near(field: Fields, points: np.ndarray, radius: float) -> np.ndarray:
     """(n,) True where some task's desired DF is > 0 at a cell centre within ``radius``."""
     out = np.zeros(len(points), dtype=bool)
     for dstar in field.desired:
-        tree = _demand_tree(field.engine.grid, dstar)
-        if tree is not None:
-            out |= np.isfinite(tree.query(points, distance_upper_bound=radius * (1 + 1e-12))[0])
+        index = _demand_index(field.engine.grid, dstar)
+        if index is not None:
+            out |= index.near(points, radius * (1 + 1e-12))
     return out
 
 
-_TREES: dict[int, tuple[np.ndarray, Any]] = {}  # id(D*) -> (D*, k-d tree of its cells > 0)
+class _DemandIndex:
+    """Which points have a cell centre with D* > 0 strictly within a distance: a k-d tree of
+    the *edge* cells of {D* > 0} (those with a 4-neighbour, or the border, outside it) and the
+    point's own cell. Exact: the nearest cell of the set to a point is either an edge cell or
+    a cell whose four neighbours are in the set — and such a cell's Voronoi region within the
+    set is its own square, so it is the point's own cell. Far cheaper to build than a tree of
+    every demand cell (a perimeter, not an area)."""
+
+    def __init__(self, grid, pos: np.ndarray) -> None:
+        from scipy.spatial import cKDTree
+
+        inner = pos.copy()
+        inner[0, :] = inner[-1, :] = False
+        inner[:, 0] = inner[:, -1] = False
+        inner[1:-1, 1:-1] &= pos[:-2, 1:-1] & pos[2:, 1:-1] & pos[1:-1, :-2] & pos[1:-1, 2:]
+        i, j = np.nonzero(pos & ~inner)
+        self.grid, self.pos = grid, pos
+        self.tree = cKDTree(np.column_stack([grid.xs[i], grid.ys[j]])) if i.size else None
+
+    def near(self, points: np.ndarray, bound: float) -> np.ndarray:
+        """(n,) whether a cell of the set lies at a distance < ``bound`` of each point."""
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        g = self.grid
+        (x0, y0), nx, ny = g.origin, g.nx, g.ny
+        i = np.clip(np.rint((p[:, 0] - x0) / g.dx), 0, nx - 1).astype(np.intp)
+        j = np.clip(np.rint((p[:, 1] - y0) / g.dy), 0, ny - 1).astype(np.intp)
+        ox, oy = p[:, 0] - g.xs[i], p[:, 1] - g.ys[j]
+        out = self.pos[i, j] & (ox * ox + oy * oy < bound * bound)
+        if self.tree is not None:
+            out |= np.isfinite(self.tree.query(p, distance_upper_bound=bound)[0])
+        return out
 
 
-def _demand_tree(grid, dstar: np.ndarray):
-    """A k-d tree of the cell centres where D* > 0, kept while the same (static) D* comes."""
-    hit = _TREES.get(id(dstar))
+_INDEX: dict[int, tuple[np.ndarray, Any]] = {}  # id(D*) -> (D*, its _DemandIndex or None)
+
+
+def _demand_index(grid, dstar: np.ndarray) -> _DemandIndex | None:
+    """The demand index of D* (None: no demand), kept while the same (static) D* comes."""
+    hit = _INDEX.get(id(dstar))
     if hit is not None and hit[0] is dstar:
         return hit[1]
-    from scipy.spatial import cKDTree
-
-    i, j = np.unravel_index(np.flatnonzero(dstar > 0), dstar.shape)
-    tree = cKDTree(np.column_stack([grid.xs[i], grid.ys[j]])) if i.size else None
-    if len(_TREES) >= 16:  # moving targets give a new D* every step
-        _TREES.clear()
-    _TREES[id(dstar)] = (dstar, tree)
-    return tree
+    pos = dstar > 0
+    index = _DemandIndex(grid, pos) if pos.any() else None
+    if len(_INDEX) >= 16:  # moving targets give a new D* every step
+        _INDEX.clear()
+    _INDEX[id(dstar)] = (dstar, index)
+    return index
