@@ -152,3 +152,34 @@ def test_single_precision_taper_of_the_near_sum_is_the_numpy_one():
     got = np.array([kernels._taper_weight32(np.float32(v)) for v in t], dtype=float)
     np.testing.assert_allclose(got, taper_weight(t), rtol=0, atol=2e-6)
     assert got[0] == 1.0 and got[-1] == 0.0
+
+
+def test_coverage_case_is_the_mission_of_coverage_controls_world():
+    """The bench's CoverageControl-like case is the mission a user gets from the world: its
+    starts, its map as D*, the law at its default settings, 5 m/s, steps of 1 s for 200 s."""
+    from dfswarm.mission.worlds import coverage_control_world
+    from dfswarm.sim.laws import make_law
+
+    case = bench.coverage_case("cc", "switching", 6, cells=128, seed=3)
+    world = coverage_control_world(6, 3, size=128)
+    sc = case.scenario()
+    np.testing.assert_array_equal(case.positions, world.starts)
+    np.testing.assert_array_equal(sc.initial_positions, world.starts)
+    fs = sc.fields(sc.initial_positions)
+    np.testing.assert_array_equal(fs.desired[0], world.importance())
+    assert sc.laws()[0] == make_law("switching")  # every gain at its default
+    assert case.law() == make_law("switching")  # what the profiles and checks use
+    assert (sc.dt, sc.duration, sc.record_every) == (1.0, 200.0, 1)
+    assert sc.agents[0].max_speed == 5.0
+
+
+def test_bench_times_the_whole_mission_through_simulate_when_it_fits():
+    """With budget to spare, the simulate() column is the mission's own run (every step,
+    recorded as the mission says) and its ratio is against the same steps by Simulator.step."""
+    case = bench.coverage_case("cc", "switching", 3, cells=64, seed=1)
+    row = bench.time_simulate(case, step_s=1e-3, budget=1e3, reps=1)
+    assert row["sim_steps"] == 200 and row["sim_record_every"] == 1
+    assert row["sim_s"] > 0 and row["steploop_s"] > 0
+    assert row["sim_ratio"] == pytest.approx(row["sim_s"] / row["steploop_s"])
+    cut = bench.time_simulate(case, step_s=1.0, budget=5.0, reps=1)
+    assert cut["sim_steps"] == 10  # a slow step: the run is cut, to no fewer than 10 steps

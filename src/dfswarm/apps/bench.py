@@ -29,7 +29,6 @@ import statistics
 import sys
 import time
 import tracemalloc
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,180 +36,27 @@ import numpy as np
 
 from ..core.binding import Slot
 from ..core.engine import Engine
-from ..core.footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint
 from ..core.grid import Grid
 from ..core.jit import resolve_threads
-from ..core.tasks import RasterRegion, Target, Task
 from ..sim.control import run_laws
-from ..sim.laws import DF_LAWS, GRADIENT, POTENTIAL, make_law
-from ..sim.scenario import AgentGroup, Scenario
+from ..sim.laws import GRADIENT, POTENTIAL
+from ..sim.simulate import simulate
 from ..sim.simulator import Simulator
+from .bench_cases import (
+    LAW_NAMES,
+    Case,
+    case_list,
+    coverage_case,
+    footprint_case,
+    full_demand_case,
+    gaussian_features,
+    make_case,
+    paper_case,
+    scaling_list,
+)
 
-LAW_NAMES = DF_LAWS  # the laws with a dense reference (the paper's)
-DT = 0.05
-
-
-# ------------------------------------------------------------------ configurations
-@dataclass
-class Case:
-    """One benchmark configuration: grid, DF, agents, demand and law (seeded)."""
-
-    name: str
-    law_name: str
-    grid: Grid
-    footprint: Footprint
-    positions: np.ndarray
-    task: Task
-    neighborhood: float
-    dense: bool = True
-    kind: str = "mixed"  # mixed | full demand | coverage | footprint
-
-    @property
-    def n(self) -> int:
-        return len(self.positions)
-
-    @property
-    def k(self) -> float:
-        """Window width in cells, 2·support/h."""
-        return 2.0 * self.footprint.support / min(self.grid.dx, self.grid.dy)
-
-    def law(self):
-        return make_law(self.law_name, neighborhood=self.neighborhood)
-
-    def scenario(self) -> Scenario:
-        group = AgentGroup(self.positions, self.footprint, law=self.law())
-        return Scenario(self.grid, [group], [self.task], law=self.law(), dt=DT,
-                        duration=1000 * DT, name=self.name)  # fmt: skip
-
-
-def _gaussian_case(name, law, grid, R, pos, task, dense=True, kind="mixed") -> Case:
-    return Case(name, law, grid, GaussianFootprint(1.0, R / 2.0, R), grid.clip(pos), task, R,
-                dense, kind)  # fmt: skip
-
-
-def make_case(
-    name: str, law: str, n: int, cells: int, extent: float, radius_cells: float, seed: int,
-    dense: bool = True, origin: float = 0.0,
-) -> Case:  # fmt: skip
-    """``n`` agents on a ``cells``² grid over [o, o + extent]², Gaussian DFs (σ = R/2, cut at R =
-    ``radius_cells`` cells). Targets fill the left 40 % of Q; half the agents start on a target
-    (those mostly use the gradient law), the other half in the right half of Q, away from any
-    error (those use the potential field): both modes of the switching law are exercised."""
-    rng = np.random.default_rng(seed)
-    h = extent / cells
-    R = radius_cells * h
-    grid = Grid(((origin, origin + extent), (origin, origin + extent)), h)
-    fp = GaussianFootprint(1.0, R / 2.0, R)
-    n_on = max(1, n // 2)
-    targets = origin + np.column_stack(
-        [rng.uniform(0.05, 0.4, n_on) * extent, rng.uniform(0.05, 0.95, n_on) * extent]
-    )
-    on = targets + rng.normal(0.0, 0.25 * R, targets.shape)
-    off = origin + np.column_stack(
-        [rng.uniform(0.5, 1.0, n - n_on) * extent, rng.uniform(0.0, 1.0, n - n_on) * extent]
-    )
-    task = Task("targets", [Target(fp, tuple(p)) for p in targets])
-    return _gaussian_case(name, law, grid, R, np.concatenate([on, off]), task, dense)
-
-
-def full_demand_case(
-    name: str, law: str, n: int, cells: int, extent: float, radius_cells: float, seed: int,
-    dense: bool = True, origin: float = 0.0,
-) -> Case:  # fmt: skip
-    """Demand over the left 65 % of Q at a level 3× what all the agents together could supply
-    there (a large area to survey); the agents arrive from the right, more than R from any
-    error, so every agent starts in potential-field mode and E > 0 over 65 % of the cells."""
-    rng = np.random.default_rng(seed)
-    h = extent / cells
-    R = radius_cells * h
-    grid = Grid(((origin, origin + extent), (origin, origin + extent)), h)
-    fp = GaussianFootprint(1.0, R / 2.0, R)
-    area = 0.65 * extent * extent
-    level = 3.0 * n * fp.integral() / area
-    x1 = origin + 0.65 * extent
-    region = RasterRegion(np.ones((4, 4)), level, ((origin, x1), (origin, origin + extent)))
-    task = Task("survey", [], [region])
-    lo = max(0.7, 0.65 + 1.05 * R / extent)  # the neighbourhood R sees no demand at first
-    pos = origin + np.column_stack(
-        [rng.uniform(lo, 1.0, n) * extent, rng.uniform(0.0, 1.0, n) * extent]
-    )
-    return _gaussian_case(name, law, grid, R, pos, task, dense, "full demand")
-
-
-def gaussian_features(cells: int, n_features: int, seed: int) -> np.ndarray:
-    """A CoverageControl-like importance map: ``n_features`` Gaussian bumps with centres
-    uniform over the map, σ uniform in [cells/25, cells/12] and peaks uniform in [0.5, 1]
-    (our own generator, seeded), as an image (row 0 at the top, values in [0, 1])."""
-    rng = np.random.default_rng(seed)
-    c = np.arange(cells) + 0.5
-    img = np.zeros((cells, cells))
-    for _ in range(n_features):
-        mx, my = rng.uniform(0, cells, 2)
-        sig = rng.uniform(cells / 25, cells / 12)
-        amp = rng.uniform(0.5, 1.0)
-        gy = np.exp(-0.5 * ((c - my) / sig) ** 2)
-        gx = np.exp(-0.5 * ((c - mx) / sig) ** 2)
-        img += amp * np.outer(gy, gx)
-    return img / img.max()
-
-
-def coverage_case(name: str, law: str, n: int, cells: int = 1024, seed: int = 7,
-                  dense: bool = False) -> Case:  # fmt: skip
-    """CoverageControl's default kind of world: ``cells``² at spacing 1, the demand a raster
-    region of 32 Gaussian features, robots with a Gaussian footprint of radius 32 (σ = 16) and
-    neighbourhood 32, placed uniformly at random."""
-    grid = Grid(((0.0, float(cells)), (0.0, float(cells))), 1.0)
-    img = gaussian_features(cells, 32, seed)
-    task = Task("importance", [], [RasterRegion(img, 1.0)])
-    pos = np.random.default_rng(seed + 1).uniform(0.0, cells, (n, 2))
-    R = 32.0 * cells / 1024
-    return _gaussian_case(name, law, grid, R, pos, task, dense, "coverage")
-
-
-def footprint_case(name: str, shape: str, n: int, seed: int) -> Case:
-    """The paper's 400² domain with disk or (unoriented) raster DFs of the Eq. 19 Gaussian's
-    reach, gradient law, agents on the targets of :func:`make_case`."""
-    base = make_case(name, "gradient", n, 400, 20.0, 40.0, seed, origin=-10.0)
-    if shape == "disk":
-        fp: Footprint = DiskFootprint(1.0, 1.9)
-    else:
-        u = np.linspace(-1.0, 1.0, 41)
-        U, V = np.meshgrid(u, u[::-1])
-        fp = RasterFootprint(np.exp(-(U**2 + V**2) * 2.0) * (U * U + V * V < 1.0), cell=0.1)
-    task = Task("targets", [Target(fp, (t.position[0], t.position[1])) for t in base.task.targets])
-    return Case(name, "gradient", base.grid, fp, base.positions, task, 2.0, True, "footprint")
-
-
-def paper_case(name: str, law: str, n: int, seed: int) -> Case:
-    """The paper's domain [−10, 10]² at spacing 0.05 (400² cells), the DF of Eq. 19 (a = σ = 1,
-    R = 2 = 40 cells), switching neighbourhood R = 2."""
-    return make_case(name, law, n, 400, 20.0, 40.0, seed, origin=-10.0)
-
-
-def case_list(quick: bool) -> list[Case]:
-    cases = [paper_case(f"paper {lw}", lw, 5, 1) for lw in LAW_NAMES]
-    laws_1000 = ("switching",) if quick else LAW_NAMES
-    cases += [paper_case(f"1000 agents {lw}", lw, 1000, 2) for lw in laws_1000]
-    cases += [full_demand_case(f"full 1000 {lw}", lw, 1000, 400, 20.0, 40.0, 8, origin=-10.0)
-              for lw in laws_1000]  # fmt: skip
-    cases += [footprint_case(f"1000 {s}", s, 1000, 2) for s in ("disk", "raster")]
-    sizes = (32,) if quick else (32, 128, 512)
-    cases += [make_case(f"1024² {n}", "switching", n, 1024, 1024.0, 32, 3) for n in sizes]
-    cases += [make_case("1024² 10000", "switching", 10000, 1024, 1024.0, 32, 4, dense=False)]
-    cases += [full_demand_case("full 1024² 10000", "switching", 10000, 1024, 1024.0, 32, 9,
-                               dense=False)]  # fmt: skip
-    cc_laws = ("switching",) if quick else ("switching", "gradient")
-    cases += [coverage_case(f"CC {n} {lw}", lw, n) for lw in cc_laws for n in sizes]
-    return cases
-
-
-def scaling_list(quick: bool) -> list[Case]:
-    """Extra points for the scaling picture: N at 400² cells, G at 128 agents (R = 32 cells)."""
-    ns = (50,) if quick else (20, 50, 200)
-    out = [paper_case(f"N sweep {n}", "switching", n, 5) for n in ns]
-    gs = (256,) if quick else (128, 256, 512)
-    out += [make_case(f"G sweep {g}²", "switching", 128, g, float(g), 32, 6) for g in gs]
-    return out
+__all__ = ["LAW_NAMES", "Case", "coverage_case", "footprint_case", "full_demand_case",
+           "gaussian_features", "main", "make_case", "paper_case", "run", "run_case"]  # fmt: skip
 
 
 # ------------------------------------------------------------------ dfswarm's step
@@ -297,10 +143,49 @@ def _time_steps(fast: FastStep, budget: float) -> list[float]:
     return _times(fast, reps=7, min_total=0.3, max_total=budget)
 
 
+def time_simulate(case: Case, step_s: float, budget: float, reps: int = 3) -> dict[str, Any]:
+    """The case's mission through ``simulate()`` (one core, recording every ``record_every``-th
+    step as the mission says: the Simulator built, D* drawn, reset, stepped, recorded, the
+    Result assembled) against the same steps through ``Simulator.step`` on a simulator built
+    beforehand, alternately, ``reps`` times each. The run is the mission's own duration, cut
+    to about ``budget`` s at ``step_s`` a step (at least 10 steps). Per step: the wall time
+    over the steps taken."""
+    sc = case.scenario()
+    steps = int(round(sc.duration / sc.dt))
+    steps = max(1, min(steps, max(10, int(budget / max(step_s, 1e-9)))))
+    duration = steps * sc.dt
+    sim = Simulator(sc, duration=duration, threads=1)
+
+    def loop() -> int:
+        state, k = sim.reset(), 0
+        while not sim.finished(state):
+            state, _ = sim.step(state)
+            k += 1
+        return k
+
+    loop()  # D* drawn, every kernel compiled
+    wall: list[float] = []
+    step: list[float] = []
+    taken = steps
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        res = simulate(sc, duration=duration, threads=1)
+        wall.append((time.perf_counter() - t0) / max(res.steps, 1))
+        taken = res.steps
+        t0 = time.perf_counter()
+        k = loop()
+        step.append((time.perf_counter() - t0) / max(k, 1))
+    sim_s, loop_s = statistics.median(wall), statistics.median(step)
+    return {"sim_s": sim_s, "sim_min_s": min(wall), "sim_max_s": max(wall), "sim_reps": reps,
+            "sim_steps": taken, "sim_record_every": sc.record_every, "steploop_s": loop_s,
+            "sim_ratio": sim_s / loop_s}  # fmt: skip
+
+
 def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], log,
-             threads: int) -> dict:  # fmt: skip
-    """Time dfswarm's step on one core and on ``threads`` cores and (budget allowing) the dense
-    step on the same configuration."""
+             threads: int, sim_budget_s: float = 1.5) -> dict:  # fmt: skip
+    """Time dfswarm's step on one core and on ``threads`` cores, the mission through
+    ``simulate()`` (:func:`time_simulate`, about ``sim_budget_s`` a run) and (budget allowing)
+    the dense step on the same configuration."""
     t_setup = time.perf_counter()
     one = FastStep(case, threads=1)
     ev = one.evaluate0()
@@ -311,6 +196,7 @@ def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], lo
     ft = _time_steps(one, budget)
     mem_fast = _peak_traced(one)
     fast_s = statistics.median(ft)
+    simulated = time_simulate(case, fast_s, sim_budget_s)
     row: dict[str, Any] = {
         "case": case.name,
         "kind": case.kind,
@@ -335,6 +221,7 @@ def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], lo
         "pf_method": one.pf_methods(),
         "cost": cost_fast,
         "threads": threads,
+        **simulated,
     }
     if threads > 1:
         many = FastStep(case, threads=threads)
@@ -511,7 +398,6 @@ def machine_limits(cells: tuple[int, ...]) -> dict[str, dict[str, float]]:
 def fig4a_wall(quick: bool, threads: int = 1) -> dict[str, Any]:
     """Wall time of the bundled Figure 4a simulation, JIT warmed up first."""
     from ..mission.load import load_scenario
-    from ..sim.simulate import simulate
 
     sc = load_scenario("fig4a")
     source = "bundled fig4a scenario"
@@ -613,9 +499,13 @@ def check_targets(rows: list[dict], fig: dict, fig_all: dict, first: dict) -> li
     for case in ("1000 agents switching", "full 1000 switching", "1024² 10000",
                  "full 1024² 10000"):  # fmt: skip
         target(f"all cores ≥ 1.7× one core: {case}", case, "speedup", "×", lambda v: v >= 1.7)
-    for n, lim in ((32, 0.003), (128, 0.006), (512, 0.012)):
-        target(f"CoverageControl-like {n} agents, switching ≤ {lim * 1e3:.0f} ms",
-               f"CC {n} switching", "fast_s", "s", lambda v, lim=lim: v <= lim)  # fmt: skip
+    for n, lim in ((32, 0.0018), (128, 0.0045), (512, 0.012)):
+        target(f"CoverageControl-like {n} robots, switching, simulate() ≤ {lim * 1e3:g} ms a step",
+               f"CC {n} switching", "sim_s", "s", lambda v, lim=lim: v <= lim)  # fmt: skip
+    for r in rows:
+        if r["kind"] == "coverage" and r.get("sim_ratio") is not None:
+            target(f"simulate() ≤ 1.1× Simulator.step a step: {r['case']}", r["case"],
+                   "sim_ratio", "×", lambda v: v <= 1.1)  # fmt: skip
     out.append(_target("Figure 4a simulation < 0.5 s (one core)", fig["wall_s"], "s",
                        fig["wall_s"] < 0.5))  # fmt: skip
     if fig_all:
@@ -652,11 +542,15 @@ def format_report(res: dict) -> str:
         f"env {m['env']}; load average at start {m['load_average_at_start']}",
         "memory: traced = tracemalloc peak of one dfswarm step (NumPy arrays only; the dense "
         "step's, O(G), is in the JSON); RSS = process peak ru_maxrss so far",
+        "simulate(): the mission run by simulate() on one core (built, recorded, Result made), "
+        "wall time per step over its steps; ×step: that against the same steps by "
+        "Simulator.step",
         "",
     ]
     hdr = (
         f"{'case':<22}{'law':<10}{'N':>6} {'grid':>10}{'k':>4} {'E>0':>4}  {'1 core':>9} "
-        f"{'(spread)':>19} {f'{th} cores':>9} {'×':>5}  {'dense':>8} {'ratio':>6}  "
+        f"{'(spread)':>19} {f'{th} cores':>9} {'×':>5}  {'simulate()':>10} {'×step':>5}  "
+        f"{'dense':>8} {'ratio':>6}  "
         f"{'agent·cell/s':>12} {'MB':>6} {'RSS':>6}  {'modes G/P':>11} {'PF':>6}  check"
     )
     lines += [hdr, "-" * len(hdr)]
@@ -671,11 +565,13 @@ def format_report(res: dict) -> str:
         if r.get("all_s") is not None and not r.get("threads_identical", True):
             chk += " THREADS DIFFER"
         sp = f"{r['speedup']:.2f}" if r.get("speedup") else "-"
+        sr = f"{r['sim_ratio']:.2f}" if r.get("sim_ratio") else "-"
         grid = "×".join(str(v) for v in r["grid"])
         lines.append(
             f"{r['case']:<22}{r['law']:<10}{r['n_agents']:>6} {grid:>10}{r['k']:>4.0f} "
             f"{100 * r['demand_cells']:>3.0f}%  {_fmt_s(r['fast_s']):>9} "
             f"{'(' + spread + ')':>19} {_fmt_s(r.get('all_s')):>9} {sp:>5}  "
+            f"{_fmt_s(r.get('sim_s')):>10} {sr:>5}  "
             f"{_fmt_s(r.get('dense_s')):>8} {ratio:>6}  {r['updates_per_s']:>12.2e} "
             f"{r['mem_fast_traced_mb']:>6.0f} {r['rss_peak_mb']:>6.0f}  "
             f"{r['modes']['gradient']:>5}/{r['modes']['potential']:<5} {r['pf_method']:>6}  {chk}"
@@ -778,16 +674,17 @@ def run(quick: bool = False, log=print, threads: int | None = None) -> dict:
     th = resolve_threads(threads)
     res: dict[str, Any] = {"quick": quick, "machine": machine_info(), "threads": th}
     budget = 8.0 if quick else 40.0
+    sim_budget = 0.5 if quick else 1.5
     dense_cost: dict[str, float] = {}
     rows = []
     for case in case_list(quick):
         log(f"… {case.name} ({case.law_name}, N = {case.n}, {case.grid.nx}×{case.grid.ny})")
-        rows.append(run_case(case, budget, dense_cost, log, th))
+        rows.append(run_case(case, budget, dense_cost, log, th, sim_budget))
     res["cases"] = rows
     res["scaling"] = []
     for case in scaling_list(quick):
         log(f"… {case.name}")
-        res["scaling"].append(run_case(case, budget, dense_cost, log, th))
+        res["scaling"].append(run_case(case, budget, dense_cost, log, th, sim_budget))
     log("… Figure 4a simulation")
     res["fig4a"] = fig4a_wall(quick, threads=1)
     res["fig4a_all"] = fig4a_wall(quick, threads=th) if th > 1 else None
