@@ -5,10 +5,10 @@ The world is :func:`dfswarm.mission.worlds.coverage_control_world` (1024² cells
 Gaussian features, robots uniform in the square, 5 m/s, steps of 1 s); CoverageControl is given
 the same features (it draws the map itself, in float32) and the same starts. dfswarm runs the
 mission a user would write (:meth:`GaussianWorld.scenario` with ``law = "switching"`` at its
-default settings) through ``simulate()`` (built, recorded, Result made: wall time per step) and
-through ``Simulator.step`` (median step); ClairvoyantCVT runs ``ComputeActions`` +
-``StepActions`` per step (median). Printed per size: the three times and CoverageControl's over
-dfswarm's (the speed-up through ``simulate()`` and through ``Simulator.step``).
+default settings) through ``simulate()`` (built, recorded, Result made: wall time per step)
+and through ``Simulator.step`` (the same steps: mean and median); ClairvoyantCVT runs
+``ComputeActions`` + ``StepActions`` per step (median). Printed per size: the times and
+CoverageControl's over dfswarm's (through ``simulate()`` and through ``Simulator.step``).
 
 CoverageControl needs PyTorch; this script does not install anything. Where it is missing it
 says what to install and exits 0 (after timing dfswarm alone). To compare::
@@ -41,23 +41,26 @@ INSTALL = "pip install coverage-control torch torch_geometric"
 
 
 def dfswarm_times(robots: int, steps: int, seed: int) -> dict[str, float]:
-    """The mission through simulate() (wall / steps, median of 3) and Simulator.step (median)."""
+    """The mission through simulate() (wall / steps) and the same steps by Simulator.step on a
+    simulator built beforehand (wall / steps, and the median step), alternately, median of 3."""
     world = coverage_control_world(robots, seed)
     sc = world.scenario(law="switching", duration=steps * world.dt)
+    sim = dfs.Simulator(sc, threads=1)
+    walls, loops, medians = [], [], []
     dfs.simulate(sc, duration=3 * world.dt, threads=1)  # compiled before timing
-    walls = []
     for _ in range(3):
         t0 = time.perf_counter()
         res = dfs.simulate(sc, threads=1)
         walls.append((time.perf_counter() - t0) / res.steps)
-    sim = dfs.Simulator(sc, threads=1)
-    state = sim.reset()
-    step = []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        state, _ = sim.step(state)
-        step.append(time.perf_counter() - t0)
-    return {"simulate_s": statistics.median(walls), "step_s": statistics.median(step[1:])}
+        state, each = sim.reset(), []
+        while not sim.finished(state):
+            t0 = time.perf_counter()
+            state, _ = sim.step(state)
+            each.append(time.perf_counter() - t0)
+        loops.append(sum(each) / len(each))
+        medians.append(statistics.median(each))
+    return {"simulate_s": statistics.median(walls), "step_s": statistics.median(loops),
+            "step_median_s": statistics.median(medians)}  # fmt: skip
 
 
 def clairvoyant_time(core, robots: int, steps: int, seed: int) -> float:
