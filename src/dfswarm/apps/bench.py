@@ -10,6 +10,11 @@ over every cell of the grid, in NumPy (the engine's reference backend), under th
 ``step``. Both start from the same seeded configuration in every
 repetition, and their commands are compared (the check column).
 
+Each case is also a whole mission (:mod:`.bench_cases`: a scenario a user could write) run
+through :func:`dfswarm.simulate` on one core — the Simulator built, D* drawn, every step
+recorded as the mission says, the Result made — timed as wall time per step beside the same
+steps by ``Simulator.step`` (:func:`time_simulate`): what users meet, and its ratio.
+
 Timing: ``time.perf_counter``, compiled kernels warmed up first, the median of several
 repetitions (the spread is reported); every case on one thread (``threads=1``: one core) and
 on all (``threads``, default every core), side by side. Memory:
@@ -178,7 +183,9 @@ def time_simulate(case: Case, step_s: float, budget: float, reps: int = 3) -> di
     sim_s, loop_s = statistics.median(wall), statistics.median(step)
     return {"sim_s": sim_s, "sim_min_s": min(wall), "sim_max_s": max(wall), "sim_reps": reps,
             "sim_steps": taken, "sim_record_every": sc.record_every, "steploop_s": loop_s,
-            "sim_ratio": sim_s / loop_s}  # fmt: skip
+            "sim_ratio": sim_s / loop_s,
+            # what a run costs beside its steps (build, D*, first evaluation, recording, Result)
+            "sim_overhead_s": (sim_s - loop_s) * taken}  # fmt: skip
 
 
 def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], log,
@@ -544,7 +551,8 @@ def format_report(res: dict) -> str:
         "step's, O(G), is in the JSON); RSS = process peak ru_maxrss so far",
         "simulate(): the mission run by simulate() on one core (built, recorded, Result made), "
         "wall time per step over its steps; ×step: that against the same steps by "
-        "Simulator.step",
+        "Simulator.step (the run: the mission's duration, cut to a time budget; sim_overhead_s in "
+        "the JSON is what a run costs beside its steps)",
         "",
     ]
     hdr = (
