@@ -1,9 +1,11 @@
-"""What ``simulate()`` does once per run, made cheap without changing a bit.
+"""What ``simulate()`` does besides the steps, made cheap without changing a bit.
 
 * a raster region's D* is SciPy's bilinear ``RegularGridInterpolator`` on the grid's mesh,
   bit for bit, with each axis' indices found once (and the image itself on its own lattice);
 * the switching law's "demand within R/2" test (the cruise rule) gives the answers of a k-d
-  tree over every demand cell, from a tree over the demand set's edge cells only.
+  tree over every demand cell, from a tree over the demand set's edge cells only;
+* the recorder keeps a sample's targets while none can change (500 fixed targets cost a
+  thousand-agent run milliseconds a sample), and still records edits, late and moving targets.
 """
 
 from __future__ import annotations
@@ -93,3 +95,36 @@ def test_demand_index_answers_as_a_tree_of_every_demand_cell(shape):
             checked += want.size
             hits += int(want.sum())
     assert 0 < hits < checked  # both answers occur
+
+
+def test_recorded_targets_follow_edits_moves_and_schedules():
+    """The recorder keeps a sample's targets while they cannot change; a move, a target that
+    appears late and a moving one are still recorded where and when they are."""
+    from dfswarm.core.tasks import Schedule, Target
+    from dfswarm.sim.recorder import Recorder
+
+    grid = dfs.Grid(((-5.0, 5.0), (-5.0, 5.0)), 0.1)
+    fp = dfs.GaussianFootprint(1.0, 0.5, 1.0)
+    task = dfs.Task("t", [Target(fp, (1.0, 1.0)), Target(fp, (0.0, -2.0))])
+    sc = dfs.Scenario(grid, [dfs.AgentGroup(np.array([[0.0, 0.0], [3.0, -3.0]]), fp)], [task],
+                      dt=0.1, duration=1.0)  # fmt: skip
+    sim = dfs.Simulator(sc, threads=1)
+    rec = Recorder(1)
+    state = sim.reset()
+    for k in range(10):
+        if k == 2:  # the first samples' targets were fixed: the move must still show
+            sim.move_target(0, 0, (-1.0, -1.5))
+        if k == 4:
+            sim.add_target(0, Target(fp, (-2.0, 2.0), schedule=Schedule(appear=0.55)))
+        if k == 7:
+            sim.add_target(0, Target(fp, (2.0, 0.0), velocity=(0.5, 0.0)))
+        rec.record(sim, state, sim.evaluate(state))
+        state, _ = sim.step(state)
+    res = rec.result(sim)
+    tp = res.target_positions
+    np.testing.assert_array_equal(tp[:2, 0], np.tile([1.0, 1.0], (2, 1)))
+    np.testing.assert_array_equal(tp[2:, 0], np.tile([-1.0, -1.5], (8, 1)))
+    np.testing.assert_array_equal(tp[:, 1], np.tile([0.0, -2.0], (10, 1)))
+    assert np.isnan(tp[:6, 2]).all() and (tp[6:, 2] == [-2.0, 2.0]).all()
+    assert np.isnan(tp[:7, 3]).all()
+    np.testing.assert_allclose(tp[7:, 3, 0], 2.0 + 0.5 * res.time[7:], rtol=0, atol=1e-12)

@@ -30,6 +30,22 @@ class Recorder:
         self.samples: list[dict[str, Any]] = []
         self.started = _time.perf_counter()
         self.last: Evaluation | None = None
+        # the targets of the last sample, kept while they cannot change: the same tasks (by
+        # identity), none moving, none appearing or vanishing (one dict shared by the samples)
+        self._fixed: tuple[Any, ...] | None = None
+
+    def _targets(self, sim: Simulator, t: float) -> dict[int, tuple[int, np.ndarray]]:
+        """{target id: (task index, position)} of the targets present at ``t``."""
+        fixed = self._fixed
+        if (fixed is not None and fixed[0] is sim and fixed[1] == sim.version
+                and len(fixed[2]) == len(sim.tasks)
+                and all(a is b for a, b in zip(fixed[2], sim.tasks, strict=True))):  # fmt: skip
+            return fixed[3]
+        every = sim.targets()
+        targets = {i: (k, tg.position_at(t)) for i, k, tg in every if tg.schedule.active(t)}
+        still = all(not tg.moving and not tg.schedule.changes for _, _, tg in every)
+        self._fixed = (sim, sim.version, tuple(sim.tasks), targets) if still else None
+        return targets
 
     def due(self, state: SimState) -> bool:
         """Whether ``state``'s step is one to record (every ``every``-th)."""
@@ -41,10 +57,7 @@ class Recorder:
             return
         t = state.time
         ctx = sim.context  # what the probes read (grid, dt, vehicles), not the simulator
-        targets = {}
-        for i, k, tg in sim.targets():
-            if tg.schedule.active(t):
-                targets[i] = (k, tg.position_at(t))
+        targets = self._targets(sim, t)
         self.samples.append(
             {
                 "time": t,
