@@ -180,20 +180,31 @@ class _DemandIndex:
         inner[:, 0] = inner[:, -1] = False
         inner[1:-1, 1:-1] &= pos[:-2, 1:-1] & pos[2:, 1:-1] & pos[1:-1, :-2] & pos[1:-1, 2:]
         i, j = np.nonzero(pos & ~inner)
-        self.grid, self.pos = grid, pos
-        self.tree = cKDTree(np.column_stack([grid.xs[i], grid.ys[j]])) if i.size else None
+        self.pos = pos
+        self.xs, self.ys = grid.xs, grid.ys
+        self.frame = (grid.origin[0], grid.origin[1], grid.dx, grid.dy, grid.nx - 1, grid.ny - 1)
+        self.tree = cKDTree(np.column_stack([self.xs[i], self.ys[j]])) if i.size else None
 
     def near(self, points: np.ndarray, bound: float) -> np.ndarray:
         """(n,) whether a cell of the set lies at a distance < ``bound`` of each point."""
         p = np.asarray(points, dtype=float).reshape(-1, 2)
-        g = self.grid
-        (x0, y0), nx, ny = g.origin, g.nx, g.ny
-        i = np.clip(np.rint((p[:, 0] - x0) / g.dx), 0, nx - 1).astype(np.intp)
-        j = np.clip(np.rint((p[:, 1] - y0) / g.dy), 0, ny - 1).astype(np.intp)
-        ox, oy = p[:, 0] - g.xs[i], p[:, 1] - g.ys[j]
-        out = self.pos[i, j] & (ox * ox + oy * oy < bound * bound)
-        if self.tree is not None:
-            out |= np.isfinite(self.tree.query(p, distance_upper_bound=bound)[0])
+        x0, y0, dx, dy, imax, jmax = self.frame
+        if len(p) <= 16:  # a few points (the usual): the same arithmetic, without NumPy's calls
+            out = np.zeros(len(p), dtype=bool)
+            b2 = bound * bound
+            for a, (x, y) in enumerate(p.tolist()):
+                i = min(max(round((x - x0) / dx), 0), imax)  # both round half to even
+                j = min(max(round((y - y0) / dy), 0), jmax)
+                ox, oy = x - float(self.xs[i]), y - float(self.ys[j])
+                out[a] = bool(self.pos[i, j]) and ox * ox + oy * oy < b2
+        else:
+            i = np.clip(np.rint((p[:, 0] - x0) / dx), 0, imax).astype(np.intp)
+            j = np.clip(np.rint((p[:, 1] - y0) / dy), 0, jmax).astype(np.intp)
+            ox, oy = p[:, 0] - self.xs[i], p[:, 1] - self.ys[j]
+            out = self.pos[i, j] & (ox * ox + oy * oy < bound * bound)
+        rest = np.flatnonzero(~out)
+        if self.tree is not None and rest.size:  # the others: the nearest edge cell
+            out[rest] = np.isfinite(self.tree.query(p[rest], distance_upper_bound=bound)[0])
         return out
 
 
