@@ -92,6 +92,9 @@ def test_demand_index_answers_as_a_tree_of_every_demand_cell(shape):
             bound = r * h * (1 + 1e-12)
             want = _full_tree_answer(grid, pos, pts, bound)
             np.testing.assert_array_equal(index.near(pts, bound), want)
+            for few in (pts[:1], pts[10:17], pts[100:116]):  # the path for a few points
+                np.testing.assert_array_equal(index.near(few, bound),
+                                              _full_tree_answer(grid, pos, few, bound))  # fmt: skip
             checked += want.size
             hits += int(want.sum())
     assert 0 < hits < checked  # both answers occur
