@@ -26,6 +26,7 @@ from ..sim.laws import Law, make_law
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
 from .build_files import FileInputs, TableFiles
+from .build_aerial import AerialInputs
 from .build_safety import SafetyInputs
 from .geo import export_settings, frame_of
 from .geo_files import is_geotiff, raster_values, resolve
@@ -59,7 +60,7 @@ def _given(value: _T | None) -> _T:
     return value
 
 
-class Builder(FileInputs, SafetyInputs):
+class Builder(FileInputs, SafetyInputs, AerialInputs):
     """Builds the Scenario objects from a validated spec, checking what types cannot."""
 
     def __init__(self, spec: ScenarioSpec, source: str, base: Path) -> None:
@@ -447,6 +448,7 @@ class Builder(FileInputs, SafetyInputs):
         vehicle = None
         if g.vehicle is not None:
             vehicle = self._vehicle(g.vehicle, g.max_speed, (*loc, "vehicle"))
+        altitudes, alt_limits = self._altitudes(g, len(pos), taskmap, loc)
         try:
             return AgentGroup(
                 positions=pos,
@@ -458,6 +460,9 @@ class Builder(FileInputs, SafetyInputs):
                 weights=g.weights,
                 name=g.name,
                 vehicle=vehicle,
+                altitudes=altitudes,
+                altitude_limits=alt_limits,
+                altitude_gain=g.altitude_gain,
             )
         except ValueError as exc:
             raise Invalid(loc, str(exc)) from None

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..core.params import params_of
 from ..core.zones import DiskZone, PolygonZone
+from ..sim.altitude import ALTITUDE_KEYS
 from ..sim.dynamics import VEHICLES, Vehicle, make_vehicle
 from ..sim.safety import SafetyConfig
 from ..sim.scenario import AgentGroup, Event
@@ -25,7 +26,8 @@ class SafetyInputs:
     def _vehicle(self, v: VehicleSpec, group_speed: float | None, loc: Loc) -> Vehicle:
         params = params_of(VEHICLES[v.model])
         what = f"a {v.model!r} vehicle"
-        limits = validate_params(params, v.params(), loc, what)
+        table = {k: x for k, x in v.params().items() if k not in ALTITUDE_KEYS}
+        limits = validate_params(params, table, loc, what)
         if group_speed is not None and limits.get("max_speed") is not None:
             raise Invalid((*loc, "max_speed"), "give max_speed here or in the group, not both")
         if group_speed is not None:

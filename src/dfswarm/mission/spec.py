@@ -31,6 +31,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from ..core import altitude as _altitude  # noqa: F401  (registers camera, scale_with_altitude)
 from ..core import limits
 
 if TYPE_CHECKING:
@@ -171,6 +172,9 @@ Waypoint = Annotated[list[Annotated[float, WAYPOINT]], _exactly(3, "a row [t, x,
 _ANGLE: dict[str, Any] = {"type": "number", "minimum": limits.ANGLE.ge, "maximum": limits.ANGLE.le,
                           "x-limit": limits.ANGLE.why}  # fmt: skip
 _NUMBERS: dict[str, Any] = {"type": "array", "items": _ANGLE, "minItems": 1}
+_ALTITUDE: dict[str, Any] = {"type": "number", "exclusiveMinimum": 0,
+                             "maximum": limits.LENGTH.le}  # fmt: skip
+_ALTITUDES: dict[str, Any] = {"type": "array", "items": _ALTITUDE, "minItems": 1}
 
 
 class _Table(BaseModel):
@@ -296,7 +300,8 @@ class VehicleSpec(_Table):
     model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
     model: Name = "single_integrator"
     """The vehicle: a registered model (built in: single_integrator ṗ = u, the paper's;
-    unicycle; double_integrator)."""
+    unicycle; double_integrator). Every model also takes the vertical limits min_altitude,
+    max_altitude and max_climb_rate (groups with altitudes)."""
 
     @field_validator("model")
     @classmethod
@@ -355,6 +360,12 @@ class AgentSpec(_Table):
     mission's."""
     vehicle: VehicleSpec | None = None
     """This group's vehicle model and its limits (default: the single integrator)."""
+    altitudes: Any = Field(None, json_schema_extra={"anyOf": [_ALTITUDE, _ALTITUDES]})
+    # a number or one per agent: checked when the group is built
+    """Initial altitudes above take-off, one number or one per agent: the agents choose
+    their altitude (omitted: a planar group) [length]."""
+    altitude_gain: Gain | None = None
+    """Gain of the altitude descent ż = −gain ∂J/∂z (default: the law's gradient gain α)."""
     export: ExportSpec | None = None
     """How this group's tracks become vehicle plans (dfswarm export)."""
 

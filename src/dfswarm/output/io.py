@@ -122,6 +122,12 @@ def summary(result: Result) -> dict[str, Any]:
     comm = communication_summary(result)
     if comm is not None:
         out["communication"] = comm
+    if result.altitudes is not None:  # above take-off, last known (NaN: never placed)
+        z = result.altitudes
+        ok = ~np.isnan(z)
+        last = z.shape[0] - 1 - np.argmax(ok[::-1], axis=0)
+        out["final_altitudes"] = [None if not ok[:, a].any() else float(z[last[a], a])
+                                  for a in range(z.shape[1])]  # fmt: skip
     return _jsonable(out)
 
 
@@ -175,6 +181,15 @@ def communication_summary(result: Result) -> dict[str, Any] | None:
 
 
 # ------------------------------------------------------------------ NetCDF
+def _altitude_var(result: Result, var, units: str) -> dict[str, Any]:
+    """The ``altitudes`` variable of an altitude mission (nothing for a planar one)."""
+    if result.altitudes is None:
+        return {}
+    return {"altitudes": var(("time", "agent"), result.altitudes, "agent altitude", units,
+                             comment="above take-off (the ground at z = 0); NaN before an "
+                             "agent joins")}  # fmt: skip
+
+
 def to_dataset(result: Result) -> xr.Dataset:
     """The Result as an xarray Dataset (NetCDF3-safe types: float64, int32, int8)."""
     import xarray as xr
@@ -198,6 +213,7 @@ def to_dataset(result: Result) -> xr.Dataset:
             comment="NaN before an agent joins; a lost agent keeps its last position; " + xy,
         ),
         "headings": var(("time", "agent"), result.headings, "agent heading", "rad"),
+        **_altitude_var(result, var, L),
         "cost": var(("time",), result.cost, "mission cost J = sum_k w_k J_k (Eq. 7)", "1"),
         "task_cost": var(("time", "task"), result.task_cost, "task cost J_k (Eq. 7)", "1"),
         "mode": var(

@@ -57,6 +57,7 @@ class Recorder:
                 "membership": np.array(ev.membership),
                 "targets": targets,
                 "extra": {name: f(ctx, state, ev) for name, f in sim.probes.items()},
+                "altitudes": None if state.altitudes is None else np.array(state.altitudes),
             }
         )
         self.last = ev
@@ -80,7 +81,10 @@ class Recorder:
         status = np.full((T, n), Status.PENDING, dtype=np.int8)
         member = np.zeros((T, n, M), dtype=bool)
         tpos = np.full((T, len(ids), 2), np.nan)
+        alt = np.full((T, n), np.nan) if S[0]["altitudes"] is not None else None
         for r, s in enumerate(S):
+            if alt is not None:
+                alt[r, : len(s["altitudes"])] = s["altitudes"]
             m = len(s["status"])
             pos[r, :m], head[r, :m], mode[r, :m] = s["positions"], s["headings"], s["mode"]
             status[r, :m], member[r, :m] = s["status"], s["membership"]
@@ -121,4 +125,5 @@ class Recorder:
             record_every=self.every,
             pf_methods=dict(sim.pf_counts),
             extra=extra,
+            altitudes=alt,
         )

@@ -46,6 +46,8 @@ class Result:
     pf_methods: dict[str, int] = field(default_factory=dict)
     # what plug-ins recorded (safety, communication, ...): name -> arrays or numbers
     extra: dict[str, Any] = field(default_factory=dict)
+    # (T, N) altitudes above take-off (NaN before an agent joins); None: a planar mission
+    altitudes: np.ndarray | None = None
 
     @property
     def steps(self) -> int:

@@ -47,6 +47,9 @@ class AgentGroup:
     weights: Mapping[str, float] | None = None
     name: str = ""
     vehicle: Any = None  # a dfswarm.sim.dynamics vehicle model; None: single integrator
+    altitudes: np.ndarray | None = None  # (n,) initial altitudes above take-off; None: planar
+    altitude_limits: Any = None  # a dfswarm.sim.altitude.AltitudeLimits; None: unbounded
+    altitude_gain: float | None = None  # gain of the altitude descent (None: the law's α)
 
     def __post_init__(self) -> None:
         p = np.asarray(self.positions, dtype=float).reshape(-1, 2)
@@ -59,6 +62,13 @@ class AgentGroup:
         object.__setattr__(self, "headings", np.broadcast_to(h.reshape(-1), (len(p),)).copy())
         if self.max_speed is not None and not (self.max_speed > 0):
             raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
+        if self.altitudes is not None:
+            z = np.asarray(self.altitudes, dtype=float).reshape(-1)
+            if z.size not in (1, len(p)):
+                raise ValueError(f"altitudes must be one number or one per agent (got {z.size})")
+            if not (np.isfinite(z).all() and (z > 0).all()):
+                raise ValueError("altitudes must be finite and > 0")
+            object.__setattr__(self, "altitudes", np.broadcast_to(z, (len(p),)).copy())
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -163,6 +173,13 @@ class Scenario:
         return np.concatenate([g.headings for g in self.agents])
 
     @property
+    def initial_altitudes(self) -> np.ndarray | None:
+        """Every agent's initial altitude (N,), or None when no group gives altitudes."""
+        if not any(g.altitudes is not None for g in self.all_groups()):
+            return None
+        return np.concatenate([_altitudes(g) for g in self.agents])
+
+    @property
     def n_agents(self) -> int:
         """The number of agents at the start."""
         return sum(len(g) for g in self.agents)
@@ -241,6 +258,11 @@ class Scenario:
         ``positions``."""
         fs = self._field(positions, headings)
         return fs.local(np.arange(len(fs.positions)), radius)
+
+
+def _altitudes(group: AgentGroup) -> np.ndarray:
+    """A group's altitudes (NaN for a planar group in a mission with altitudes)."""
+    return group.altitudes if group.altitudes is not None else np.full(len(group), np.nan)
 
 
 def make_slots(tasks, index, agent: int, group: AgentGroup, taskmap, primary) -> list[Slot]:

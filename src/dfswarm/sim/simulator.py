@@ -74,6 +74,7 @@ class Evaluation:
     law_states: tuple[Any, ...]
     members: list[np.ndarray] = field(default_factory=list)  # per group: its active agents
     informed: Any = None  # what the laws read when agents act on their own estimates
+    climb: np.ndarray | None = None  # (n,) the laws' climb rates (altitude missions)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,7 +165,29 @@ class Simulator(MissionEdits):
         self._bound: tuple | None = None
         self._serving = np.zeros((0, len(self.tasks)), dtype=bool)
         self._cache: tuple[SimState, int, Evaluation] | None = None
+        self._slots: list = []
+        self._init_aerial()
         self._init_target_ids()
+
+    def _init_aerial(self) -> None:
+        """Altitude missions: each group's vertical limits and altitude-descent gain."""
+        from .altitude import AltitudeLimits, altitude_gain
+
+        self.aerial = self.scenario.initial_altitudes is not None
+        self.altitude_limits = [g.altitude_limits or AltitudeLimits() for g in self.groups]
+        self.altitude_gains = [altitude_gain(g, lw) for g, lw in
+                               zip(self.groups, self.laws, strict=True)]  # fmt: skip
+        if not self.aerial:
+            return
+        if self.communication is not None:
+            raise ValueError("altitudes: agents that choose their altitude need global "
+                             "knowledge (no [communication] yet)")  # fmt: skip
+        for i, (g, lim) in enumerate(zip(self.groups, self.altitude_limits, strict=True)):
+            if g.altitudes is None or lim.min_altitude > 0:
+                continue
+            if any(hasattr(fp, "at") for fp in g.task_footprints(self.tasks[0].name).values()):
+                raise ValueError(f"group {g.name or i}: an altitude-dependent DF needs "
+                                 "min_altitude > 0")  # fmt: skip
 
     @property
     def context(self) -> Context:
@@ -205,6 +228,10 @@ class Simulator(MissionEdits):
             law_states=tuple(lw.init(len(g)) for lw, g in zip(self.laws, self.groups, strict=True)),
             rng_state=rng_state,
         )
+        if self.aerial:
+            z = np.full(n, np.nan)
+            z[:n0] = sc.initial_altitudes
+            state = state.replace(altitudes=z)
         return self._communicate(self._apply_due(state, random=False), None)
 
     # ------------------------------------------------------------------ evaluate
@@ -223,6 +250,12 @@ class Simulator(MissionEdits):
         )
         for m in methods:
             self.pf_counts[m] = self.pf_counts.get(m, 0) + 1
+        climb = None
+        if state.altitudes is not None:
+            from .altitude import altitude_descent, climb_rates
+
+            descent = altitude_descent(fs, self._slots, state.altitudes)
+            climb = climb_rates(descent, mode, members, self.altitude_gains)
         ev = Evaluation(
             time=state.time,
             fields=fs,
@@ -235,6 +268,7 @@ class Simulator(MissionEdits):
             law_states=law_states,
             informed=None if view is fs else view,
             members=members,
+            climb=climb,
         )
         if not math.isfinite(fs.cost):
             raise SimulationError(state.step, state.time, "the cost J")
@@ -249,7 +283,8 @@ class Simulator(MissionEdits):
 
     def _bind(self, state: SimState) -> None:
         """Tell the engine who serves which task with which DF (only when that changed)."""
-        key = (state.status.tobytes(), id(state.taskmaps), id(state.primary), self.version)
+        key = (state.status.tobytes(), id(state.taskmaps), id(state.primary), self.version,
+               None if state.altitudes is None else state.altitudes.tobytes())  # fmt: skip
         if self._bound is not None and self._bound[0] == key and self._bound[1] is state.taskmaps:
             return
         sc = self.scenario
@@ -258,7 +293,13 @@ class Simulator(MissionEdits):
         for a in np.flatnonzero(state.active):
             grp = self.groups[state.group[a]]
             slots += scn.slots_for(int(a), grp, state.taskmaps[a], state.primary[a])
-        self.engine.bind(slots)
+        if state.altitudes is not None:
+            from .altitude import planar_slots
+
+            self._slots = slots
+            self.engine.bind(planar_slots(slots, state.altitudes))
+        else:
+            self.engine.bind(slots)
         serving = np.zeros((state.n_agents, len(self.tasks)), dtype=bool)
         for s in slots:
             serving[s.agent, s.task] = True
@@ -318,6 +359,14 @@ class Simulator(MissionEdits):
         if not np.isfinite(pos[act]).all():
             raise SimulationError(state.step, state.time, "a position")
         k = state.step + 1
+        changes: dict[str, Any] = {}
+        if state.altitudes is not None and ev.climb is not None:
+            z = np.array(state.altitudes)
+            climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
+            for gi, ag in enumerate(ev.members):
+                if ag.size and self.groups[gi].altitudes is not None:
+                    z[ag], _ = self.altitude_limits[gi].step(z[ag], climb[ag], self.dt)
+            changes["altitudes"] = z
         nxt = state.replace(
             step=k,
             time=k * self.dt,
@@ -325,6 +374,7 @@ class Simulator(MissionEdits):
             headings=th,
             velocities=vel,
             law_states=ev.law_states,
+            **changes,
         )
         return self._communicate(self._apply_due(nxt), state), StepInfo(ev, u, mode, {})
 
@@ -377,7 +427,7 @@ class Simulator(MissionEdits):
         step at or after τ), then the random losses of this step."""
         t, k = state.time, state.next_event
         status, pos, th = state.status, state.positions, state.headings
-        taskmaps, primary = state.taskmaps, state.primary
+        taskmaps, primary, alt = state.taskmaps, state.primary, state.altitudes
         changed = False
         while k < len(self.events) and self.events[k].time <= t + 1e-9 * self.dt:
             ev = self.events[k]
@@ -392,6 +442,9 @@ class Simulator(MissionEdits):
                 a0 = self._added_start(ev.add)
                 sl = slice(a0, a0 + len(ev.add))
                 pos[sl], th[sl], status[sl] = ev.add.positions, ev.add.headings, Status.ACTIVE
+                if alt is not None and ev.add.altitudes is not None:
+                    alt = alt.copy()
+                    alt[sl] = ev.add.altitudes
             if ev.reassign:
                 tm, pr = list(taskmaps), list(primary)
                 for a in ev.reassign:
@@ -412,7 +465,8 @@ class Simulator(MissionEdits):
         if k == state.next_event and rng_state is state.rng_state:
             return state
         return state.replace(status=status, positions=pos, headings=th, taskmaps=taskmaps,
-                             primary=primary, next_event=k, rng_state=rng_state)  # fmt: skip
+                             primary=primary, next_event=k, rng_state=rng_state,
+                             altitudes=alt)  # fmt: skip
 
     def _added_start(self, group: AgentGroup) -> int:
         """Index of the first agent of an event-added group."""

@@ -70,10 +70,13 @@ class SimState:
     rng_state: Mapping[str, Any] | None = None  # random losses' generator (PCG64 state)
     next_event: int = 0  # index of the first scheduled event not yet applied
     extra: Mapping[str, Any] = field(default_factory=dict)  # plug-ins' carried state
+    altitudes: np.ndarray | None = None  # (n,) above take-off; None: a planar mission
 
     def __post_init__(self) -> None:
         for name in ("positions", "headings", "velocities", "status", "group"):
             frozen(getattr(self, name))
+        if self.altitudes is not None:
+            frozen(self.altitudes)
 
     @property
     def n_agents(self) -> int:

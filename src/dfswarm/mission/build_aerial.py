@@ -1,0 +1,72 @@
+"""A group's altitudes and vertical limits, built from a validated spec: ``[[agents]]
+altitudes`` and the ``min_altitude``, ``max_altitude``, ``max_climb_rate`` keys of
+``[agents.vehicle]`` (any model), checked against each other and against the group's DFs."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..core.altitude import AltitudeFootprint
+from ..core.footprints import Footprint
+from ..core.limits import LENGTH
+from ..sim.altitude import ALTITUDE_KEYS, ALTITUDE_PARAMS, AltitudeLimits
+from .plugins import validate_params
+from .spec import AgentSpec, Invalid, Loc, _show
+
+
+class AerialInputs:
+    """Mixed into :class:`dfswarm.mission.build.Builder`."""
+
+    def _altitudes(
+        self, g: AgentSpec, n: int, taskmap: Mapping[str, Footprint], loc: Loc
+    ) -> tuple[np.ndarray | None, AltitudeLimits | None]:
+        """(initial altitudes, vertical limits) of a group, or (None, None) for a planar one."""
+        table = {} if g.vehicle is None else g.vehicle.params()
+        given = {k: v for k, v in table.items() if k in ALTITUDE_KEYS}
+        vloc = (*loc, "vehicle")
+        aerial_fp = next((k for k, fp in taskmap.items() if isinstance(fp, AltitudeFootprint)),
+                         None)  # fmt: skip
+        if g.altitudes is None:
+            if given:
+                raise Invalid((*vloc, next(iter(given))), "the group gives no altitudes")
+            if aerial_fp is not None:
+                raise Invalid((*loc, "altitudes"), "missing required key (the group's DF for "
+                              f"task {aerial_fp!r} depends on altitude)")  # fmt: skip
+            if g.altitude_gain is not None:
+                raise Invalid((*loc, "altitude_gain"), "the group gives no altitudes")
+            return None, None
+        z = self._altitude_values(g.altitudes, n, (*loc, "altitudes"))
+        values = validate_params(ALTITUDE_PARAMS, given, vloc, "the vertical limits")
+        try:
+            lim = AltitudeLimits(**values)
+        except ValueError as exc:
+            raise Invalid(vloc, str(exc)) from None
+        if aerial_fp is not None and lim.min_altitude <= 0:
+            raise Invalid((*vloc, "min_altitude"), "must be > 0: the group's DF for task "
+                          f"{aerial_fp!r} depends on altitude (missing or 0)")  # fmt: skip
+        for i, zi in enumerate(z):
+            why = lim.check(float(zi))
+            if why is not None:
+                where = (*loc, "altitudes", i) if isinstance(g.altitudes, list) else \
+                    (*loc, "altitudes")  # fmt: skip
+                raise Invalid(where, why)
+        return z, lim
+
+    @staticmethod
+    def _altitude_values(value: Any, n: int, loc: Loc) -> np.ndarray:
+        values = value if isinstance(value, list) else [value]
+        for i, v in enumerate(values):
+            where = (*loc, i) if isinstance(value, list) else loc
+            if not isinstance(v, int | float) or isinstance(v, bool):
+                raise Invalid(where, f"expected a number (got {_show(v)})")
+            if not (math.isfinite(v) and 0 < v <= LENGTH.le):
+                raise Invalid(where, f"must be > 0 and at most {LENGTH.le:g} (got {_show(v)})")
+        if isinstance(value, list) and len(values) != n:
+            raise Invalid(
+                loc, f"expected one number or {n} (one per agent) (got {len(values)} numbers)"
+            )
+        return np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy()
