@@ -42,24 +42,23 @@ from .params import Bounds, Param, check_params, param
 
 AltDerivatives = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 QUALITY_MODELS = ("inverse_square", "constant", "table")
+CAMERA_EDGE_CELLS = 3.0  # a camera's default edge ramp, in grid cells
 
 
 @dataclass(frozen=True)
 class Quality:
     """The amplitude factor m(z) of an altitude-dependent DF and d ln m / dz.
 
-    ``inverse_square``: m = (ref_altitude / z)²; ``constant``: m = 1; ``table``: m linear
-    between the rows (altitude, factor) of ``table``, constant beyond its ends."""
+    ``inverse_square``: m = (ref_altitude / z)² (the footprint's ``ref_altitude``);
+    ``constant``: m = 1; ``table``: m linear between the rows (altitude, factor) of
+    ``table``, constant beyond its ends."""
 
     model: str = "inverse_square"
-    ref_altitude: float = 1.0
     table: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.model not in QUALITY_MODELS:
             raise ValueError(f"quality must be one of {QUALITY_MODELS} (got {self.model!r})")
-        if not (self.ref_altitude > 0 and math.isfinite(self.ref_altitude)):
-            raise ValueError(f"ref_altitude must be > 0 (got {self.ref_altitude})")
         if self.model == "table":
             t = np.asarray(self.table, dtype=float)
             if t.ndim != 2 or t.shape[1] != 2 or len(t) < 2:
@@ -69,10 +68,10 @@ class Quality:
             if (np.diff(t[:, 0]) <= 0).any():
                 raise ValueError("quality_table: altitudes must increase from row to row")
 
-    def __call__(self, z: float) -> tuple[float, float]:
+    def __call__(self, z: float, ref_altitude: float = 1.0) -> tuple[float, float]:
         """(m(z), d ln m / dz) at altitude ``z`` > 0."""
         if self.model == "inverse_square":
-            return (self.ref_altitude / z) ** 2, -2.0 / z
+            return (ref_altitude / z) ** 2, -2.0 / z
         if self.model == "constant":
             return 1.0, 0.0
         t = np.asarray(self.table, dtype=float)
@@ -107,11 +106,15 @@ class AltitudeFootprint(Footprint):
 
     def at(self, z: float) -> Footprint:
         """The planar DF of an agent at altitude ``z`` > 0."""
-        m, _ = self.quality(z)
+        m, _ = self.quality(z, self.ref_altitude)
         return self._member(z, m)
 
     def _member(self, z: float, m: float) -> Footprint:
         raise NotImplementedError
+
+    def member(self, z: float, spacing: float) -> Footprint:
+        """The planar DF at altitude ``z`` with every grid default fixed for ``spacing``."""
+        return self.resolve(spacing).at(z).resolve(spacing)
 
     def _dlog_scale_dz(self, z: float) -> float:
         return 1.0 / z  # ground radius ∝ z
@@ -130,16 +133,14 @@ class AltitudeFootprint(Footprint):
     ) -> AltDerivatives:
         """``(D, ∂D/∂x, ∂D/∂y, ∂D/∂θ, ∂D/∂z)`` of an agent at altitude ``z`` at offsets
         ``(ox, oy) = q − p`` (``spacing``: the grid's, which fixes a disk's edge ramp)."""
-        member = self.at(z)
-        if spacing is not None:
-            member = member.resolve(spacing)
+        member = self.at(z) if spacing is None else self.member(z, spacing)
         ox, oy = np.asarray(ox, float), np.asarray(oy, float)
         v, dx, dy, dth = member.evaluate(ox, oy, heading)
         return v, dx, dy, dth, self.dz_from(member, z, ox, oy, v, dx, dy)
 
     def dz_from(self, member: Footprint, z: float, ox, oy, v, dx, dy) -> np.ndarray:
         """∂D/∂z of ``member`` (this family at altitude ``z``) from its value and ∂D/∂p."""
-        _, dlnm = self.quality(z)
+        _, dlnm = self.quality(z, self.ref_altitude)
         return dlnm * v + self._dlog_scale_dz(z) * log_scale_derivative(member, ox, oy, dx, dy)
 
 
@@ -194,12 +195,17 @@ class CameraFootprint(AltitudeFootprint):
     amplitude: float = param(1.0, gt=0, doc="Value at ref_altitude.", limit=LEVEL)
     ref_altitude: float = param(1.0, gt=0, doc="Altitude of `amplitude` [length].", limit=LENGTH)
     quality: Quality = field(default_factory=Quality)
-    edge: float | None = param(None, gt=0, doc="Edge ramp width (default: one cell).")
+    edge: float | None = param(None, gt=0, doc="Edge ramp width (default: three cells).")
 
     def __post_init__(self) -> None:
         check_params(self)
         if not (0.0 < self.fov_deg < 180.0):
             raise ValueError(f"fov_deg must lie in (0, 180) (got {self.fov_deg})")
+
+    def resolve(self, spacing: float) -> CameraFootprint:
+        """This camera with its edge ramp fixed: ``edge`` if given, else three cells (a
+        one-cell ramp makes the discrete J a staircase in z with flat steps)."""
+        return self if self.edge is not None else replace(self, edge=CAMERA_EDGE_CELLS * spacing)
 
     def ground_radius(self, z: float) -> float:
         """z · tan(fov / 2)."""
@@ -263,11 +269,11 @@ def _quality(values: Mapping[str, Any]) -> Quality:
     table = values.get("quality_table")
     model = values.get("quality", "table" if table is not None else "inverse_square")
     if table is not None and model != "table":
-        raise ValueError("quality_table is given: set quality = \"table\" (or leave it out)")
+        raise ValueError('quality_table is given: set quality = "table" (or leave it out)')
     rows = tuple(tuple(float(x) for x in r) for r in (table or ()))
     if any(len(r) != 2 for r in rows):
         raise ValueError("quality_table: each row must be [altitude, factor]")
-    return Quality(model, float(values.get("ref_altitude", 1.0)), rows)
+    return Quality(model, rows)
 
 
 def _camera(values: Mapping[str, Any], files: Any) -> Footprint:
@@ -285,7 +291,7 @@ _CAMERA_PARAMS = (
         gt=0, le=LEVEL.le, why=LEVEL.why, doc="Value inside the footprint at ref_altitude.")),
     Param("edge", float, None, optional=True, bounds=Bounds(
         gt=0, le=LENGTH.le, why=LENGTH.why,
-        doc="Width of the edge ramp (default: one cell) [length].")),
+        doc="Width of the edge ramp (default: three cells) [length].")),
     *_Q_PARAMS,
 )  # fmt: skip
 
@@ -309,8 +315,7 @@ def _scalable(name: str) -> None:
             if any(k in values for k in extra - {"scale_with_altitude"}):
                 raise ValueError("quality and ref_altitude need scale_with_altitude = true")
             return base
-        q = _quality(values)
-        return ScaledFootprint(base, q.ref_altitude, q)
+        return ScaledFootprint(base, float(values.get("ref_altitude", 1.0)), _quality(values))
 
     register_footprint(name, shape.cls, params=(*shape.params, _SCALE_PARAM, *_Q_PARAMS),
                        build=build, replace=True)  # fmt: skip

@@ -80,13 +80,13 @@ ALTITUDE_PARAMS: tuple[Param, ...] = params_of(AltitudeLimits)
 ALTITUDE_KEYS = tuple(p.name for p in ALTITUDE_PARAMS)
 
 
-def planar_slots(slots: Sequence[Slot], altitudes: np.ndarray | None) -> list[Slot]:
+def planar_slots(slots: Sequence[Slot], altitudes: np.ndarray | None, spacing: float) -> list[Slot]:
     """The slots with every altitude-dependent DF replaced by its member at the agent's
-    altitude (the others unchanged)."""
+    altitude on a grid of ``spacing`` (the others unchanged)."""
     if altitudes is None:
         return list(slots)
     return [
-        Slot(s.agent, s.task, s.footprint.at(float(altitudes[s.agent])), s.weight)
+        Slot(s.agent, s.task, s.footprint.member(float(altitudes[s.agent]), spacing), s.weight)
         if isinstance(s.footprint, AltitudeFootprint)
         else s
         for s in slots
@@ -106,7 +106,7 @@ def altitude_descent(fs: FieldState, slots: Sequence[Slot], altitudes: np.ndarra
             continue
         z = float(altitudes[s.agent])
         p = fs.positions[s.agent]
-        member = fp.at(z).resolve(h)
+        member = fp.member(z, h)
         sl = grid.window((float(p[0]), float(p[1])), member.support)
         ox, oy = X[sl] - p[0], Y[sl] - p[1]
         v, dx, dy, _ = member.evaluate(ox, oy, float(fs.headings[s.agent]))

@@ -297,7 +297,7 @@ class Simulator(MissionEdits):
             from .altitude import planar_slots
 
             self._slots = slots
-            self.engine.bind(planar_slots(slots, state.altitudes))
+            self.engine.bind(planar_slots(slots, state.altitudes, min(self.grid.dx, self.grid.dy)))
         else:
             self.engine.bind(slots)
         serving = np.zeros((state.n_agents, len(self.tasks)), dtype=bool)
