@@ -106,7 +106,7 @@ def test_dD_dz_is_the_finite_difference_of_D(fp):
     rng = np.random.default_rng(3)
     ox, oy = rng.uniform(-1.5, 1.5, (2, 400))
     z, h = 1.37, 1e-6
-    v, dx, dy, dth, dz = fp.evaluate_z(ox, oy, z, heading=0.4)
+    v, _dx, _dy, _dth, dz = fp.evaluate_z(ox, oy, z, heading=0.4)
     up = fp.evaluate_z(ox, oy, z + h, heading=0.4)[0]
     down = fp.evaluate_z(ox, oy, z - h, heading=0.4)[0]
     smooth = np.abs(up - 2 * v + down) < 1e-9  # away from a ramp's kinks

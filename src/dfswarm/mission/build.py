@@ -25,8 +25,8 @@ from ..sim.information import Communication
 from ..sim.laws import Law, make_law
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
-from .build_files import FileInputs, TableFiles
 from .build_aerial import AerialInputs
+from .build_files import FileInputs, TableFiles
 from .build_safety import SafetyInputs
 from .geo import export_settings, frame_of
 from .geo_files import is_geotiff, raster_values, resolve
