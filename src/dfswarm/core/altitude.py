@@ -114,7 +114,9 @@ class AltitudeFootprint(Footprint):
 
     def member(self, z: float, spacing: float) -> Footprint:
         """The planar DF at altitude ``z`` with every grid default fixed for ``spacing``."""
-        return self.resolve(spacing).at(z).resolve(spacing)
+        family = self.resolve(spacing)
+        assert isinstance(family, AltitudeFootprint)
+        return family.at(z).resolve(spacing)
 
     def _dlog_scale_dz(self, z: float) -> float:
         return 1.0 / z  # ground radius ∝ z
@@ -245,7 +247,7 @@ class ScaledFootprint(AltitudeFootprint):
             if v is not None:
                 object.__setattr__(out, name, v * s)
         if isinstance(out, RasterFootprint):
-            object.__setattr__(out, "values", self.base.values * m)
+            object.__setattr__(out, "values", out.values * m)
         else:
             object.__setattr__(out, "amplitude", out.amplitude * m)  # type: ignore[attr-defined]
         return out
@@ -270,9 +272,9 @@ def _quality(values: Mapping[str, Any]) -> Quality:
     model = values.get("quality", "table" if table is not None else "inverse_square")
     if table is not None and model != "table":
         raise ValueError('quality_table is given: set quality = "table" (or leave it out)')
-    rows = tuple(tuple(float(x) for x in r) for r in (table or ()))
-    if any(len(r) != 2 for r in rows):
+    if any(len(r) != 2 for r in table or ()):
         raise ValueError("quality_table: each row must be [altitude, factor]")
+    rows = tuple((float(r[0]), float(r[1])) for r in (table or ()))
     return Quality(model, rows)
 
 
