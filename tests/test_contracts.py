@@ -41,7 +41,16 @@ BUILTIN_FOOTPRINTS = {
     "gaussian": [dfs.GaussianFootprint(1.0, 1.0, 2.0), dfs.GaussianFootprint(0.8, 1.2, None)],
     "disk": [dfs.DiskFootprint(1.0, 1.5, edge=0.3), dfs.DiskFootprint(2.0, 0.8)],
     "raster": [_camera(False), _camera(True)],
+    "camera": [
+        dfs.CameraFootprint(fov_deg=70.0),
+        dfs.CameraFootprint(fov_deg=40.0, view="square", edge=0.1),
+    ],
 }
+# every built-in shape flown at altitude (scale_with_altitude = true) conforms too
+SCALED = [
+    dfs.ScaledFootprint(fp, 1.3, dfs.Quality())
+    for fp in (dfs.GaussianFootprint(1.0, 1.0, 2.0), dfs.DiskFootprint(1.0, 1.5, edge=0.3))
+]
 BUILTIN_VEHICLES = {
     "single_integrator": [dfs.SingleIntegrator(), dfs.SingleIntegrator(1.5)],
     "unicycle": [dfs.Unicycle(1.0, 1.0), dfs.Unicycle(2.0, 0.5, min_speed=0.2)],
@@ -67,7 +76,14 @@ def test_every_registered_builtin_has_an_example_here():
 )
 def test_builtin_footprint_conforms(fp):
     done = check_footprint(fp)
-    assert "fast = reference (compiled kernel)" in done and "-dJ/dp (fast)" in done
+    path = "NumPy window path" if isinstance(fp, dfs.CameraFootprint) else "compiled kernel"
+    assert f"fast = reference ({path})" in done and "-dJ/dp (fast)" in done
+    assert ("altitude derivative" in done) == isinstance(fp, dfs.CameraFootprint)
+
+
+@pytest.mark.parametrize("fp", SCALED, ids=["gaussian", "disk"])
+def test_builtin_shapes_flown_at_altitude_conform(fp):
+    assert "altitude derivative" in check_footprint(fp)
 
 
 @pytest.mark.parametrize("name", list(dfs.LAWS))
@@ -395,8 +411,8 @@ def test_the_file_schema_is_the_registries(plugins, tmp_path):
         dfs.load_scenario(_rewrite(tmp_path, "speed = 0.5"))
     dfs.load_scenario(_rewrite(tmp_path, ""))  # the footprint is still known
     dfs.FOOTPRINTS.unregister("soft-square")
-    with pytest.raises(dfs.ScenarioError, match="shape: must be 'gaussian', 'disk' or 'raster' "
-                       r"\(got 'soft-square'\)"):  # fmt: skip
+    with pytest.raises(dfs.ScenarioError, match="shape: must be 'gaussian', 'disk', 'raster' or "
+                       r"'camera' \(got 'soft-square'\)"):  # fmt: skip
         dfs.load_scenario(_rewrite(tmp_path, ""))
 
 
@@ -629,8 +645,9 @@ def test_an_installed_plugin_is_found_by_the_command_line(tmp_path):
     assert ok.stdout.strip() == f"{mission}: ok (3 agents, 1 task, grid 100 x 100)"
     plain = validate(None)
     assert plain.returncode == 2 and len(plain.stderr.strip().splitlines()) == 1
-    assert "footprints.camera.shape: must be 'gaussian', 'disk' or 'raster' (got 'tile')" in (
-        plain.stderr
+    assert (
+        "footprints.camera.shape: must be 'gaussian', 'disk', 'raster' or 'camera' (got 'tile')"
+        in (plain.stderr)
     )
     broken = validate(_site(tmp_path / "b", "raise RuntimeError('no licence')\n"))
     assert broken.returncode == 2 and len(broken.stderr.strip().splitlines()) == 1

@@ -548,7 +548,7 @@ BAD = [
         "unknown-shape",
         [(SENSOR, 'shape = "cone"\nsigma = 1.0')],
         "footprints.sensor.shape",
-        "must be 'gaussian', 'disk' or 'raster' (got 'cone')",
+        "must be 'gaussian', 'disk', 'raster' or 'camera' (got 'cone')",
     ),
     (
         "unknown-law",

@@ -46,6 +46,11 @@ _EXPORTS = {
     "Footprint": "core.footprints",
     "GaussianFootprint": "core.footprints",
     "RasterFootprint": "core.footprints",
+    "AltitudeFootprint": "core.altitude",
+    "CameraFootprint": "core.altitude",
+    "ScaledFootprint": "core.altitude",
+    "Quality": "core.altitude",
+    "AltitudeLimits": "sim.altitude",
     "load_raster": "core.footprints",
     "DiskRegion": "core.tasks",
     "HingePenalty": "core.tasks",
@@ -108,7 +113,10 @@ __all__ = [
     "SAFETY_FILTERS",
     "VEHICLES",
     "AgentGroup",
+    "AltitudeFootprint",
+    "AltitudeLimits",
     "AssignmentLaw",
+    "CameraFootprint",
     "CommandError",
     "Communication",
     "Context",
@@ -136,6 +144,7 @@ __all__ = [
     "PolygonRegion",
     "PolygonZone",
     "PotentialLaw",
+    "Quality",
     "RandomLosses",
     "RasterFootprint",
     "RasterRegion",
@@ -143,6 +152,7 @@ __all__ = [
     "Result",
     "SafetyConfig",
     "SafetyFilter",
+    "ScaledFootprint",
     "Scenario",
     "ScenarioError",
     "Schedule",
@@ -196,6 +206,7 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported eagerly
     from .apps.compare import compare
     from .apps.sweep import sweep
+    from .core.altitude import AltitudeFootprint, CameraFootprint, Quality, ScaledFootprint
     from .core.binding import Local, Slot
     from .core.engine import Engine, FieldState
     from .core.fields import Fields
@@ -223,6 +234,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
     from .mission.load import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
     from .output.io import load_trajectory
     from .output.metrics import run_metrics
+    from .sim.altitude import AltitudeLimits
     from .sim.context import Context
     from .sim.dynamics import (
         VEHICLES,

@@ -106,6 +106,8 @@ API_SECTIONS = {
     "sim.result": "Results",
     "sim.laws": "Control laws",
     "core.footprints": "Descriptor functions (footprints)",
+    "core.altitude": "Altitude-dependent footprints (aerial swarms)",
+    "sim.altitude": "Vertical limits (aerial swarms)",
     "core.tasks": "Tasks, targets and regions",
     "sim.dynamics": "Vehicles",
     "sim.safety": "Safety filter",

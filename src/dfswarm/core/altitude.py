@@ -215,9 +215,11 @@ class CameraFootprint(AltitudeFootprint):
 
     def _member(self, z: float, m: float) -> Footprint:
         r, a = self.ground_radius(z), self.amplitude * m
+        # the ramp's width does not change with z (unresolved: 1/20 of the radius at ref_altitude)
+        edge = self.edge if self.edge is not None else self.ground_radius(self.ref_altitude) / 20
         if self.view == "square":
-            return SquareFootprint(a, r, self.edge)
-        return DiskFootprint(a, r, self.edge)
+            return SquareFootprint(a, r, edge)
+        return DiskFootprint(a, r, edge)
 
 
 _LENGTHS = {GaussianFootprint: ("sigma", "radius"), DiskFootprint: ("radius",),
@@ -242,6 +244,8 @@ class ScaledFootprint(AltitudeFootprint):
     def _member(self, z: float, m: float) -> Footprint:
         s = z / self.ref_altitude
         out = copy.copy(self.base)  # no __post_init__: a raster's values stay as stored
+        if isinstance(out, DiskFootprint) and out.edge is None:  # the ramp keeps its width
+            object.__setattr__(out, "edge", out._edge())
         for name in _LENGTHS[type(self.base)]:
             v = getattr(out, name)
             if v is not None:

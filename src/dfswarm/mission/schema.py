@@ -96,8 +96,9 @@ def _param_schema(p: Any) -> dict[str, Any]:
     property: its type, bounds, default and description."""
     b = p.bounds
     out: dict[str, Any] = {
-        "type": {float: "number", int: "integer", bool: "boolean", str: "string"}[p.kind]
-    }
+        "type": {float: "number", int: "integer", bool: "boolean", str: "string",
+                 list: "array"}[p.kind]
+    }  # fmt: skip
     for key, value in (("exclusiveMinimum", b.gt), ("minimum", b.ge),
                        ("exclusiveMaximum", b.lt), ("maximum", b.le)):  # fmt: skip
         if value is not None:
@@ -162,6 +163,7 @@ def mission_json_schema() -> dict[str, Any]:
     registered when it is called (a user's registered shape is in it too)."""
     from ..core.footprints import FOOTPRINTS
     from ..core.params import params_of
+    from ..sim.altitude import ALTITUDE_PARAMS
     from ..sim.dynamics import VEHICLES
     from ..sim.laws import LAWS, gain_params
 
@@ -179,7 +181,7 @@ def mission_json_schema() -> dict[str, Any]:
     _plugin_table(
         defs["VehicleSpec"],
         "model",
-        {n: params_of(cls) for n, cls in VEHICLES.items()},
+        {n: (*params_of(cls), *ALTITUDE_PARAMS) for n, cls in VEHICLES.items()},
         spec.VehicleSpec.model_fields["model"].default,
     )
     ctl = defs["ControllerSpec"]

@@ -100,7 +100,7 @@ def rebuilt_equal(obj: Any, build: Callable[[dict[str, Any]], Any], checks: Chec
 def isolated_registries() -> Iterator[None]:
     """Plug-ins registered inside the ``with`` block are forgotten when it ends (the
     registries are process-wide: a test that registers a shape should not leave it behind)."""
-    from ..core.footprints import FOOTPRINTS
+    from ..core.altitude import FOOTPRINTS  # the altitude shapes registered before the snapshot
     from ..sim.dynamics import VEHICLES
     from ..sim.information import KNOWLEDGE
     from ..sim.laws import LAWS

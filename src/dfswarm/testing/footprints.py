@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ..core.altitude import AltitudeFootprint
 from ..core.binding import Slot
 from ..core.engine import Engine
 from ..core.footprints import NO_KERNEL, Footprint, GaussianFootprint, kernel_code
@@ -31,7 +32,10 @@ def check_footprint(fp: Footprint, *, seed: int = 0) -> list[str]:
     * ``fast = reference`` — the fast backend (its compiled kernel, or the NumPy window path
       for a footprint without one) against the dense reference: D on the grid, −∂J/∂p,
       −∂J/∂θ, ∫D_i and C_i^R, for agents inside the domain and across its edge;
-    * ``declared parameters`` — a bound a parameter declares is refused by the constructor.
+    * ``declared parameters`` — a bound a parameter declares is refused by the constructor;
+    * ``altitude derivative`` — for a DF that depends on altitude
+      (:class:`dfswarm.core.altitude.AltitudeFootprint`): ∂D/∂z of ``evaluate_z`` against
+      central finite differences of the value in z, at three altitudes.
     """
     checks = Checks(type(fp).__name__)
     rng = np.random.default_rng(seed)
@@ -46,7 +50,29 @@ def check_footprint(fp: Footprint, *, seed: int = 0) -> list[str]:
     _fast_is_reference(fp, grid, rng, checks)
     refuses_bad_values(type(fp), fp, checks, "declared parameters")
     checks.ok("declared parameters")
+    if isinstance(fp, AltitudeFootprint):
+        _altitude_derivative(fp, rng, checks)
     return checks.passed
+
+
+def _altitude_derivative(fp: AltitudeFootprint, rng, checks: Checks) -> None:
+    c = "altitude derivative"
+    for z in (0.6 * fp.ref_altitude, fp.ref_altitude, 1.7 * fp.ref_altitude):
+        supp = float(fp.at(z).support)
+        o = rng.uniform(-supp, supp, (400, 2))
+        h = 1e-6 * z
+        v, *_, dz = fp.evaluate_z(o[:, 0], o[:, 1], z, 0.4)
+        up, down = (fp.evaluate_z(o[:, 0], o[:, 1], z + s, 0.4)[0] for s in (h, -h))
+        f = (up - down) / (2 * h)
+        tol = 1e-4 * max(float(np.abs(f).max(initial=0.0)), float(np.abs(dz).max()), 1e-300)
+        smooth = np.abs(up - 2 * v + down) <= tol * h  # away from a ramp's kinks
+        checks.that(c, smooth.mean() >= 0.8, f"D is not smooth in z at z = {z:g}")
+        bad = smooth & (np.abs(f - dz) > tol)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            checks.fail(c, f"∂D/∂z = {dz[i]:.6g} at z = {z:g}, offset {tuple(np.round(o[i], 4))};"
+                           f" finite differences give {f[i]:.6g}")  # fmt: skip
+    checks.ok(c)
 
 
 def path_of(fp: Footprint) -> str:
