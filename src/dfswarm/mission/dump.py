@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.altitude import CameraFootprint, ScaledFootprint
 from ..core.footprints import DiskFootprint, Footprint, GaussianFootprint, RasterFootprint
 from ..core.tasks import DiskRegion, HingePenalty, PolygonRegion, RasterRegion, Schedule, Task
 from ..core.zones import DiskZone, PolygonZone
@@ -134,6 +135,43 @@ def _schedule(s: Schedule, out: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _aerial_footprint(fp: CameraFootprint | ScaledFootprint, planar) -> dict[str, Any]:
+    """The table of an altitude-dependent footprint (``planar``: a planar base's table)."""
+    if isinstance(fp, CameraFootprint):
+        d: dict[str, Any] = {"shape": "camera", "fov_deg": _num(fp.fov_deg)}
+        if fp.view != "round":
+            d["view"] = fp.view
+        if fp.amplitude != 1.0:
+            d["amplitude"] = _num(fp.amplitude)
+        if fp.edge is not None:
+            d["edge"] = _num(fp.edge)
+    else:
+        d = {**planar(fp.base), "scale_with_altitude": True}
+    q = fp.quality
+    if q.model == "table":
+        d["quality_table"] = [[_num(z), _num(m)] for z, m in q.table]
+    elif q.model != "inverse_square":
+        d["quality"] = q.model
+    if fp.ref_altitude != 1.0:
+        d["ref_altitude"] = _num(fp.ref_altitude)
+    return d
+
+
+def _altitude_keys(g: AgentGroup, vehicle: dict[str, Any]) -> dict[str, Any]:
+    """A group's ``altitudes`` and ``altitude_gain``; its vertical limits go into ``vehicle``."""
+    z = np.asarray(g.altitudes, dtype=float)
+    d: dict[str, Any] = {"altitudes": float(z[0]) if (z == z[0]).all() else [float(v) for v in z]}
+    if g.altitude_gain is not None:
+        d["altitude_gain"] = _num(g.altitude_gain)
+    lim = g.altitude_limits
+    if lim is not None:
+        for f in dataclasses.fields(lim):
+            v = getattr(lim, f.name)
+            if v is not None and v != f.default:
+                vehicle[f.name] = _num(v)
+    return d
+
+
 def law_keys(law: Any) -> dict[str, Any]:
     """``[controller]`` keys of a built-in law: ``law`` and every gain it holds (sub-laws'
     gains too, flat), read from its dataclass fields."""
@@ -229,6 +267,8 @@ class _Dump:
             self.arrays[file] = fp.values.T[::-1]  # field layout [ix, iy] back to the picture
             return {"shape": "raster", "file": file, "cell": _num(fp.cell),
                     "oriented": bool(fp.oriented)}  # fmt: skip
+        if isinstance(fp, CameraFootprint | ScaledFootprint):
+            return _aerial_footprint(fp, lambda base: self._footprint(name, base))
         raise DumpError(f"a {type(fp).__name__} footprint cannot be written to a scenario file")
 
     # ------------------------------------------------------------ top level
@@ -403,6 +443,10 @@ class _Dump:
             d["controller"] = self._group_law(g.law)
         if g.vehicle is not None:
             d["vehicle"] = self._vehicle(g)
+        if g.altitudes is not None:
+            d.update(_altitude_keys(g, d.setdefault("vehicle", {})))
+            if not d["vehicle"]:
+                del d["vehicle"]
         export = self._exports.get(id(g))
         if export:
             d["export"] = export

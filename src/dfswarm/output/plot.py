@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..sim.state import Status
+from .altitude_plot import draw_ground_footprints, plot_altitudes
 from .panels import plot_cost, plot_error_surface, plot_membership, plot_modes
 from .plot_base import (
     _DPI,
@@ -340,8 +341,11 @@ def _compose(fig: Figure, result: Result, task: int | None = None, **kw) -> Figu
     (M > 1) task membership (right)."""
     M = result.task_cost.shape[1]
     multi = M > 1
+    aerial = result.altitudes is not None
     panels = list(range(M)) if task is None else [_check_task(result, task)]
     rows = [2.2, 1.0, 1.0] if multi else [2.0, 1.0]
+    if aerial:
+        rows.append(1.4)
     n = min(result.positions.shape[1], 60)
     height = max(6.0, 4.2 + 0.1 * n * (len(rows) - 1), 5.0 * len(panels))
     fig.set_size_inches(14.0 if len(panels) == 1 else 15.0, min(height, 16.0))
@@ -351,6 +355,7 @@ def _compose(fig: Figure, result: Result, task: int | None = None, **kw) -> Figu
         ax_tr = fig.add_subplot(left[row, 0])
         art = plot_trajectories(result, ax_tr, task=k, **kw)
         plot_communication_graph(result, ax_tr)
+        draw_ground_footprints(result, ax_tr)
         if art["background"] is not None:
             fig.colorbar(
                 art["background"],
@@ -366,6 +371,9 @@ def _compose(fig: Figure, result: Result, task: int | None = None, **kw) -> Figu
     if multi:
         right.append(fig.add_subplot(gs[2, 1], sharex=ax_cost))
         plot_membership(result, right[2])
+    if aerial:
+        right.append(fig.add_subplot(gs[len(rows) - 1, 1], sharex=ax_cost))
+        plot_altitudes(result, right[-1])
     for a in right[:-1]:  # one time axis, at the bottom
         a.set_xlabel("")
         a.tick_params(labelbottom=False)
