@@ -13,6 +13,7 @@ nav:
       - Sweeps on a cluster: tutorials/sweeps.md
       - The live page: tutorials/live.md
       - Learning environments: tutorials/learning.md
+      - Aerial swarms: tutorials/aerial.md
   - How-to:
       - Tasks, teams and events: how-to/missions.md
       - Vehicles and safety: how-to/vehicles-and-safety.md

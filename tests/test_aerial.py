@@ -3,6 +3,7 @@ vertical limits, and the refusals of bad input."""
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 
@@ -225,3 +226,61 @@ def test_a_camera_without_altitudes_is_refused():
     with pytest.raises(ValueError, match="altitudes"):
         scenario_from_toml(_mission('shape = "camera"\nfov_deg = 60.0',
                                     "positions = [[0.0, 0.0]]", DISK_DEMAND))  # fmt: skip
+
+
+def test_exports_carry_each_agent_altitude_above_take_off(tmp_path):
+    pytest.importorskip("pyproj")
+    pytest.importorskip("shapely")
+    from dfswarm.output.export import export_run
+
+    text = """name = "aerial-map"
+[domain]
+origin = [48.2, 16.36]
+bounds = [[-30.0, 30.0], [-30.0, 30.0]]
+spacing = 1.0
+[footprints.cam]
+shape = "camera"
+fov_deg = 60.0
+ref_altitude = 10.0
+[[regions]]
+shape = "disk"
+center = [5.0, 0.0]
+radius = 12.0
+[[agents]]
+footprint = "cam"
+positions = [[-10.0, 0.0], [0.0, 10.0]]
+altitudes = [8.0, 20.0]
+[agents.vehicle]
+min_altitude = 2.0
+max_altitude = 40.0
+max_climb_rate = 1.0
+[agents.export]
+tolerance = 0.5
+[controller]
+law = "gradient"
+alpha = 0.2
+[simulation]
+dt = 0.1
+duration = 8.0
+"""
+    res = simulate(scenario_from_toml(text))
+    assert np.ptp(res.altitudes[:, 0]) > 2.0  # the altitude changed along the way
+    run = res.save(tmp_path / "run", figure=False)
+    out, _ = export_run(run, ["geojson", "qgc", "wpl"])
+    tracks = json.loads((out / "tracks.geojson").read_text())["features"]
+    for a in range(2):
+        feat = next(f for f in tracks if f["properties"].get("agent") == a)
+        z = np.array(feat["geometry"]["coordinates"])[:, 2]
+        np.testing.assert_allclose(z, res.altitudes[:, a])
+        assert "above take-off" in feat["properties"]["altitude"]
+    plan = json.loads((out / "plans" / "agent_0.plan").read_text())
+    items = plan["mission"]["items"]
+    flown = [it for it in items if it.get("command") in (22, 16)]  # take-off, waypoints
+    alts = [it["params"][6] for it in flown]
+    assert "above take-off" in plan["dfswarm"]["altitude"]
+    assert alts[0] == pytest.approx(res.altitudes[0, 0])  # the plan climbs as the run did
+    assert alts[-1] == pytest.approx(res.altitudes[-1, 0]) and alts[-1] - alts[0] > 2.0
+    assert all(it.get("frame") == 3 for it in flown)  # MAV_FRAME_GLOBAL_RELATIVE_ALT
+    wpl = next((out / "wpl").glob("agent_0.*")).read_text().splitlines()
+    z_wpl = [float(r.split("\t")[10]) for r in wpl[2:] if r.split("\t")[3] in ("22", "16")]
+    np.testing.assert_allclose(z_wpl, alts, atol=1e-6)  # the same waypoints, same altitudes

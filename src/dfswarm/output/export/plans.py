@@ -3,12 +3,14 @@
 The track (every recorded sample from when the agent joins to its last active one) is reduced
 with shapely's Douglas–Peucker ``simplify`` (no topology kept): every recorded position stays
 within ``tolerance`` metres (horizontally) of the polyline through the kept waypoints, which
-are recorded positions themselves. The items are MAVLink commands, shared by the
+are recorded positions themselves; a run with its own altitudes keeps the points that hold
+every recorded altitude within ``tolerance`` of the plan's too (:func:`keep_altitude`). The items are MAVLink commands, shared by the
 QGroundControl ``.plan`` writer and the ``QGC WPL 110`` writer.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +61,26 @@ def reduce_track(xy: np.ndarray, tolerance: float) -> np.ndarray:
     return np.asarray(out)
 
 
+def keep_altitude(z: np.ndarray, kept: np.ndarray, tolerance: float) -> np.ndarray:
+    """``kept`` with the points added that keep every recorded altitude within ``tolerance`` of
+    the plan's (linear between its waypoints, by sample): the worst one first, until none is
+    off by more (a run whose agents choose their altitude)."""
+    out = sorted(int(k) for k in kept)
+    while True:
+        worst, where = tolerance, -1
+        for i, j in itertools.pairwise(out):
+            if j - i < 2:
+                continue
+            line = np.interp(np.arange(i, j + 1), [i, j], [z[i], z[j]])
+            off = np.abs(z[i : j + 1] - line)
+            k = int(np.argmax(off))
+            if off[k] > worst:
+                worst, where = float(off[k]), i + k
+        if where < 0:
+            return np.asarray(out)
+        out = sorted([*out, where])
+
+
 def plan_for(run: RunData, agent: int) -> Plan | None:
     """The agent's plan (None if it never had a position)."""
     samples = run.present(agent)
@@ -67,6 +89,8 @@ def plan_for(run: RunData, agent: int) -> Plan | None:
     xy = run.positions[samples, agent]
     tol = float(run.setting("tolerance", agent))
     kept = reduce_track(xy, tol)
+    if run.altitude_series is not None:  # the waypoints follow the altitude too
+        kept = keep_altitude(run.altitude(agent, samples)[0], kept, tol)
     alt, reference = run.altitude(agent, samples[kept])
     lon, lat = run.to_lonlat(xy[kept, 0], xy[kept, 1])
     speed = float(run.setting("speed", agent))

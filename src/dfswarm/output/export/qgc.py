@@ -60,7 +60,8 @@ def plan_document(run: RunData, plan: Plan) -> dict[str, Any]:
             "waypoints": len(plan.kept),
             "tolerance_m": plan.tolerance,
             "reduction": f"Douglas-Peucker (shapely): every recorded position lies within "
-            f"{plan.tolerance:g} m (horizontally) of the waypoint polyline",
+            f"{plan.tolerance:g} m (horizontally, and in altitude when the run has its own) of "
+            "the waypoint polyline",
             "altitude": plan.altitude_reference,
             "speed_m_s": plan.speed,
             "timing": "the simulated times are not kept: the vehicle flies the waypoints at "

@@ -123,7 +123,7 @@ class RunData:
         if self.altitude_series is not None:
             return self.altitude_series[
                 samples, agent
-            ], "the run's altitude z (m above the map frame)"
+            ], "the run's altitude z, m above take-off (home)"
         alt = float(self.setting("altitude", agent))
         return np.full(len(samples), alt), "[agents.export] altitude, m above home (constant)"
 
@@ -142,11 +142,12 @@ class RunData:
 
 def _altitude(ds: Any) -> np.ndarray | None:
     """A per-agent altitude over time, if the run records one: a third position component
-    (``positions`` of shape (T, N, 3)) or an ``altitude`` / ``z`` variable (T, N)."""
+    (``positions`` of shape (T, N, 3)) or an ``altitudes`` (dfswarm's aerial runs, above
+    take-off) / ``altitude`` / ``z`` variable (T, N)."""
     pos = ds["positions"]
     if pos.ndim == 3 and pos.shape[2] >= 3:
         return np.asarray(pos.values[:, :, 2], float)
-    for name in ("altitude", "z"):
+    for name in ("altitudes", "altitude", "z"):
         if name in ds and ds[name].dims[:2] == ("time", "agent"):
             return np.asarray(ds[name].values, float)
     return None
