@@ -117,7 +117,8 @@ def test_every_numeric_key_has_a_bound_in_the_json_schema():
     def walk(node, where):
         nonlocal reasons
         if isinstance(node, dict):
-            if node.get("type") in ("number", "integer") and "maximum" not in node:
+            bounded = "maximum" in node or "exclusiveMaximum" in node  # fov_deg < 180
+            if node.get("type") in ("number", "integer") and not bounded:
                 unbounded.append(where)
             reasons += "x-limit" in node
             for k, v in node.items():
@@ -171,6 +172,8 @@ PLACES: dict[tuple[str, str], tuple[str, dict]] = {
     ("AgentSpec", "weights"): ("agents[0].weights.task", {}),
     ("AgentSpec", "positions"): ("agents[0].positions[0][0]", {}),
     ("AgentSpec", "max_speed"): ("agents[0].max_speed", {}),
+    ("AgentSpec", "altitude_gain"): ("agents[0].altitude_gain", {"aerial": True}),
+    ("FootprintSpec", "ref_altitude"): ("footprints.aircam.ref_altitude", {"aerial": True}),
     ("TargetSpec", "positions"): ("targets[0].positions[0][1]", {}),
     ("TargetSpec", "velocity"): ("targets[0].velocity", {"x2": True}),
     ("TargetSpec", "waypoints"): ("targets[1].waypoints[0][0]", {"waypoints": True}),
@@ -248,6 +251,10 @@ def _base(extra: dict, tmp_path) -> dict:
         ]
     if extra.get("comm"):
         d["communication"] = {"knowledge": "gossip", "range": 3.0, "delay": 1}
+    if extra.get("aerial"):  # a camera that flies (issue 22)
+        d["footprints"]["aircam"] = {"shape": "camera", "fov_deg": 60.0}
+        d["agents"][0].update(footprint="aircam", altitudes=1.0,
+                              vehicle={"min_altitude": 0.1, "max_altitude": 10.0})  # fmt: skip
     return d
 
 

@@ -48,6 +48,18 @@ class AerialInputs:
         if aerial_fp is not None and lim.min_altitude <= 0:
             raise Invalid((*vloc, "min_altitude"), "must be > 0: the group's DF for task "
                           f"{aerial_fp!r} depends on altitude (missing or 0)")  # fmt: skip
+        for task, fp in taskmap.items():  # the DF stays within its own bounds at every altitude
+            if not isinstance(fp, AltitudeFootprint):
+                continue
+            for key, zz in (("min_altitude", lim.min_altitude), ("max_altitude", lim.max_altitude)):
+                zv = float(zz if zz is not None else z.max())
+                try:
+                    fp.at(zv)
+                except ValueError as exc:
+                    where = (*vloc, key) if key in given else (*loc, "altitudes")
+                    raise Invalid(
+                        where, f"the DF for task {task!r} at altitude {zv:g}: {exc}"
+                    ) from None
         for i, zi in enumerate(z):
             why = lim.check(float(zi))
             if why is not None:

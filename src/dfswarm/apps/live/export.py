@@ -92,6 +92,9 @@ def live_scenario(mission) -> Scenario:
             weights=grp.weights,
             name=grp.name,
             vehicle=grp.vehicle,
+            altitudes=None if s.altitudes is None or grp.altitudes is None else s.altitudes[part],
+            altitude_limits=grp.altitude_limits,
+            altitude_gain=grp.altitude_gain,
         )
         for (grp, part), lw in zip(groups, laws, strict=True)
     ]
