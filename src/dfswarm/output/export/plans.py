@@ -5,7 +5,8 @@ with shapely's Douglas–Peucker ``simplify`` (no topology kept): every recorded
 within ``tolerance`` metres (horizontally) of the polyline through the kept waypoints, which
 are recorded positions themselves; a run with its own altitudes keeps the points that hold
 every recorded altitude within ``tolerance`` of the plan's too (:func:`keep_altitude`). The
-items are MAVLink commands, shared by the QGroundControl ``.plan`` writer and the ``QGC WPL 110`` writer.
+items are MAVLink commands, shared by the QGroundControl ``.plan`` writer and the
+``QGC WPL 110`` writer.
 """
 
 from __future__ import annotations
