@@ -284,3 +284,20 @@ duration = 8.0
     wpl = next((out / "wpl").glob("agent_0.*")).read_text().splitlines()
     z_wpl = [float(r.split("\t")[10]) for r in wpl[2:] if r.split("\t")[3] in ("22", "16")]
     np.testing.assert_allclose(z_wpl, alts, atol=1e-6)  # the same waypoints, same altitudes
+
+
+@pytest.mark.parametrize("kind", ["camera-round", "camera-square", "disk-scaled"])
+def test_the_compiled_altitude_descent_is_the_numpy_one(kind):
+    from dfswarm.sim.altitude import _window_dz
+
+    agents = (
+        "positions = [[0.23, -0.31], [-0.52, 0.44], [2.9, 2.9]]\naltitudes = [1.13, 0.91, 1.6]\n"
+    )
+    sim = Simulator(scenario_from_toml(_mission(CAMERAS[kind], agents + LIMITS, DISK_DEMAND)))
+    state = sim.reset()
+    ev = sim.evaluate(state)
+    fs, h = ev.fields, 0.1
+    for a, s in enumerate(sim._slots):
+        z = float(state.altitudes[a])
+        numpy = _window_dz(fs, s.footprint, s.footprint.member(z, h), a, z, fs.descent_weight(0))
+        assert ev.climb[a] == pytest.approx(numpy, rel=1e-9, abs=1e-12)

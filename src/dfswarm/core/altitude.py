@@ -187,6 +187,9 @@ class SquareFootprint(Footprint):
         return self.amplitude
 
 
+_RESOLVED: dict[tuple[Any, float], Any] = {}  # (camera, spacing) -> the resolved camera
+
+
 @dataclass(frozen=True)
 class CameraFootprint(AltitudeFootprint):
     """A downward camera: ground footprint of radius (or half side) z·tan(fov/2), value
@@ -207,7 +210,12 @@ class CameraFootprint(AltitudeFootprint):
     def resolve(self, spacing: float) -> CameraFootprint:
         """This camera with its edge ramp fixed: ``edge`` if given, else three cells (a
         one-cell ramp makes the discrete J a staircase in z with flat steps)."""
-        return self if self.edge is not None else replace(self, edge=CAMERA_EDGE_CELLS * spacing)
+        if self.edge is not None:
+            return self
+        key = (self, spacing)
+        if key not in _RESOLVED:
+            _RESOLVED[key] = replace(self, edge=CAMERA_EDGE_CELLS * spacing)
+        return _RESOLVED[key]
 
     def ground_radius(self, z: float) -> float:
         """z · tan(fov / 2)."""
@@ -217,9 +225,19 @@ class CameraFootprint(AltitudeFootprint):
         r, a = self.ground_radius(z), self.amplitude * m
         # the ramp's width does not change with z (unresolved: 1/20 of the radius at ref_altitude)
         edge = self.edge if self.edge is not None else self.ground_radius(self.ref_altitude) / 20
+        # built without the parameter checks (once per agent and step): the values come from
+        # checked ones, and the loader checks the members at min_altitude and max_altitude
         if self.view == "square":
-            return SquareFootprint(a, r, edge)
-        return DiskFootprint(a, r, edge)
+            return _unchecked(SquareFootprint, amplitude=a, half_side=r, edge=edge)
+        return _unchecked(DiskFootprint, amplitude=a, radius=r, edge=edge)
+
+
+def _unchecked(cls: type, **values: Any) -> Any:
+    """An instance of the frozen dataclass ``cls`` with ``values``, without ``__post_init__``."""
+    obj = object.__new__(cls)
+    for k, v in values.items():
+        object.__setattr__(obj, k, v)
+    return obj
 
 
 _LENGTHS = {GaussianFootprint: ("sigma", "radius"), DiskFootprint: ("radius",),

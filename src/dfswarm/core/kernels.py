@@ -117,6 +117,8 @@ def _order(pos, x0, y0, dx, dy, tile):
     order share most of their windows, which then come from cache (1.6× on a 1024² grid).
     Only the summation order of overlapping DFs changes (rounding). A stable sort, in NumPy
     (compiling one costs seconds on the first run; the order is the same)."""
+    if len(pos) <= 1:  # nothing to order (one agent's group: an aerial mission binds those)
+        return np.zeros(len(pos), dtype=np.int64)
     fx = (pos[:, 0] - x0) / dx
     fy = (pos[:, 1] - y0) / dy
     for f in (fx, fy):

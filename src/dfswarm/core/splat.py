@@ -45,6 +45,8 @@ def _band_rows(pos, supp, x0, dx, nx):
     thread, each holding an equal share of the windows' rows (agents often crowd a part of Q:
     bands of equal height left one thread most of the work). Bands only share the work out;
     the result does not depend on them."""
+    if not parallel_now() or len(pos) == 0:  # one thread: one band (the bands are only overhead)
+        return np.array([0, nx], dtype=np.int64)
     nband = BANDS_PER_THREAD * nb.get_num_threads()
     fx = np.nan_to_num((pos[:, 0] - x0) / dx)
     r = supp / dx

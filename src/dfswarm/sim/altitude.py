@@ -24,8 +24,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core.altitude import AltitudeFootprint
+from ..core.altitude import AltitudeFootprint, SquareFootprint
 from ..core.binding import Slot
+from ..core.footprints import DiskFootprint
 from ..core.limits import LENGTH, SPEED
 from ..core.params import Param, check_params, param, params_of
 from .state import BASELINE, GRADIENT, POTENTIAL
@@ -94,25 +95,52 @@ def planar_slots(slots: Sequence[Slot], altitudes: np.ndarray | None, spacing: f
 
 
 def altitude_descent(fs: FieldState, slots: Sequence[Slot], altitudes: np.ndarray) -> np.ndarray:
-    """(n,) −∂J/∂z_i = Σ ω Σ_q ∂D_i/∂z · W_k over each agent's window (0 for planar DFs)."""
+    """(n,) −∂J/∂z_i = Σ ω Σ_q ∂D_i/∂z · W_k over each agent's window (0 for planar DFs):
+    compiled for disk and square members (:mod:`dfswarm.core.altitude_kernels`), NumPy
+    (:meth:`AltitudeFootprint.dz_from`) for the others."""
     eng = fs.engine
     grid = eng.grid
-    X, Y = eng.mesh()
     h = min(grid.dx, grid.dy)
     out = np.zeros(len(fs.positions))
+    batch: dict[tuple[int, bool], tuple[list[int], list[list[float]], list[float]]] = {}
     for s in slots:
         fp = s.footprint
         if not isinstance(fp, AltitudeFootprint) or s.weight == 0.0:
             continue
         z = float(altitudes[s.agent])
-        p = fs.positions[s.agent]
         member = fp.member(z, h)
-        sl = grid.window((float(p[0]), float(p[1])), member.support)
-        ox, oy = X[sl] - p[0], Y[sl] - p[1]
-        v, dx, dy, _ = member.evaluate(ox, oy, float(fs.headings[s.agent]))
-        dz = fp.dz_from(member, z, ox, oy, v, dx, dy)
-        out[s.agent] += s.weight * float(np.sum(dz * fs.descent_weight(s.task)[sl]))
+        if isinstance(member, DiskFootprint | SquareFootprint):
+            size = member.radius if isinstance(member, DiskFootprint) else member.half_side
+            row = [member.amplitude, size, member._edge(), member.support,
+                   fp.quality(z, fp.ref_altitude)[1], fp._dlog_scale_dz(z)]  # fmt: skip
+            agents, rows, weights = batch.setdefault(
+                (s.task, isinstance(member, SquareFootprint)), ([], [], []))  # fmt: skip
+            agents.append(s.agent)
+            rows.append(row)
+            weights.append(s.weight)
+            continue
+        out[s.agent] += s.weight * _window_dz(fs, fp, member, s.agent, z, fs.descent_weight(s.task))
+    for (task, square), (agents, rows, weights) in batch.items():
+        from ..core.altitude_kernels import dz_sums
+
+        idx = np.asarray(agents, dtype=np.int64)
+        acc = np.zeros(len(idx))
+        dz_sums(square, np.asarray(rows, dtype=float), np.ascontiguousarray(fs.positions[idx]),
+                grid.origin[0], grid.origin[1], grid.dx, grid.dy, fs.descent_weight(task),
+                acc)  # fmt: skip
+        np.add.at(out, idx, np.asarray(weights) * acc)
     return out
+
+
+def _window_dz(fs: FieldState, fp: AltitudeFootprint, member, agent: int, z: float, W):
+    """Σ ∂D/∂z · W over one agent's window, in NumPy (any altitude-dependent shape)."""
+    grid = fs.engine.grid
+    X, Y = fs.engine.mesh()
+    p = fs.positions[agent]
+    sl = grid.window((float(p[0]), float(p[1])), member.support)
+    ox, oy = X[sl] - p[0], Y[sl] - p[1]
+    v, dx, dy, _ = member.evaluate(ox, oy, float(fs.headings[agent]))
+    return float(np.sum(fp.dz_from(member, z, ox, oy, v, dx, dy) * W[sl]))
 
 
 def altitude_gain(group: AgentGroup, law: Any) -> float:

@@ -287,6 +287,19 @@ class Simulator(MissionEdits):
                None if state.altitudes is None else state.altitudes.tobytes())  # fmt: skip
         if self._bound is not None and self._bound[0] == key and self._bound[1] is state.taskmaps:
             return
+        b = self._bound
+        if (
+            state.altitudes is not None
+            and b is not None
+            and b[0][:4] == key[:4]
+            and b[1] is state.taskmaps
+        ):  # only the altitudes changed: the same slots, new members
+            from .altitude import planar_slots
+
+            h = min(self.grid.dx, self.grid.dy)
+            self.engine.bind(planar_slots(self._slots, state.altitudes, h))
+            self._bound = (key, state.taskmaps)
+            return
         sc = self.scenario
         scn = _ScenarioView(sc, self.tasks)
         slots = []
