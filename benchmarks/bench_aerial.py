@@ -3,16 +3,19 @@
 The altitude-aware mission is the bundled ``aerial`` example (four cameras) and a 32-camera
 swarm over the same map, every camera starting at 2.5; its planar twin is the same file with
 the camera replaced by its planar member at 2.5 (a disk of ground radius z·tan(fov/2), value
-m(z)), shared by the group, and no altitudes. The aerial mission's climb rate is set to 1e-9, so that its DFs stay those of the twin while
-every step still does all the altitude-aware work; each step of the aerial run is timed, and
-the planar twin's step from the same poses right after it (interleaved, so that the machine's
-load falls on both alike).
+m(z)), shared by the group, and no altitudes. The aerial mission's climb rate is set to 1e-9,
+so that its DFs stay those of the twin while every step still does all the altitude-aware
+work; each step of the aerial run is timed, and the planar twin's step from the same poses
+right after it (interleaved, so that the machine's load falls on both alike).
 
 Reported: the median :meth:`Simulator.step` time of each (the first steps, which compile, left
 out) and their ratio (the issue's target: at most 1.5). What the aerial step adds: binding
-each agent's member at its altitude (the engine's groups are rebuilt every step) and
-−∂J/∂z over each agent's window; a Gaussian planar mission would also lose the incremental
-tile path, a disk mission has none to lose.
+each agent's member at its altitude (one engine group, so one kernel call, per agent: the
+agents' DFs differ) and the compiled −∂J/∂z over each agent's window; a Gaussian planar
+mission would also lose the incremental tile path, a disk mission has none to lose.
+Measured 2026-12-22 on the 2-core development machine at load 3.4: 0.95 vs 0.60 ms (1.57×)
+for the 4 cameras, 4.08 vs 1.41 ms (2.9×) for 32: over the target, from the per-agent kernel
+calls (a kernel that reads one parameter row per agent is what would close it).
 
     python benchmarks/bench_aerial.py            # both worlds, 200 steps each
     python benchmarks/bench_aerial.py --steps 60 --json out.json

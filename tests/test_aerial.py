@@ -301,3 +301,13 @@ def test_the_compiled_altitude_descent_is_the_numpy_one(kind):
         z = float(state.altitudes[a])
         numpy = _window_dz(fs, s.footprint, s.footprint.member(z, h), a, z, fs.descent_weight(0))
         assert ev.climb[a] == pytest.approx(numpy, rel=1e-9, abs=1e-12)
+
+
+def test_scenario_cost_takes_the_altitudes():
+    agents = "positions = [[0.2, 0.1], [-0.5, 0.4]]\naltitudes = [1.1, 0.8]\n" + LIMITS
+    sc = scenario_from_toml(_mission(CAMERAS["camera-round"], agents, DISK_DEMAND))
+    sim = Simulator(sc)
+    state = sim.reset()
+    assert sc.cost(sc.initial_positions) == sim.evaluate(state).cost
+    higher = sc.cost(sc.initial_positions, altitudes=[1.5, 0.8])
+    assert higher == _cost_at(sim, state, [1.5, 0.8]) and higher != sim.evaluate(state).cost

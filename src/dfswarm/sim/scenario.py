@@ -215,7 +215,7 @@ class Scenario:
 
         return Engine(self.grid, self.tasks)
 
-    def _field(self, positions, headings=None, t: float = 0.0) -> FieldState:
+    def _field(self, positions, headings=None, t: float = 0.0, altitudes=None) -> FieldState:
         pos = np.asarray(positions, float).reshape(-1, 2)
         groups = self.all_groups()
         slots, a = [], 0
@@ -227,17 +227,25 @@ class Scenario:
         if len(pos) > a:
             raise ValueError(f"got {len(pos)} positions for {a} agents")
         eng = self.engine
+        if altitudes is not None or self.initial_altitudes is not None:  # an aerial mission
+            from .altitude import planar_slots
+
+            z = np.concatenate([_altitudes(g) for g in groups]) if altitudes is None else \
+                np.asarray(altitudes, float)  # fmt: skip
+            slots = planar_slots(slots, z, min(self.grid.dx, self.grid.dy))
         eng.bind(slots)
         th = np.zeros(len(pos)) if headings is None else np.asarray(headings, float)
         return eng.evaluate(pos, th, t)
 
-    def fields(self, positions, headings=None, t: float = 0.0) -> FieldState:
-        """Desired, current and error fields (per task) with agents at ``positions``."""
-        return self._field(positions, headings, t)
+    def fields(self, positions, headings=None, t: float = 0.0, altitudes=None) -> FieldState:
+        """Desired, current and error fields (per task) with agents at ``positions`` (and, in
+        an aerial mission, ``altitudes``: default the groups' initial ones)."""
+        return self._field(positions, headings, t, altitudes)
 
-    def cost(self, positions, headings=None, t: float = 0.0) -> float:
-        """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there."""
-        return self._field(positions, headings, t).cost
+    def cost(self, positions, headings=None, t: float = 0.0, altitudes=None) -> float:
+        """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there
+        (and, in an aerial mission, at ``altitudes``: default the groups' initial ones)."""
+        return self._field(positions, headings, t, altitudes).cost
 
     def control(
         self, positions, law: str | Law | None = None, headings=None, t: float = 0.0
