@@ -234,7 +234,7 @@ class CameraFootprint(AltitudeFootprint):
 
 def _unchecked(cls: type, **values: Any) -> Any:
     """An instance of the frozen dataclass ``cls`` with ``values``, without ``__post_init__``."""
-    obj = object.__new__(cls)
+    obj: Any = object.__new__(cls)
     for k, v in values.items():
         object.__setattr__(obj, k, v)
     return obj
