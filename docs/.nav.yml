@@ -16,6 +16,7 @@ nav:
       - Real places: tutorials/real-places.md
       - Onboard processes: tutorials/onboard.md
       - Writing a plug-in: tutorials/plugin.md
+      - Aerial swarms: tutorials/aerial.md
   - How-to:
       - Tasks, teams and events: how-to/missions.md
       - Vehicles and safety: how-to/vehicles-and-safety.md

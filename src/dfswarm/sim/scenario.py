@@ -47,6 +47,9 @@ class AgentGroup:
     weights: Mapping[str, float] | None = None
     name: str = ""
     vehicle: Any = None  # a dfswarm.sim.dynamics vehicle model; None: single integrator
+    altitudes: np.ndarray | None = None  # (n,) initial altitudes above take-off; None: planar
+    altitude_limits: Any = None  # a dfswarm.sim.altitude.AltitudeLimits; None: unbounded
+    altitude_gain: float | None = None  # gain of the altitude descent (None: the law's α)
 
     def __post_init__(self) -> None:
         p = np.asarray(self.positions, dtype=float).reshape(-1, 2)
@@ -59,6 +62,13 @@ class AgentGroup:
         object.__setattr__(self, "headings", np.broadcast_to(h.reshape(-1), (len(p),)).copy())
         if self.max_speed is not None and not (self.max_speed > 0):
             raise ValueError(f"max_speed must be > 0 (got {self.max_speed})")
+        if self.altitudes is not None:
+            z = np.asarray(self.altitudes, dtype=float).reshape(-1)
+            if z.size not in (1, len(p)):
+                raise ValueError(f"altitudes must be one number or one per agent (got {z.size})")
+            if not (np.isfinite(z).all() and (z > 0).all()):
+                raise ValueError("altitudes must be finite and > 0")
+            object.__setattr__(self, "altitudes", np.broadcast_to(z, (len(p),)).copy())
 
     def __len__(self) -> int:
         return len(self.positions)
@@ -163,6 +173,13 @@ class Scenario:
         return np.concatenate([g.headings for g in self.agents])
 
     @property
+    def initial_altitudes(self) -> np.ndarray | None:
+        """Every agent's initial altitude (N,), or None when no group gives altitudes."""
+        if not any(g.altitudes is not None for g in self.all_groups()):
+            return None
+        return np.concatenate([_altitudes(g) for g in self.agents])
+
+    @property
     def n_agents(self) -> int:
         """The number of agents at the start."""
         return sum(len(g) for g in self.agents)
@@ -198,7 +215,7 @@ class Scenario:
 
         return Engine(self.grid, self.tasks)
 
-    def _field(self, positions, headings=None, t: float = 0.0) -> FieldState:
+    def _field(self, positions, headings=None, t: float = 0.0, altitudes=None) -> FieldState:
         pos = np.asarray(positions, float).reshape(-1, 2)
         groups = self.all_groups()
         slots, a = [], 0
@@ -210,17 +227,25 @@ class Scenario:
         if len(pos) > a:
             raise ValueError(f"got {len(pos)} positions for {a} agents")
         eng = self.engine
+        if altitudes is not None or self.initial_altitudes is not None:  # an aerial mission
+            from .altitude import planar_slots
+
+            z = np.concatenate([_altitudes(g) for g in groups]) if altitudes is None else \
+                np.asarray(altitudes, float)  # fmt: skip
+            slots = planar_slots(slots, z, min(self.grid.dx, self.grid.dy))
         eng.bind(slots)
         th = np.zeros(len(pos)) if headings is None else np.asarray(headings, float)
         return eng.evaluate(pos, th, t)
 
-    def fields(self, positions, headings=None, t: float = 0.0) -> FieldState:
-        """Desired, current and error fields (per task) with agents at ``positions``."""
-        return self._field(positions, headings, t)
+    def fields(self, positions, headings=None, t: float = 0.0, altitudes=None) -> FieldState:
+        """Desired, current and error fields (per task) with agents at ``positions`` (and, in
+        an aerial mission, ``altitudes``: default the groups' initial ones)."""
+        return self._field(positions, headings, t, altitudes)
 
-    def cost(self, positions, headings=None, t: float = 0.0) -> float:
-        """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there."""
-        return self._field(positions, headings, t).cost
+    def cost(self, positions, headings=None, t: float = 0.0, altitudes=None) -> float:
+        """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there
+        (and, in an aerial mission, at ``altitudes``: default the groups' initial ones)."""
+        return self._field(positions, headings, t, altitudes).cost
 
     def control(
         self, positions, law: str | Law | None = None, headings=None, t: float = 0.0
@@ -241,6 +266,11 @@ class Scenario:
         ``positions``."""
         fs = self._field(positions, headings)
         return fs.local(np.arange(len(fs.positions)), radius)
+
+
+def _altitudes(group: AgentGroup) -> np.ndarray:
+    """A group's altitudes (NaN for a planar group in a mission with altitudes)."""
+    return group.altitudes if group.altitudes is not None else np.full(len(group), np.nan)
 
 
 def make_slots(tasks, index, agent: int, group: AgentGroup, taskmap, primary) -> list[Slot]:
