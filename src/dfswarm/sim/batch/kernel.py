@@ -1,0 +1,308 @@
+"""One compiled pass over a batch of missions: ``prange`` over missions, and inside each the
+very kernels :class:`dfswarm.Simulator` runs (the Gaussian splat of
+:mod:`dfswarm.core.splat`, the error pass of :mod:`dfswarm.core.fieldpass`, the local integrals
+of :mod:`dfswarm.core.kernels`, the direct Eq. 15 sum of :mod:`dfswarm.core.pf_kernels`), called
+on one mission's arrays at a time. Each mission is one thread's, so its bits do not depend on
+the batch size or the thread count.
+
+What is restated here in compiled form (tests/test_batch.py checks each against the single
+mission's code, trajectories to 1e-12): the switching / gradient / potential laws' few lines
+of arithmetic on those integrals (``sim/laws``), the single integrator (``sim/dynamics``), the
+agents' spatial order (``core/kernels._order``), ``demand_near`` and the observations
+(``envs/observe``).
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+
+from ...core.fieldpass import TILE, tile_pass
+from ...core.jit import nb
+from ...core.kernels import _gauss_lim, _gauss_table, _local_gauss_agent, _span, _width
+from ...core.pf_kernels import _pf_sum
+from ...core.splat import _splat_gauss_tiles
+
+LAW_GRADIENT, LAW_POTENTIAL, LAW_SWITCHING = 0, 1, 2
+MODE_GRADIENT, MODE_POTENTIAL = 0, 1  # the values of sim.laws.base GRADIENT / POTENTIAL
+# gains columns
+G_ALPHA, G_BETA, G_GPF, G_GD, G_GAMMA, G_R, G_CRUISE, G_TURN, G_AHEAD = range(9)
+G_OBS_R, G_OBS_GPF, G_OBS_GD, G_SPEED, G_DT = range(9, 14)
+N_GAINS = 14
+# status codes a mission's pass may leave
+OK, BAD_COMMAND, BAD_POSITION, BAD_COST = 0, 1, 2, 3
+_FLAGS = {"cache": True, "nogil": True, "error_model": "numpy"}
+_NO_MASK = np.zeros((0, 0), np.bool_)
+_tile_pass = tile_pass.serial  # the compiled serial pass (this module parallelises over missions)
+
+
+@nb.njit(**_FLAGS)
+def _order(pos, x0, y0, dx, dy, tile):
+    """core.kernels._order compiled: strips of ``tile`` cells along x, by y (stable)."""
+    n = pos.shape[0]
+    key = np.empty(n, np.int64)
+    for a in range(n):
+        fx = min(max((pos[a, 0] - x0) / dx, -1.0), 1e9)
+        fy = min(max((pos[a, 1] - y0) / dy, -1.0), 1e9)
+        key[a] = np.int64(fx) // tile * 2_000_000_001 + np.int64(fy)
+    return np.argsort(key, kind="mergesort")
+
+
+@nb.njit(**_FLAGS)
+def _demand_near(dstar, xs, ys, px, py, r):
+    """sim.laws.switching.demand_near for one point: D* > 0 at a cell centre within r."""
+    nx, ny = dstar.shape
+    bound = r * (1 + 1e-12)
+    b2 = bound * bound
+    dx, dy = xs[1] - xs[0] if nx > 1 else 1.0, ys[1] - ys[0] if ny > 1 else 1.0
+    i0 = max(0, int(math.floor((px - bound - xs[0]) / dx)))
+    i1 = min(nx, int(math.ceil((px + bound - xs[0]) / dx)) + 1)
+    j0 = max(0, int(math.floor((py - bound - ys[0]) / dy)))
+    j1 = min(ny, int(math.ceil((py + bound - ys[0]) / dy)) + 1)
+    for i in range(i0, i1):
+        ox = xs[i] - px
+        for j in range(j0, j1):
+            if dstar[i, j] > 0.0:
+                oy = ys[j] - py
+                if ox * ox + oy * oy < b2:
+                    return True
+    return False
+
+
+@nb.njit(**_FLAGS)
+def _positive(rho, xs, ys, qx, qy, q, need):
+    """(x, y, ρ) of the cells with ρ > 0 in flat order (what Engine.potential's direct method
+    gathers from the need cells), looking only in the tiles ``need`` marks (where D* > 0: ρ is
+    0 elsewhere); returns their count."""
+    nx, ny = rho.shape
+    k = 0
+    for i in range(nx):
+        ti = i // TILE
+        for tj in range(need.shape[1]):
+            if need[ti, tj]:
+                for j in range(tj * TILE, min(ny, (tj + 1) * TILE)):
+                    if rho[i, j] > 0.0:
+                        qx[k], qy[k], q[k] = xs[i], ys[j], rho[i, j]
+                        k += 1
+    return k
+
+
+@nb.njit(**_FLAGS)
+def _wrap(a):
+    """np.angle(np.exp(1j * a))."""
+    return cmath.phase(cmath.exp(1j * a))
+
+
+@nb.njit(**_FLAGS)
+def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, has_cmd, move,
+             u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, status,
+             need, blocks, D, E, W, rho, qx, qy, q, coarse, dirty):  # fmt: skip
+    """Mission ``b``: (if ``move``) one step of its vehicles under the commands, then the
+    evaluation of the new poses: fields, J, the law's commands, what the observations need."""
+    x0, y0, dx, dy, bx0, bx1, by0, by1, area, power = (
+        grid[0], grid[1], grid[2], grid[3], grid[4], grid[5], grid[6], grid[7], grid[8], grid[9]
+    )  # fmt: skip
+    g = gains[b]
+    n = pos.shape[1]
+    nx, ny = dstar.shape[1], dstar.shape[2]
+    if move:
+        s = g[G_SPEED]
+        dt = g[G_DT]
+        for a in range(n):
+            ux = cmd[b, a, 0] if has_cmd[b, a] else u_law[b, a, 0]
+            uy = cmd[b, a, 1] if has_cmd[b, a] else u_law[b, a, 1]
+            w = 0.0 if has_cmd[b, a] else turn_law[b, a]
+            if not (math.isfinite(ux) and math.isfinite(uy)):
+                status[b] = BAD_COMMAND
+                return
+            norm = math.hypot(ux, uy)
+            sc = s / norm if norm > s else 1.0
+            px = pos[b, a, 0] + dt * ux * sc
+            py = pos[b, a, 1] + dt * uy * sc
+            pos[b, a, 0] = min(max(px, bx0), bx1)
+            pos[b, a, 1] = min(max(py, by0), by1)
+            th[b, a] = th[b, a] + dt * w
+            vel[b, a, 0], vel[b, a, 1] = ux * sc, uy * sc
+            if not (math.isfinite(pos[b, a, 0]) and math.isfinite(pos[b, a, 1])):
+                status[b] = BAD_POSITION
+                return
+    p = pos[b]
+    pm = prm[b]
+    # the tiles this mission's pass computes: those with demand, those under an agent's window;
+    # the scratch fields are 0 elsewhere (the previous mission's tiles are cleared first)
+    ntx, nty = need.shape[1], need.shape[2]
+    mask = need[b].copy()
+    reach = max(pm[3], g[G_OBS_R])
+    for a in range(n):
+        i0, i1 = _span(p[a, 0], reach, x0, dx, nx)
+        j0, j1 = _span(p[a, 1], reach, y0, dy, ny)
+        if i1 > i0 and j1 > j0:
+            mask[i0 // TILE : (i1 - 1) // TILE + 1, j0 // TILE : (j1 - 1) // TILE + 1] = True
+    for ti in range(ntx):
+        for tj in range(nty):
+            if dirty[ti, tj]:
+                sl = (slice(ti * TILE, (ti + 1) * TILE), slice(tj * TILE, (tj + 1) * TILE))
+                D[sl] = 0.0
+                if not mask[ti, tj]:
+                    E[sl] = 0.0
+                    W[sl] = 0.0
+                    rho[sl] = 0.0
+    dirty[:] = mask
+    # D (Eq. 4): the simulator's splat, agents in its spatial order
+    order = _order(p, x0, y0, dx, dy, max(int(2.0 * pm[3] / dx) + 3, 16))
+    _splat_gauss_tiles(pm, p, x0, y0, dx, dy, D, order, _NO_MASK, 1)
+    # E, W, ρ and J: the simulator's error pass (on a subset of tiles: the same bits there)
+    Jt, Pt = np.zeros(ntx * nty), np.zeros(ntx * nty, np.int64)
+    _tile_pass(mask, TILE, dstar[b], D, E, np.zeros((0, 0)), power, area, W, rho, Jt, Pt)
+    J = 0.0
+    for t in range(Jt.shape[0]):
+        J += Jt[t]
+    cost[b] = J
+    if not math.isfinite(J):
+        status[b] = BAD_COST
+        return
+    # local integrals (Eq. 8, 16) over the larger of the law's and the observation's R
+    R = g[G_OBS_R]
+    m, mx = _width(reach, dy), _width(reach, dx)
+    lim, inv = _gauss_lim(pm)
+    Qx, Qy = _gauss_table(dx, inv, mx), _gauss_table(dy, inv, m)
+    same = R * R == lim
+    oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
+    ox_, ex, xsum, eyo = np.empty(mx), np.empty(mx), np.empty(mx + 1), np.empty(m)
+    res = np.empty(5)
+    nq = _positive(rho, xs, ys, qx, qy, q, need[b])
+    qx, qy, q = qx[:nq], qy[:nq], q[:nq]
+    for a in range(n):
+        _local_gauss_agent(0, pm, np.zeros((1, 1)), p[a, 0], p[a, 1], th[b, a], x0, y0, dx, dy,
+                           W, E, R, lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum,
+                           eyo, res)  # fmt: skip
+        loc[b, a, 0], loc[b, a, 1] = 1.0 * res[0], 1.0 * res[1]
+        loc[b, a, 2] = 1.0 * res[2]
+        loc[b, a, 3], loc[b, a, 4] = res[3] * area, res[4] * area
+        pull[b, a, 0], pull[b, a, 1] = _pf_sum(p[a, 0], p[a, 1], qx, qy, q, g[G_OBS_GPF],
+                                               g[G_OBS_GD])  # fmt: skip
+        near[b, a] = _demand_near(dstar[b], xs, ys, p[a, 0], p[a, 1], R / 2)
+    # the law (sim/laws: gradient Eq. 8, potential Eq. 15, switching Eq. 16 with cruise)
+    for a in range(n):
+        ahead = g[G_AHEAD]
+        if law == LAW_GRADIENT:
+            pf = False
+        elif law == LAW_POTENTIAL:
+            pf = True
+        else:
+            pf = loc[b, a, 4] <= g[G_GAMMA] * loc[b, a, 3]
+        if not pf:
+            mode[b, a] = MODE_GRADIENT
+            u_law[b, a, 0], u_law[b, a, 1] = g[G_ALPHA] * loc[b, a, 0], g[G_ALPHA] * loc[b, a, 1]
+            turn_law[b, a] = ahead * loc[b, a, 2]
+            continue
+        mode[b, a] = MODE_POTENTIAL
+        if g[G_GPF] == g[G_OBS_GPF] and g[G_GD] == g[G_OBS_GD]:
+            vx, vy = pull[b, a, 0], pull[b, a, 1]
+        else:
+            vx, vy = _pf_sum(p[a, 0], p[a, 1], qx, qy, q, g[G_GPF], g[G_GD])
+        ux, uy = g[G_BETA] * vx, g[G_BETA] * vy
+        c = g[G_CRUISE]
+        if law == LAW_SWITCHING and c > 0:
+            sp = math.hypot(ux, uy)
+            if sp > 0 and sp < c:
+                free = not (
+                    near[b, a]
+                    if g[G_R] == R
+                    else _demand_near(dstar[b], xs, ys, p[a, 0], p[a, 1], g[G_R] / 2)
+                )
+                if free:
+                    ux, uy = ux * (c / sp), uy * (c / sp)
+        u_law[b, a, 0], u_law[b, a, 1] = ux, uy
+        sp = math.hypot(ux, uy)
+        err = _wrap(math.atan2(uy, ux) - th[b, a])
+        turn_law[b, a] = g[G_TURN] * err if sp > 1e-9 else 0.0
+    # the coarse error map around each agent (observe.Observer._coarse / _patches)
+    _patches(
+        E, p, obs_err[b], cdes[b], obs_des[b], int(grid[10]), bx0, by0, dx, dy, coarse, blocks[b]
+    )
+    status[b] = OK
+
+
+@nb.njit(**_FLAGS)
+def _patches(E, p, out_err, cdes, out_des, c, bx0, by0, dx, dy, coarse, blocks):
+    """Per agent the k × k blocks of max(0, E) (block means of c × c cells, zero-padded) and
+    of D* (precomputed, padded) around its block."""
+    n, k = out_err.shape[0], out_err.shape[1]
+    h = k // 2
+    cx, cy = cdes.shape[0] - 2 * h, cdes.shape[1] - 2 * h
+    _coarse(E, c, cx, cy, h, True, coarse, blocks)
+    for a in range(n):
+        ix = min(max(int(math.floor((p[a, 0] - bx0) / (c * dx))), 0), cx - 1)
+        iy = min(max(int(math.floor((p[a, 1] - by0) / (c * dy))), 0), cy - 1)
+        for u in range(k):
+            for v in range(k):
+                out_err[a, u, v] = coarse[ix + u, iy + v]
+                out_des[a, u, v] = cdes[ix + u, iy + v]
+
+
+@nb.njit(**_FLAGS)
+def _coarse(F, c, cx, cy, h, positive, out, blocks):
+    """out = block means of F (or of max(0, F)) over c × c cells, padded with h blocks of
+    zeros (each block summed row by row, then divided by c², as NumPy's mean does); only the
+    blocks ``blocks`` marks (the others are 0)."""
+    nx, ny = F.shape
+    out[:] = 0.0
+    cc = float(c * c)
+    for bi in range(cx):
+        for bj in range(cy):
+            if not blocks[bi, bj]:
+                continue
+            acc = 0.0
+            for i in range(bi * c, min(nx, (bi + 1) * c)):
+                for j in range(bj * c, min(ny, (bj + 1) * c)):
+                    v = F[i, j]
+                    acc += (v if v > 0.0 else 0.0) if positive else v
+            out[h + bi, h + bj] = acc / cc
+    return out
+
+
+@nb.njit(parallel=True, **_FLAGS)
+def step_batch(which, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, has_cmd,
+               move, u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, status,
+               need, blocks, chunks):  # fmt: skip
+    """:func:`_mission` for every mission listed in ``which``, in parallel over ``chunks``
+    contiguous runs of them (each with its own scratch fields, reused mission to mission)."""
+    nx, ny = dstar.shape[1], dstar.shape[2]
+    nw = which.shape[0]
+    nc = max(1, min(chunks, nw))
+    for t in nb.prange(nc):
+        D, E = np.zeros((nx, ny)), np.zeros((nx, ny))
+        W, rho = np.zeros((nx, ny)), np.zeros((nx, ny))
+        dirty = np.zeros((need.shape[1], need.shape[2]), np.bool_)
+        qx, qy, q = np.empty(nx * ny), np.empty(nx * ny), np.empty(nx * ny)
+        coarse = np.empty((cdes.shape[1], cdes.shape[2]))
+        for r in range((t * nw) // nc, ((t + 1) * nw) // nc):
+            _mission(which[r], law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd,
+                     has_cmd, move, u_law, turn_law, mode, cost, loc, pull, near, obs_err,
+                     obs_des, status, need, blocks, D, E, W, rho, qx, qy, q, coarse,
+                     dirty)  # fmt: skip
+
+
+@nb.njit(**_FLAGS)
+def coarse_desired(dstar, c, cx, cy, h):
+    """The padded block means of one mission's D* (static: computed at its reset)."""
+    out = np.empty((cx + 2 * h, cy + 2 * h))
+    _coarse(dstar, c, cx, cy, h, False, out, np.ones((cx, cy), np.bool_))
+    return out
+
+
+@nb.njit(**_FLAGS)
+def demand_tiles(dstar, c, cx, cy, ntx, nty):
+    """(tiles, coarse blocks) of one mission's D* holding a cell with D* > 0."""
+    tiles = np.zeros((ntx, nty), np.bool_)
+    blocks = np.zeros((cx, cy), np.bool_)
+    nx, ny = dstar.shape
+    for i in range(nx):
+        for j in range(ny):
+            if dstar[i, j] > 0.0:
+                tiles[i // TILE, j // TILE] = True
+                blocks[i // c, j // c] = True
+    return tiles, blocks
