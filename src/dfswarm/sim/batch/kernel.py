@@ -113,7 +113,7 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
         for a in range(n):
             ux = cmd[b, a, 0] if has_cmd[b, a] else u_law[b, a, 0]
             uy = cmd[b, a, 1] if has_cmd[b, a] else u_law[b, a, 1]
-            w = 0.0 if has_cmd[b, a] else turn_law[b, a]
+            w = turn_law[b, a]  # the law's heading rate, also under outside commands
             if not (math.isfinite(ux) and math.isfinite(uy)):
                 status[b] = BAD_COMMAND
                 return
