@@ -108,10 +108,10 @@ def test_auto_reset_never_leaks_state() -> None:
     gen = MissionGenerator(sc, seed=11)
     bs = BatchSim(gen, 2)
     for _ in range(4):
-        _, term, trunc, info = bs.step()
+        _, _, trunc, info = bs.step()
         assert not trunc.any() and "done" not in info
     final = bs.positions.copy()
-    _, term, trunc, info = bs.step()
+    _, _, trunc, info = bs.step()
     assert trunc.all() and list(info["done"]) == [0, 1]
     assert not np.array_equal(info["final_positions"], final)  # the last step moved them
     # the slots now hold missions 2 and 3 of the generator, at their start
@@ -178,7 +178,7 @@ def test_generator_is_seeded_and_varied() -> None:
     np.testing.assert_array_equal(a.initial_positions, b.initial_positions)
     assert not np.array_equal(a.initial_positions, c.initial_positions)
     assert len(a.tasks[0].regions) == 3
-    (x0, x1), _ = a.grid.bounds
+    (_, x1), _ = a.grid.bounds
     assert (np.abs(a.initial_positions) <= x1 - gen.margin).all()
     other = MissionGenerator(template(), seed=10, demand=3)(4)
     assert not np.array_equal(a.target_positions(), other.target_positions())
