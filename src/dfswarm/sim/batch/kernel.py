@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ G_OBS_R, G_OBS_GPF, G_OBS_GD, G_SPEED, G_DT = range(9, 14)
 N_GAINS = 14
 # status codes a mission's pass may leave
 OK, BAD_COMMAND, BAD_POSITION, BAD_COST = 0, 1, 2, 3
-_FLAGS = {"cache": True, "nogil": True, "error_model": "numpy"}
+_FLAGS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
 _NO_MASK = np.zeros((0, 0), np.bool_)
 _tile_pass = tile_pass.serial  # the compiled serial pass (this module parallelises over missions)
 

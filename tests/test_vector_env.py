@@ -1,0 +1,133 @@
+"""The batched environments: every copy of VectorSwarmEnv is SwarmEnv on its mission (the same
+observations, rewards and ends), one copy passes Gymnasium's checker, autoreset gives the next
+mission's first observation, bad actions name the mission and agent; the VMAS layout."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env
+
+from dfswarm.envs import ActionError, MultiAgentVectorEnv, SwarmEnv, VectorSwarmEnv
+
+OPTS = {"spacing": 0.4, "dt": 0.1, "duration": 1.2}
+
+
+def copies(env: VectorSwarmEnv) -> list[SwarmEnv]:
+    """SwarmEnv on each copy's current mission."""
+    out = []
+    for m in env.missions.batch.missions:
+        assert m is not None
+        out.append(SwarmEnv(m.scenario, coarsen=env.missions.driver.observer.coarsen))
+    return out
+
+
+def assert_obs_equal(batch: dict, b: int, single: dict) -> None:
+    assert set(batch) == set(single)
+    for k, v in single.items():
+        np.testing.assert_allclose(batch[k][b], v, rtol=1e-5, atol=1e-6, err_msg=k)
+
+
+def test_every_copy_is_swarmenv_on_its_mission() -> None:
+    env = VectorSwarmEnv("fig4a", 3, seed=5, generator={"demand": 2}, **OPTS)
+    obs, _ = env.reset()
+    singles = copies(env)
+    sobs = [s.reset()[0] for s in singles]
+    for b in range(3):
+        assert_obs_equal(obs, b, sobs[b])
+    rng = np.random.default_rng(1)
+    for _ in range(8):
+        act = rng.uniform(-25, 25, (3, 5, 2)).clip(-20, 20).astype(np.float32)
+        obs, rew, term, trunc, _ = env.step(act)
+        for b, s in enumerate(singles):
+            o, r, te, tr, _ = s.step(act[b])
+            assert_obs_equal(obs, b, o)
+            assert abs(rew[b] - r) <= 1e-5 * max(1.0, abs(r))
+            assert (term[b], trunc[b]) == (te, tr)
+
+
+def test_one_copy_passes_gymnasiums_checker_and_spaces_agree() -> None:
+    env = VectorSwarmEnv("fig4a", 2, **OPTS)
+    obs, _ = env.reset(seed=2)
+    one = copies(env)[0]
+    check_env(one, skip_render_check=True)
+    assert env.single_observation_space == one.observation_space
+    assert env.single_action_space == one.action_space
+    assert env.observation_space.contains(obs) and env.num_envs == 2
+    assert env.action_space.shape == (2, 5, 2)
+
+
+def test_autoreset_gives_the_next_missions_first_observation() -> None:
+    env = VectorSwarmEnv("fig4a", 2, seed=3, **OPTS)  # 12 steps an episode
+    env.reset()
+    zero = np.zeros((2, 5, 2), np.float32)
+    for _ in range(11):
+        _, _, _, trunc, info = env.step(zero)
+        assert not trunc.any() and "final_obs" not in info
+    before = env.missions.batch.positions.copy()
+    obs, _, _, trunc, info = env.step(zero)
+    assert trunc.all() and info["_final_obs"].all()
+    np.testing.assert_allclose(info["final_obs"][0]["position"], before[0], atol=1e-6)
+    fresh = copies(env)
+    for b in range(2):
+        assert_obs_equal(obs, b, fresh[b].reset()[0])
+        assert not np.allclose(obs["position"][b], before[b])
+
+
+def test_reset_with_a_seed_is_reproducible() -> None:
+    env = VectorSwarmEnv("fig4a", 2, **OPTS)
+    a, _ = env.reset(seed=7)
+    env.step(np.zeros((2, 5, 2), np.float32))
+    b, _ = env.reset(seed=7)
+    c, _ = env.reset(seed=8)
+    assert np.array_equal(a["position"], b["position"])
+    assert not np.array_equal(a["position"], c["position"])
+
+
+def test_bad_actions_are_refused_naming_mission_and_agent() -> None:
+    env = VectorSwarmEnv("fig4a", 3, **OPTS)
+    env.reset()
+    a = np.zeros((3, 5, 2), np.float32)
+    a[1, 4, 0] = np.nan
+    with pytest.raises(ActionError, match=r"mission 1, agent 4: velocity is not finite"):
+        env.step(a)
+    a[1, 4, 0] = 30.0  # the space is [-20, 20]²
+    with pytest.raises(ActionError, match=r"mission 1, agent 4: .* outside the action space"):
+        env.step(a)
+    with pytest.raises(ActionError, match=r"expected shape \(3, 5, 2\)"):
+        env.step(np.zeros((5, 2)))
+
+
+def test_as_torch_names_what_to_install(monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "torch", None)  # as if torch were not installed
+    with pytest.raises(ImportError, match="pip install torch"):
+        VectorSwarmEnv("fig4a", 2, as_torch=True, **OPTS)
+
+
+def test_vmas_layout_is_the_vector_envs_observation_per_agent() -> None:
+    vec = VectorSwarmEnv("fig4a", 4, seed=1, **OPTS)
+    obs, _ = vec.reset()
+    ma = MultiAgentVectorEnv("fig4a", 4, seed=1, **OPTS)
+    lst = ma.reset(seed=1)
+    assert len(lst) == ma.n_agents == 5 and lst[0].shape == (4, ma.obs_dim)
+    for i in range(5):
+        flat = np.concatenate([obs[k][:, i].reshape(4, -1) for k, _ in ma.layout], axis=1)
+        np.testing.assert_array_equal(lst[i], flat)
+    act = [np.full((4, 2), 0.5, np.float32)] * 5
+    _, rews, dones, infos = ma.step(act)
+    _, vr, *_ = vec.step(np.stack(act, axis=1))
+    np.testing.assert_array_equal(rews[0], vr)
+    assert len(rews) == len(infos) == 5 and dones.shape == (4,)
+    assert ma.observation_space[0].shape == (ma.obs_dim,)
+    assert all(ma.action_space[i].contains(act[i][0]) for i in range(5))
+    with pytest.raises(ActionError, match="one per agent"):
+        ma.step(act[:2])
+    first = ma.missions.batch.positions.copy()
+    ma.reset_at(2)
+    assert not np.array_equal(ma.missions.batch.positions[2], first[2])
+    np.testing.assert_array_equal(ma.missions.batch.positions[1], first[1])
