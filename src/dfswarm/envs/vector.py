@@ -154,7 +154,7 @@ class VectorSwarmEnv(VectorEnv):
             actions = actions.detach().cpu().numpy()
         u = self.missions.commands(actions)
         batch = self.missions.batch
-        reward, term, trunc, extra = batch.step(u)
+        reward, term, trunc, extra = batch.step(u, checked=True)
         infos: dict[str, Any] = self.missions.infos()
         if "done" in extra:
             done = extra["done"]

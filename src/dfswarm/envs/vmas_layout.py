@@ -86,7 +86,7 @@ class MultiAgentVectorEnv:
             raise ActionError(f"actions: each agent's must be a (num_envs, 2) array ({exc})"
                               ) from None  # fmt: skip
         u = self.missions.commands(a)
-        reward, term, trunc, _ = self.missions.batch.step(u)
+        reward, term, trunc, _ = self.missions.batch.step(u, checked=True)
         r = self._t(reward.astype(DTYPE))
         info = self.missions.infos()
         return self._obs(), [r] * self.n_agents, self._t(term | trunc), [info] * self.n_agents

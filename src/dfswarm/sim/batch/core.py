@@ -155,7 +155,7 @@ def batch_bytes(batch: int, shape: tuple[int, int], agents: int, patch: int, coa
     per thread one mission's scratch fields."""
     nx, ny = shape
     cx, cy = coarse
-    per = 8 * nx * ny + 8 * (cx + patch) * (cy + patch)
+    per = 16 * nx * ny + 8 * (cx + patch) * (cy + patch)  # D*, its need cells (at most all)
     per += agents * (8 * 20 + 8 * 2 * patch * patch + 4 * (2 * patch * patch + 3 * neighbours + 20))
     return int(batch * per + threads * 8 * 8 * nx * ny)
 
@@ -237,6 +237,7 @@ class BatchSim:
         self._tiles = tiles_of(g.shape)
         self.need_tiles = z((B, *self._tiles.nt), np.bool_)
         self.need_blocks = z((B, cx, cy), np.bool_)
+        self.cells = z((B, 1), np.int64)  # per mission: [count, its need cells (flat)...]
         self.gains = z((B, K.N_GAINS))
         self.prm = z((B, 4))
         self.positions, self.headings, self.velocities = z((B, N, 2)), z((B, N)), z((B, N, 2))
@@ -245,7 +246,9 @@ class BatchSim:
         self.cost = z(B)
         self.loc, self.pull = z((B, N, 5)), z((B, N, 2))
         self.near = z((B, N), np.bool_)
-        self.obs_err, self.obs_des = z((B, N, k, k)), z((B, N, k, k))
+        f = np.float32
+        self.obs_err, self.obs_des = z((B, N, k, k), f), z((B, N, k, k), f)
+        self.ovec = z((B, N, 13 + 3 * self.neighbours), f)
         self.status = z(B, np.int64)
         self.step_count = z(B, np.int64)
         self.steps = z(B, np.int64)
@@ -254,8 +257,11 @@ class BatchSim:
         self._grid = np.array([x0, y0, g.dx, g.dy, bx[0], bx[1], by[0], by[1], g.cell_area,
                                0.0, float(self.coarsen)])  # fmt: skip
         self._xs, self._ys = np.ascontiguousarray(g.xs), np.ascontiguousarray(g.ys)
+        X, Y = g.mesh()
+        self._mesh = np.ascontiguousarray(np.stack([X.ravel(), Y.ravel()]))
         self._no_cmd = z((B, N, 2))
         self._no_has = z((B, N), np.bool_)
+        self._all_cmd = np.ones((B, N), np.bool_)
 
     def _next(self, b: int) -> Scenario:
         if self._pending:
@@ -287,6 +293,13 @@ class BatchSim:
         self.cdes[b] = K.coarse_desired(m.dstar, self.coarsen, cx, cy, self.patch // 2)
         self.need_tiles[b], self.need_blocks[b] = K.demand_tiles(m.dstar, self.coarsen, cx, cy,
                                                                  *self._tiles.nt)  # fmt: skip
+        need = np.flatnonzero(m.dstar > 0.0)  # the engine's need cells, in its order
+        if len(need) + 1 > self.cells.shape[1]:  # room for the largest so far
+            grown = np.zeros((self.num, len(need) + 1), np.int64)
+            grown[:, : self.cells.shape[1]] = self.cells
+            self.cells = grown
+        self.cells[b, 0] = len(need)
+        self.cells[b, 1 : 1 + len(need)] = need
         self.positions[b], self.headings[b] = m.positions, m.headings
         self.velocities[b] = 0.0
         self.step_count[b], self.steps[b], self.tolerance[b] = 0, m.steps, m.tolerance
@@ -301,8 +314,9 @@ class BatchSim:
         K.step_batch(which, self.law, self.gains, self.prm, self.dstar, self.cdes, self._xs,
                      self._ys, self._grid, self.positions, self.headings, self.velocities, cmd,
                      has, move, self.u_law, self.turn_law, self.mode, self.cost, self.loc,
-                     self.pull, self.near, self.obs_err, self.obs_des, self.status,
-                     self.need_tiles, self.need_blocks, 4 * self.threads)  # fmt: skip
+                     self.pull, self.near, self.obs_err, self.obs_des, self.ovec, self.status,
+                     self.need_tiles, self.need_blocks, self.cells, self._mesh,
+                     4 * self.threads)  # fmt: skip
         bad = which[self.status[which] != K.OK]
         if bad.size:
             b = int(bad[0])
@@ -339,19 +353,20 @@ class BatchSim:
                                    f"({a[b, i].tolist()})")  # fmt: skip
         return a
 
-    def step(self, actions=None) -> StepOut:
+    def step(self, actions=None, *, checked: bool = False) -> StepOut:
         """One step of every mission: ``actions`` (B, N, 2) velocities (None: the laws').
         Returns (reward −ΔJ, terminated J ≤ tolerance, truncated duration reached, info).
         With ``auto_reset``, finished missions start a new episode at once; ``info`` then has
         ``"done"`` (their indices) and ``"final_cost"``, ``"final_positions"`` of them, and
-        ``"final_obs"`` their last observations (see :meth:`observe`)."""
+        ``"final_obs"`` their last observations (see :meth:`observe`). ``checked``: the
+        actions are already a finite (B, N, 2) float array (:meth:`check_actions`)."""
         before = self.cost.copy()
         which = np.arange(self.num, dtype=np.int64)
         if actions is None:
             self._run(which, True)
         else:
-            a = self.check_actions(actions)
-            self._run(which, True, np.ascontiguousarray(a), np.ones((self.num, self.n), bool))
+            a = actions if checked else self.check_actions(actions)
+            self._run(which, True, np.ascontiguousarray(a, dtype=float), self._all_cmd)
         self.step_count += 1
         reward = before - self.cost
         terminated = self.cost <= self.tolerance
@@ -370,40 +385,12 @@ class BatchSim:
     def observe(self) -> dict[str, np.ndarray]:
         """Every mission's observations (float32, leading axes (B, N)), the keys and meaning of
         :mod:`dfswarm.envs.observe` plus ``active`` (every agent of a batch is)."""
-        f = np.float32
-        th = self.headings
-        rel, mask = self.neighbour_table()
-        return {
-            "position": self.positions.astype(f),
-            "velocity": self.velocities.astype(f),
-            "heading": np.stack([np.cos(th), np.sin(th)], -1).astype(f),
-            "descent": self.loc[..., 0:2].astype(f),
-            "coverage": np.stack([self.loc[..., 4], self.loc[..., 3]], -1).astype(f),
-            "pull": self.pull.astype(f),
-            "demand_near": self.near[..., None].astype(f),
-            "error": self.obs_err.astype(f),
-            "desired": self.obs_des.astype(f),
-            "neighbours": rel.astype(f),
-            "neighbour_mask": mask.astype(f),
-            "active": np.ones((self.num, self.n), f),
-        }
-
-    def neighbour_table(self) -> tuple[np.ndarray, np.ndarray]:
-        """(B, N, m, 2) p_j − p_i of the m nearest others, nearest first, and (B, N, m) mask
-        (envs.observe.Observer._neighbours over the batch; every agent is active)."""
-        m, n, B = self.neighbours, self.n, self.num
-        rel, mask = np.zeros((B, n, m, 2)), np.zeros((B, n, m))
-        if m == 0:
-            return rel, mask
-        pos = self.positions
-        diff = pos[:, None, :, :] - pos[:, :, None, :]
-        d = np.hypot(diff[..., 0], diff[..., 1])
-        d = np.where(np.eye(n, dtype=bool)[None], np.inf, d)
-        take = min(m, n)
-        order = np.argsort(d, axis=2, kind="stable")[..., :take]
-        got = np.take_along_axis(d, order, 2)
-        found = np.isfinite(got)
-        picked = np.take_along_axis(diff, order[..., None], 2)
-        rel[:, :, :take] = np.where(found[..., None], picked, 0.0)
-        mask[:, :, :take] = found
-        return rel, mask
+        v, m = self.ovec, self.neighbours
+        B, n = self.num, self.n
+        out = {k: v[..., a:b].copy() for k, (a, b) in K.OBS_COLUMNS.items()}
+        out["error"] = self.obs_err.copy()
+        out["desired"] = self.obs_des.copy()
+        out["neighbours"] = v[..., 13 + m :].reshape(B, n, m, 2).copy()
+        out["neighbour_mask"] = v[..., 13 : 13 + m].copy()
+        out["active"] = np.ones((B, n), np.float32)
+        return out

@@ -23,7 +23,7 @@ import numpy as np
 from ...core.fieldpass import TILE, tile_pass
 from ...core.jit import nb
 from ...core.kernels import _gauss_lim, _gauss_table, _local_gauss_agent, _span, _width
-from ...core.pf_kernels import _pf_sum
+from ...core.pf_kernels import _pf_sum, positive_cells
 from ...core.splat import _splat_gauss_tiles
 
 LAW_GRADIENT, LAW_POTENTIAL, LAW_SWITCHING = 0, 1, 2
@@ -34,6 +34,9 @@ G_OBS_R, G_OBS_GPF, G_OBS_GD, G_SPEED, G_DT = range(9, 14)
 N_GAINS = 14
 # status codes a mission's pass may leave
 OK, BAD_COMMAND, BAD_POSITION, BAD_COST = 0, 1, 2, 3
+# the columns of the per-agent vector observations (then neighbour_mask, neighbours)
+OBS_COLUMNS = {"position": (0, 2), "velocity": (2, 4), "heading": (4, 6), "descent": (6, 8),
+               "coverage": (8, 10), "pull": (10, 12), "demand_near": (12, 13)}  # fmt: skip
 _FLAGS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
 _NO_MASK = np.zeros((0, 0), np.bool_)
 _tile_pass = tile_pass.serial  # the compiled serial pass (this module parallelises over missions)
@@ -73,24 +76,6 @@ def _demand_near(dstar, xs, ys, px, py, r):
 
 
 @nb.njit(**_FLAGS)
-def _positive(rho, xs, ys, qx, qy, q, need):
-    """(x, y, ρ) of the cells with ρ > 0 in flat order (what Engine.potential's direct method
-    gathers from the need cells), looking only in the tiles ``need`` marks (where D* > 0: ρ is
-    0 elsewhere); returns their count."""
-    nx, ny = rho.shape
-    k = 0
-    for i in range(nx):
-        ti = i // TILE
-        for tj in range(need.shape[1]):
-            if need[ti, tj]:
-                for j in range(tj * TILE, min(ny, (tj + 1) * TILE)):
-                    if rho[i, j] > 0.0:
-                        qx[k], qy[k], q[k] = xs[i], ys[j], rho[i, j]
-                        k += 1
-    return k
-
-
-@nb.njit(**_FLAGS)
 def _wrap(a):
     """np.angle(np.exp(1j * a))."""
     return cmath.phase(cmath.exp(1j * a))
@@ -98,8 +83,8 @@ def _wrap(a):
 
 @nb.njit(**_FLAGS)
 def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, has_cmd, move,
-             u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, status,
-             need, blocks, D, E, W, rho, qx, qy, q, coarse, dirty):  # fmt: skip
+             u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, ovec, status,
+             need, blocks, cells, mesh, D, E, W, rho, coarse, dirty):  # fmt: skip
     """Mission ``b``: (if ``move``) one step of its vehicles under the commands, then the
     evaluation of the new poses: fields, J, the law's commands, what the observations need."""
     x0, y0, dx, dy, bx0, bx1, by0, by1, area, power = (
@@ -131,26 +116,22 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
                 return
     p = pos[b]
     pm = prm[b]
-    # the tiles this mission's pass computes: those with demand, those under an agent's window;
-    # the scratch fields are 0 elsewhere (the previous mission's tiles are cleared first)
+    # the tiles this mission's pass computes: those with demand, those under an agent's window
+    # (nothing reads E, W or ρ elsewhere: the local integrals stay in the windows, ρ > 0 and
+    # E > 0 only where D* > 0). D is 0 but on the windows of the chunk's previous mission.
     ntx, nty = need.shape[1], need.shape[2]
-    mask = need[b].copy()
+    for ti in range(ntx):
+        for tj in range(nty):
+            if dirty[ti, tj]:
+                D[ti * TILE : (ti + 1) * TILE, tj * TILE : (tj + 1) * TILE] = 0.0
+    dirty[:] = False
     reach = max(pm[3], g[G_OBS_R])
     for a in range(n):
         i0, i1 = _span(p[a, 0], reach, x0, dx, nx)
         j0, j1 = _span(p[a, 1], reach, y0, dy, ny)
         if i1 > i0 and j1 > j0:
-            mask[i0 // TILE : (i1 - 1) // TILE + 1, j0 // TILE : (j1 - 1) // TILE + 1] = True
-    for ti in range(ntx):
-        for tj in range(nty):
-            if dirty[ti, tj]:
-                sl = (slice(ti * TILE, (ti + 1) * TILE), slice(tj * TILE, (tj + 1) * TILE))
-                D[sl] = 0.0
-                if not mask[ti, tj]:
-                    E[sl] = 0.0
-                    W[sl] = 0.0
-                    rho[sl] = 0.0
-    dirty[:] = mask
+            dirty[i0 // TILE : (i1 - 1) // TILE + 1, j0 // TILE : (j1 - 1) // TILE + 1] = True
+    mask = need[b] | dirty
     # D (Eq. 4): the simulator's splat, agents in its spatial order
     order = _order(p, x0, y0, dx, dy, max(int(2.0 * pm[3] / dx) + 3, 16))
     _splat_gauss_tiles(pm, p, x0, y0, dx, dy, D, order, _NO_MASK, 1)
@@ -173,8 +154,9 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
     oy, oy2, ey, csum = np.empty(m), np.empty(m), np.empty(m), np.empty(m + 1)
     ox_, ex, xsum, eyo = np.empty(mx), np.empty(mx), np.empty(mx + 1), np.empty(m)
     res = np.empty(5)
-    nq = _positive(rho, xs, ys, qx, qy, q, need[b])
-    qx, qy, q = qx[:nq], qy[:nq], q[:nq]
+    # the direct sum's cells: Engine.potential's gather over the need cells (D* > 0)
+    qx, qy, q = positive_cells(cells[b, 1 : 1 + cells[b, 0]], rho.reshape(nx * ny), mesh[0],
+                               mesh[1])  # fmt: skip
     for a in range(n):
         _local_gauss_agent(0, pm, np.zeros((1, 1)), p[a, 0], p[a, 1], th[b, a], x0, y0, dx, dy,
                            W, E, R, lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum,
@@ -224,7 +206,40 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
     _patches(
         E, p, obs_err[b], cdes[b], obs_des[b], int(grid[10]), bx0, by0, dx, dy, coarse, blocks[b]
     )
+    _vector_obs(p, th[b], vel[b], loc[b], pull[b], near[b], ovec[b])
     status[b] = OK
+
+
+@nb.njit(**_FLAGS)
+def _vector_obs(p, th, vel, loc, pull, near, out):
+    """One mission's per-agent vector observations (float32 row per agent, in the columns of
+    :data:`OBS_COLUMNS`): envs.observe's position, velocity, heading, descent, coverage
+    (C_i^R, ∫D_i), pull, demand_near, then neighbour_mask (m) and neighbours (m × 2) — the m
+    nearest other agents, nearest first (ties: lower index), p_j − p_i."""
+    n = p.shape[0]
+    m = (out.shape[1] - 13) // 3
+    d = np.empty(n)
+    for a in range(n):
+        r = out[a]
+        r[0], r[1], r[2], r[3] = p[a, 0], p[a, 1], vel[a, 0], vel[a, 1]
+        r[4], r[5] = math.cos(th[a]), math.sin(th[a])
+        r[6], r[7], r[8], r[9] = loc[a, 0], loc[a, 1], loc[a, 4], loc[a, 3]
+        r[10], r[11], r[12] = pull[a, 0], pull[a, 1], 1.0 if near[a] else 0.0
+        if m == 0:
+            continue
+        for j in range(n):
+            d[j] = math.hypot(p[j, 0] - p[a, 0], p[j, 1] - p[a, 1]) if j != a else np.inf
+        order = np.argsort(d, kind="mergesort")
+        for t in range(m):
+            found = t < n and math.isfinite(d[order[t]])
+            r[13 + t] = 1.0 if found else 0.0
+            if found:
+                j = order[t]
+                r[13 + m + 2 * t] = p[j, 0] - p[a, 0]
+                r[13 + m + 2 * t + 1] = p[j, 1] - p[a, 1]
+            else:
+                r[13 + m + 2 * t] = 0.0
+                r[13 + m + 2 * t + 1] = 0.0
 
 
 @nb.njit(**_FLAGS)
@@ -267,23 +282,22 @@ def _coarse(F, c, cx, cy, h, positive, out, blocks):
 
 @nb.njit(parallel=True, **_FLAGS)
 def step_batch(which, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, has_cmd,
-               move, u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, status,
-               need, blocks, chunks):  # fmt: skip
+               move, u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, ovec, status,
+               need, blocks, cells, mesh, chunks):  # fmt: skip
     """:func:`_mission` for every mission listed in ``which``, in parallel over ``chunks``
     contiguous runs of them (each with its own scratch fields, reused mission to mission)."""
     nx, ny = dstar.shape[1], dstar.shape[2]
     nw = which.shape[0]
     nc = max(1, min(chunks, nw))
     for t in nb.prange(nc):
-        D, E = np.zeros((nx, ny)), np.zeros((nx, ny))
-        W, rho = np.zeros((nx, ny)), np.zeros((nx, ny))
+        D, E = np.zeros((nx, ny)), np.empty((nx, ny))
+        W, rho = np.empty((nx, ny)), np.empty((nx, ny))
         dirty = np.zeros((need.shape[1], need.shape[2]), np.bool_)
-        qx, qy, q = np.empty(nx * ny), np.empty(nx * ny), np.empty(nx * ny)
         coarse = np.empty((cdes.shape[1], cdes.shape[2]))
         for r in range((t * nw) // nc, ((t + 1) * nw) // nc):
             _mission(which[r], law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd,
                      has_cmd, move, u_law, turn_law, mode, cost, loc, pull, near, obs_err,
-                     obs_des, status, need, blocks, D, E, W, rho, qx, qy, q, coarse,
+                     obs_des, ovec, status, need, blocks, cells, mesh, D, E, W, rho, coarse,
                      dirty)  # fmt: skip
 
 
