@@ -13,6 +13,7 @@ nav:
       - Sweeps on a cluster: tutorials/sweeps.md
       - The live page: tutorials/live.md
       - Learning environments: tutorials/learning.md
+      - Thousands of missions at once: tutorials/batched.md
   - How-to:
       - Tasks, teams and events: how-to/missions.md
       - Vehicles and safety: how-to/vehicles-and-safety.md
