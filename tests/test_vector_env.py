@@ -136,14 +136,14 @@ def test_vmas_layout_is_the_vector_envs_observation_per_agent() -> None:
 def test_as_torch_shares_memory_with_the_batch() -> None:
     torch = pytest.importorskip("torch")
     env = VectorSwarmEnv("fig4a", 2, as_torch=True, **OPTS)
-    obs, info = env.reset(seed=1)
+    obs, _ = env.reset(seed=1)
     assert isinstance(obs["error"], torch.Tensor) and obs["error"].dtype == torch.float32
     ref = VectorSwarmEnv("fig4a", 2, **OPTS)
     want, _ = ref.reset(seed=1)
     for k, v in want.items():
         np.testing.assert_array_equal(obs[k].numpy(), v, err_msg=k)
     a = torch.zeros((2, 5, 2))
-    obs, rew, term, trunc, _ = env.step(a)
+    obs, rew, term, _, _ = env.step(a)
     assert isinstance(rew, torch.Tensor) and rew.shape == (2,) and term.dtype == torch.bool
     t = env._out(env.missions.batch.cost)  # torch.from_numpy: the same memory, no copy
     assert t.data_ptr() == env.missions.batch.cost.ctypes.data
