@@ -85,8 +85,10 @@ def test_reset_with_a_seed_is_reproducible() -> None:
     env.step(np.zeros((2, 5, 2), np.float32))
     b, _ = env.reset(seed=7)
     c, _ = env.reset(seed=8)
+    d, _ = env.reset()  # the generator's next missions, not the same again
     assert np.array_equal(a["position"], b["position"])
     assert not np.array_equal(a["position"], c["position"])
+    assert not np.array_equal(c["position"], d["position"])
 
 
 def test_bad_actions_are_refused_naming_mission_and_agent() -> None:

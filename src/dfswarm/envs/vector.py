@@ -139,10 +139,13 @@ class VectorSwarmEnv(VectorEnv):
         return self._torch.from_numpy(np.ascontiguousarray(x))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """New missions in every copy (``seed``: the generator's seed)."""
+        """New missions in every copy: with ``seed``, the first ones of the generator seeded
+        so; without, its next ones (never the same mission twice)."""
         super().reset(seed=seed)
-        if self._started or seed is not None:
-            self.missions.reseed(seed)
+        if seed is not None:
+            self.missions.reseed(seed)  # missions 0, 1, ... of the generator seeded `seed`
+        elif self._started:
+            self.missions.batch.reset()  # the generator's next missions
         self._started = True
         return self._out(self.missions.batch.observe()), self._out(self.missions.infos())
 

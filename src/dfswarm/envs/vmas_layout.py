@@ -58,8 +58,12 @@ class MultiAgentVectorEnv:
         return [self._t(flat[:, i]) for i in range(self.n_agents)]
 
     def reset(self, seed: int | None = None) -> list:
-        """New missions in every copy; the per-agent observations."""
-        self.missions.reseed(seed)
+        """New missions in every copy (``seed``: the first ones of the generator seeded so;
+        None: its next ones); the per-agent observations."""
+        if seed is None:
+            self.missions.batch.reset()
+        else:
+            self.missions.reseed(seed)
         return self._obs()
 
     def reset_at(self, index: int, return_observations: bool = True):
