@@ -69,7 +69,8 @@ def write_dataset(path: str | Path, scenario: Any = "fig4a", *, num_envs: int = 
     env = VectorSwarmEnv(scenario, num_envs, seed=seed, **options)
     data = collect(env, steps, seed)
     if path.suffix == ".npz":
-        np.savez_compressed(path, **data)
+        savez: Any = np.savez_compressed  # (its stubs type the keywords as its options)
+        savez(path, **data)
         return path
     pa, pq = _arrow()
     cols, shapes = {}, {}
