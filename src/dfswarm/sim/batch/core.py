@@ -10,7 +10,8 @@ The missions it takes (others are refused with the reason): one agent group with
 footprint and the single integrator, one task (weight 1, σ = 1, static targets and regions,
 any penalty power), the switching, gradient or potential-field law, global knowledge, no
 events, random losses or safety filter. The potential field is always the exact direct sum
-(the Simulator's ``pf_method="direct"``, which ``"auto"`` picks too for missions this size).
+(the Simulator's ``pf_method="direct"``; ``"auto"`` picks it too for 5 agents on up to 400²
+cells and 50 agents on 400², checked; larger missions may get the FFT there, within 1e-2).
 """
 
 from __future__ import annotations
