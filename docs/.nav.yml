@@ -17,6 +17,7 @@ nav:
       - Onboard processes: tutorials/onboard.md
       - Writing a plug-in: tutorials/plugin.md
       - Aerial swarms: tutorials/aerial.md
+      - Thousands of missions at once: tutorials/batched.md
   - How-to:
       - Tasks, teams and events: how-to/missions.md
       - Vehicles and safety: how-to/vehicles-and-safety.md
