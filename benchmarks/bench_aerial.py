@@ -26,13 +26,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import time
 
 import numpy as np
 
 import dfswarm as dfs
+from dfswarm.apps.bench_table import processor_name
 from dfswarm.core.altitude import AltitudeFootprint
 
 
@@ -108,7 +108,7 @@ def main() -> None:
     rows = {"aerial (bundled, 4 cameras)": bench(dfs.load_scenario("aerial"), a.steps),
             "32 cameras": bench(swarm(32), a.steps)}  # fmt: skip
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"{platform.processor() or platform.machine()}, one thread, load {load:.2f}")
+    print(f"{processor_name()}, one thread, load {load:.2f}")
     for name, r in rows.items():
         print(
             f"{name:30s} grid {r['grid'][0]}×{r['grid'][1]}: aerial {r['aerial_step_ms']:.2f} ms,"

@@ -16,11 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import tempfile
 import time
 from pathlib import Path
+
+from dfswarm.apps.bench_table import processor_name
 
 
 def main() -> None:
@@ -51,7 +52,7 @@ def main() -> None:
         rows.append({"sim_wall": sim[0], "sim_cpu": sim[1], "anim_wall": anim[0],
                      "anim_cpu": anim[1], "ratio_wall": anim[0] / sim[0],
                      "ratio_cpu": anim[1] / sim[1]})  # fmt: skip
-    info = {"scenario": args.scenario, "processor": platform.processor() or platform.machine(),
+    info = {"scenario": args.scenario, "processor": processor_name(),
             "cpus": os.cpu_count(), "load_average": os.getloadavg(), "repeats": rows,
             "median_ratio_cpu": statistics.median(r["ratio_cpu"] for r in rows),
             "median_ratio_wall": statistics.median(r["ratio_wall"] for r in rows)}  # fmt: skip

@@ -49,6 +49,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before CoverageControl's OpenMP
 import numpy as np
 
 import dfswarm as dfs
+from dfswarm.apps.bench_table import processor_name
 from dfswarm.core.voronoi import locational_cost
 from dfswarm.mission.worlds import coverage_control_world
 from dfswarm.sim.laws import LloydLaw, make_law
@@ -284,14 +285,7 @@ def compare(world: World, core, budget: float, log) -> list[Row]:
 
 
 def machine() -> dict[str, Any]:
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = processor_name()
     return {"cpu": cpu, "cpus_used": len(os.sched_getaffinity(0)), "python":
             platform.python_version(), "load_average": list(os.getloadavg())}  # fmt: skip
 

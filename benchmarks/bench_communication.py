@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import time
 
@@ -22,6 +21,7 @@ import numpy as np
 
 import dfswarm as dfs
 from dfswarm.apps.bench import paper_case
+from dfswarm.apps.bench_table import processor_name
 from dfswarm.sim.information import Communication
 
 
@@ -55,12 +55,7 @@ def time_steps(sc: dfs.Scenario, reps: int, warm: int = 2) -> dict:
 
 def machine() -> str:
     """The CPU model and how many logical CPUs this process may use (Linux: /proc/cpuinfo)."""
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    model = processor_name()
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return f"{model}, {cpus} logical CPUs"
 

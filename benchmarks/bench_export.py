@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import tempfile
 import time
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import dfswarm as dfs
+from dfswarm.apps.bench_table import processor_name
 from dfswarm.mission.load import scenario_from_dict
 from dfswarm.output.export import FORMATS, export_run
 
@@ -75,7 +75,7 @@ def main() -> None:
     ap.add_argument("--big-repeats", type=int, default=1, help="exports of the 100-agent run")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
-    results = {"processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+    results = {"processor": processor_name(), "cores": os.cpu_count(),
                "load_before": os.getloadavg(), "cases": {}}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         big = scenario_from_dict(big_mission())

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -28,6 +27,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from dfswarm.apps.bench_table import processor_name
 
 SWARM20 = """
 name = "swarm20"
@@ -59,13 +60,7 @@ def load() -> str:
 
 
 def cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown processor"
+    return processor_name()
 
 
 def dfswarm(*args: str, **kw) -> subprocess.CompletedProcess:

@@ -1,13 +1,16 @@
-"""The README stays true: every Python block in it runs as written."""
+"""The README stays true: every Python block in it runs as written, and its speed table is the
+one the benchmark measured."""
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 
 
@@ -29,3 +32,17 @@ def test_readme_python_block_runs(index, tmp_path, monkeypatch):
     with isolated_registries():  # a block that registers a plug-in leaves none behind
         # as a user's script runs it: without this module's `from __future__` flags
         exec(compile(code, f"README.md block {index}", "exec", dont_inherit=True), scope)
+
+
+def test_the_speed_table_is_the_one_dfswarm_bench_measured():
+    """The README's speed table is made from docs/bench.json (scripts/speed_table.py), not typed."""
+    from dfswarm.apps.bench_table import replace_in, speed_table
+
+    res = json.loads((ROOT / "docs" / "bench.json").read_text(encoding="utf-8"))
+    table = speed_table(res)
+    for page in ("README.md", "docs/speed.md"):
+        text = (ROOT / page).read_text(encoding="utf-8")
+        assert table in text, f"{page}: stale speed table (scripts/speed_table.py --write {page})"
+    assert res["machine"]["cpu"] in table  # the processor is named
+    with pytest.raises(ValueError, match="markers"):
+        replace_in("no table here", table)

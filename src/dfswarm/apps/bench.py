@@ -59,6 +59,7 @@ from .bench_cases import (
     paper_case,
     scaling_list,
 )
+from .bench_table import processor_name
 
 __all__ = ["LAW_NAMES", "Case", "coverage_case", "footprint_case", "full_demand_case",
            "gaussian_features", "main", "make_case", "paper_case", "run", "run_case"]  # fmt: skip
@@ -456,14 +457,7 @@ def machine_info() -> dict[str, Any]:
     import numba
     import scipy
 
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = processor_name()
     env = ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_CORETYPE")
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     return {
