@@ -70,6 +70,86 @@ def test_batch_equals_simulator(law: str, batch: int, threads: int) -> None:
     check_batch(bs, scenarios, 25)
 
 
+VEHICLES = {
+    "unicycle": dfs.Unicycle(max_speed=2.0, max_turn_rate=1.5, min_speed=0.2),
+    "double integrator": dfs.DoubleIntegrator(max_accel=2.0, max_speed=2.5),
+    "double integrator, no speed limit": dfs.DoubleIntegrator(max_accel=4.0),
+}
+
+
+def with_vehicle(sc: dfs.Scenario, vehicle) -> dfs.Scenario:
+    g = dataclasses.replace(sc.agents[0], vehicle=vehicle, max_speed=None)
+    return dataclasses.replace(sc, agents=[g])
+
+
+@pytest.mark.parametrize("vehicle", list(VEHICLES))
+def test_compiled_vehicle_step_equals_the_model(vehicle: str) -> None:
+    """kernel.move_agent restates each model's move(): the same (x, y, θ, v) from the same
+    inputs — zero, small and huge commands, agents at and beyond the domain's edge."""
+    from dfswarm.sim.batch import core as C
+    from dfswarm.sim.batch import kernel as K
+
+    veh, grid = VEHICLES[vehicle], template().grid
+    rng = np.random.default_rng(3)
+    n = 400
+    (x0, x1), (y0, y1) = grid.bounds
+    pos = np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n)])
+    pos[:40, 0], pos[40:80, 1] = x1 - 1e-3, y0 + 1e-3  # next to the edge
+    th = rng.uniform(-4, 4, n)
+    vel = rng.normal(0, 1.5, (n, 2))
+    u = rng.normal(0, 3, (n, 2)) * rng.choice([1e-12, 1e-3, 1.0, 50.0], (n, 1))
+    u[80:100] = 0.0
+    turn = rng.normal(0, 1, n)
+    dt = 0.1
+    p2, th2, v2 = veh.move(grid, pos.copy(), th.copy(), vel.copy(), u.copy(), turn, dt)
+    g = np.zeros(K.N_GAINS)
+    C.vehicle_gains(veh, g, ValueError)
+    g[K.G_DT] = dt
+    for a in range(n):
+        out = K.move_agent(g, pos[a, 0], pos[a, 1], th[a], vel[a, 0], vel[a, 1], u[a, 0],
+                           u[a, 1], turn[a], x0, x1, y0, y1)  # fmt: skip
+        want = (p2[a, 0], p2[a, 1], th2[a], v2[a, 0], v2[a, 1])
+        np.testing.assert_allclose(out, want, rtol=0, atol=1e-13, err_msg=f"agent {a}")
+    assert (v2 == 0).any() or vehicle == "unicycle"  # an edge stopped a double integrator
+
+
+@pytest.mark.parametrize("vehicle", list(VEHICLES))
+@pytest.mark.parametrize(("batch", "threads"), [(1, 1), (3, 2), (3, 1)])
+def test_vehicles_batch_equals_simulator(vehicle: str, batch: int, threads: int) -> None:
+    gen = MissionGenerator(with_vehicle(template(LAWS["switching (cruise)"]), VEHICLES[vehicle]),
+                           seed=8, demand=2)  # fmt: skip
+    scenarios = [gen(i) for i in range(batch)]
+    check_batch(BatchSim(scenarios, threads=threads, auto_reset=False), scenarios, 25)
+
+
+def test_vehicles_under_outside_commands_equal_simulator() -> None:
+    """Mixed models in one batch, under random outside commands."""
+    gen = MissionGenerator(template(), seed=6)
+    scs = [with_vehicle(gen(i), v) for i, v in enumerate(VEHICLES.values())]
+    actions = np.random.default_rng(1).uniform(-4, 4, (15, 3, 5, 2))
+    check_batch(BatchSim(scs, auto_reset=False), scs, 15, actions)
+
+
+@pytest.mark.parametrize("vehicle", ["unicycle", "double integrator"])
+def test_auto_reset_restarts_headings_and_velocities(vehicle: str) -> None:
+    """A finished mission's slot starts the next one with its initial headings and at rest
+    (the vehicles' state does not carry over), and then follows it as run alone."""
+    sc = with_vehicle(template(duration=0.3), VEHICLES[vehicle])  # 6 steps
+    gen = MissionGenerator(sc, seed=12)
+    bs = BatchSim(gen, 2)
+    for _ in range(5):
+        bs.step()
+    assert bs.velocities.any() and not np.array_equal(bs.headings, np.zeros((2, 5)))
+    _, _, trunc, info = bs.step()
+    assert trunc.all() and list(info["done"]) == [0, 1]
+    fresh = [gen(2), gen(3)]
+    for b, new in enumerate(fresh):
+        np.testing.assert_array_equal(bs.positions[b], new.initial_positions)
+        np.testing.assert_array_equal(bs.headings[b], new.initial_headings)
+        assert not bs.velocities[b].any() and bs.step_count[b] == 0
+    check_batch(bs, fresh, 5)
+
+
 def test_per_mission_gains_and_speed_limits() -> None:
     """Gains, speed limits and dt may differ from mission to mission."""
     base = template()
@@ -170,6 +250,12 @@ def test_unsupported_missions_are_refused() -> None:
         BatchSim([sc, other])
     with pytest.raises(BatchMissionError, match="law"):
         BatchSim([dataclasses.replace(sc, law=dfs.make_law("lloyd"))])
+
+    class Hover(dfs.SingleIntegrator):
+        name = "hover"
+
+    with pytest.raises(BatchMissionError, match="vehicle 'hover'.*double integrator only"):
+        BatchSim([with_vehicle(sc, Hover())])
 
 
 def test_generator_is_seeded_and_varied() -> None:

@@ -7,7 +7,8 @@ in one compiled pass over the batch (:mod:`.kernel`); each mission's trajectory 
 :class:`dfswarm.Simulator` gives for it alone (tests/test_batch.py, to 1e-12).
 
 The missions it takes (others are refused with the reason): one agent group with one Gaussian
-footprint and the single integrator, one task (weight 1, σ = 1, static targets and regions,
+footprint and the single integrator, the unicycle or the double integrator (each mission
+its own model and limits), one task (weight 1, σ = 1, static targets and regions,
 any penalty power), the switching, gradient or potential-field law, global knowledge, no
 events, random losses or safety filter. The potential field is always the exact direct sum
 (the Simulator's ``pf_method="direct"``; ``"auto"`` picks it too for 5 agents on up to 400²
@@ -86,11 +87,30 @@ def law_gains(law) -> tuple[int, np.ndarray]:
     return code, g
 
 
+def vehicle_gains(veh, g: np.ndarray, refuse: Callable[[str], Exception]) -> None:
+    """Write the vehicle model's code and limits into the gains row ``g`` (or raise
+    ``refuse(why)`` for a model the core does not step)."""
+    from ..dynamics import DoubleIntegrator, SingleIntegrator, Unicycle
+
+    kind = {SingleIntegrator: K.VEH_SINGLE, Unicycle: K.VEH_UNICYCLE,
+            DoubleIntegrator: K.VEH_DOUBLE}.get(type(veh))  # fmt: skip
+    if kind is None:
+        raise refuse(f"the vehicle {getattr(veh, 'name', veh)!r} (the single integrator, the "
+                     "unicycle and the double integrator only)")  # fmt: skip
+    g[K.G_VEHICLE] = kind
+    g[K.G_SPEED] = math.inf if veh.max_speed is None else veh.max_speed
+    if isinstance(veh, Unicycle):
+        g[K.G_MIN_SPEED], g[K.G_MAX_TURN] = veh.min_speed, veh.max_turn_rate
+        g[K.G_HEADING_GAIN] = veh.heading_gain
+    elif isinstance(veh, DoubleIntegrator):
+        g[K.G_ACCEL] = veh.max_accel
+
+
 def prepare(sc: Scenario) -> Mission:
     """A scenario as the batch keeps it, or BatchMissionError saying why it cannot be."""
     from ...core.engine import Engine
     from ...core.footprints import GAUSSIAN, kernel_code
-    from ..dynamics import SingleIntegrator, group_vehicle
+    from ..dynamics import group_vehicle
 
     name = getattr(sc, "name", "mission")
 
@@ -113,11 +133,8 @@ def prepare(sc: Scenario) -> Mission:
     h = min(sc.grid.dx, sc.grid.dy)
     if len(fps) != 1 or kernel_code(fps[0].resolve(h)) != GAUSSIAN or grp.weights is not None:
         raise refuse("a footprint other than one Gaussian")
-    veh = group_vehicle(grp)
-    if type(veh) is not SingleIntegrator:
-        raise refuse(f"the vehicle {veh.name!r} (the single integrator only)")
     code, gains = law_gains(sc.laws()[0])
-    gains[K.G_SPEED] = math.inf if veh.max_speed is None else veh.max_speed
+    vehicle_gains(group_vehicle(grp), gains, refuse)
     gains[K.G_DT] = sc.dt
     dstar = Engine(sc.grid, sc.tasks, threads=1).desired(0, 0.0).copy()
     fp = fps[0].resolve(h)

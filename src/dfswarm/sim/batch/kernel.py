@@ -7,7 +7,9 @@ the batch size or the thread count.
 
 What is restated here in compiled form (tests/test_batch.py checks each against the single
 mission's code, trajectories to 1e-12): the switching / gradient / potential laws' few lines
-of arithmetic on those integrals (``sim/laws``), the single integrator (``sim/dynamics``), the
+of arithmetic on those integrals (``sim/laws``), the vehicles' step (``sim/dynamics``: the
+single integrator, the unicycle and the double integrator; :func:`move_agent` is also tested
+against each model's ``move`` directly), the
 agents' spatial order (``core/kernels._order``), ``demand_near`` and the observations
 (``envs/observe``).
 """
@@ -31,7 +33,10 @@ MODE_GRADIENT, MODE_POTENTIAL = 0, 1  # the values of sim.laws.base GRADIENT / P
 # gains columns
 G_ALPHA, G_BETA, G_GPF, G_GD, G_GAMMA, G_R, G_CRUISE, G_TURN, G_AHEAD = range(9)
 G_OBS_R, G_OBS_GPF, G_OBS_GD, G_SPEED, G_DT = range(9, 14)
-N_GAINS = 14
+G_VEHICLE, G_MIN_SPEED, G_MAX_TURN, G_HEADING_GAIN, G_ACCEL = range(14, 19)
+N_GAINS = 19
+# vehicle codes (the G_VEHICLE column): sim.dynamics' three models
+VEH_SINGLE, VEH_UNICYCLE, VEH_DOUBLE = 0, 1, 2
 # status codes a mission's pass may leave
 OK, BAD_COMMAND, BAD_POSITION, BAD_COST = 0, 1, 2, 3
 # the columns of the per-agent vector observations (then neighbour_mask, neighbours)
@@ -82,6 +87,46 @@ def _wrap(a):
 
 
 @nb.njit(**_FLAGS)
+def move_agent(g, px, py, th, vx, vy, ux, uy, w, bx0, bx1, by0, by1):
+    """One agent's step of its vehicle (sim.dynamics' ``move``, compiled, for the model
+    ``g[G_VEHICLE]`` with the limits in the gains row ``g``): (x, y, θ, vx, vy) after ``dt``
+    under the command (ux, uy) and the law's heading rate w."""
+    dt, s = g[G_DT], g[G_SPEED]
+    kind = int(g[G_VEHICLE])
+    if kind == VEH_UNICYCLE:  # Unicycle.move: heading tracking, forward speed along θ
+        c, sn = math.cos(th), math.sin(th)
+        norm = math.hypot(ux, uy)
+        err = _wrap(math.atan2(uy, ux) - th)
+        om = g[G_HEADING_GAIN] * err if norm > 1e-9 else 0.0
+        om = min(max(om, -g[G_MAX_TURN]), g[G_MAX_TURN])
+        v = min(max(ux * c + uy * sn, g[G_MIN_SPEED]), s)
+        nvx, nvy = v * c, v * sn
+        qx, qy = px + dt * nvx, py + dt * nvy
+        return min(max(qx, bx0), bx1), min(max(qy, by0), by1), th + dt * om, nvx, nvy
+    if kind == VEH_DOUBLE:  # DoubleIntegrator.move: bounded acceleration towards u
+        dvx, dvy = ux - vx, uy - vy
+        need = math.hypot(dvx, dvy)
+        room = g[G_ACCEL] * dt
+        if need > room:
+            f = room / (need if need > 0 else 1.0)
+            dvx, dvy = dvx * f, dvy * f
+        nvx, nvy = vx + dvx, vy + dvy
+        sp = math.hypot(nvx, nvy)
+        if sp > s:
+            f = s / sp
+            nvx, nvy = nvx * f, nvy * f
+        qx, qy = px + dt * nvx, py + dt * nvy
+        nx_, ny_ = min(max(qx, bx0), bx1), min(max(qy, by0), by1)
+        # a step cut short by the domain's edge also stops the motion across it
+        return nx_, ny_, th + dt * w, 0.0 if nx_ != qx else nvx, 0.0 if ny_ != qy else nvy
+    # SingleIntegrator.move: ṗ = u, |u| clipped to the speed limit
+    norm = math.hypot(ux, uy)
+    sc = s / norm if norm > s else 1.0
+    qx, qy = px + dt * ux * sc, py + dt * uy * sc
+    return min(max(qx, bx0), bx1), min(max(qy, by0), by1), th + dt * w, ux * sc, uy * sc
+
+
+@nb.njit(**_FLAGS)
 def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, has_cmd, move,
              u_law, turn_law, mode, cost, loc, pull, near, obs_err, obs_des, ovec, status,
              need, blocks, cells, mesh, D, E, W, rho, coarse, dirty):  # fmt: skip
@@ -94,8 +139,6 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
     n = pos.shape[1]
     nx, ny = dstar.shape[1], dstar.shape[2]
     if move:
-        s = g[G_SPEED]
-        dt = g[G_DT]
         for a in range(n):
             ux = cmd[b, a, 0] if has_cmd[b, a] else u_law[b, a, 0]
             uy = cmd[b, a, 1] if has_cmd[b, a] else u_law[b, a, 1]
@@ -103,15 +146,10 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
             if not (math.isfinite(ux) and math.isfinite(uy)):
                 status[b] = BAD_COMMAND
                 return
-            norm = math.hypot(ux, uy)
-            sc = s / norm if norm > s else 1.0
-            px = pos[b, a, 0] + dt * ux * sc
-            py = pos[b, a, 1] + dt * uy * sc
-            pos[b, a, 0] = min(max(px, bx0), bx1)
-            pos[b, a, 1] = min(max(py, by0), by1)
-            th[b, a] = th[b, a] + dt * w
-            vel[b, a, 0], vel[b, a, 1] = ux * sc, uy * sc
-            if not (math.isfinite(pos[b, a, 0]) and math.isfinite(pos[b, a, 1])):
+            px, py, t, vx, vy = move_agent(g, pos[b, a, 0], pos[b, a, 1], th[b, a], vel[b, a, 0],
+                                           vel[b, a, 1], ux, uy, w, bx0, bx1, by0, by1)  # fmt: skip
+            pos[b, a, 0], pos[b, a, 1], th[b, a], vel[b, a, 0], vel[b, a, 1] = px, py, t, vx, vy
+            if not (math.isfinite(px) and math.isfinite(py)):
                 status[b] = BAD_POSITION
                 return
     p = pos[b]
