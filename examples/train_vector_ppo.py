@@ -249,8 +249,11 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4), dpi=120)
     s, _, c = np.array(curve).T
     ax.plot(s, c, label="PPO, training episodes (sampled actions)")
-    for name, style in (("switching law", "k--"), ("potential-field law", "g:"),
-                        ("optimal assignment", "r-.")):
+    for name, style in (
+        ("switching law", "k--"),
+        ("potential-field law", "g:"),
+        ("optimal assignment", "r-."),
+    ):
         ax.axhline(rows[name]["final J/J(0)"], ls=style[1:], color=style[0],
                    label=f"{name}, held-out")  # fmt: skip
     ax.plot([s[-1]], [rows["PPO (mean action)"]["final J/J(0)"]], "o", label="PPO, held-out")

@@ -254,7 +254,7 @@ def test_unsupported_missions_are_refused() -> None:
     class Hover(dfs.SingleIntegrator):
         name = "hover"
 
-    with pytest.raises(BatchMissionError, match="vehicle 'hover'.*double integrator only"):
+    with pytest.raises(BatchMissionError, match=r"vehicle 'hover'.*double integrator only"):
         BatchSim([with_vehicle(sc, Hover())])
 
 
