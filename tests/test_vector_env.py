@@ -149,3 +149,35 @@ def test_as_torch_shares_memory_with_the_batch() -> None:
     assert isinstance(rew, torch.Tensor) and rew.shape == (2,) and term.dtype == torch.bool
     t = env._out(env.missions.batch.cost)  # torch.from_numpy: the same memory, no copy
     assert t.data_ptr() == env.missions.batch.cost.ctypes.data
+
+
+@pytest.mark.parametrize("vehicle", ["unicycle", "double integrator"])
+def test_copies_with_other_vehicles_are_swarmenv(vehicle: str) -> None:
+    """The unicycle and the double integrator in the batch: each copy's observations (its
+    headings and velocities among them), rewards and ends are SwarmEnv's on its mission."""
+    import dataclasses
+
+    import dfswarm as dfs
+    from dfswarm.envs.vector import template
+    from dfswarm.sim.batch import MissionGenerator
+
+    veh = {"unicycle": dfs.Unicycle(max_speed=3.0, max_turn_rate=2.0, min_speed=0.1),
+           "double integrator": dfs.DoubleIntegrator(max_accel=3.0, max_speed=3.0)}[vehicle]  # fmt: skip
+    sc = template("fig4a", **OPTS)
+    sc = dataclasses.replace(sc, agents=[dataclasses.replace(sc.agents[0], vehicle=veh,
+                                                             max_speed=None)])  # fmt: skip
+    env = VectorSwarmEnv(MissionGenerator(sc, seed=4, demand=1), 2)
+    obs, _ = env.reset()
+    singles = copies(env)
+    for b, s in enumerate(singles):
+        assert_obs_equal(obs, b, s.reset()[0])
+    rng = np.random.default_rng(2)
+    for _ in range(6):
+        act = rng.uniform(-3, 3, (2, 5, 2)).astype(np.float32)
+        obs, rew, term, trunc, _ = env.step(act)
+        for b, s in enumerate(singles):
+            o, r, te, tr, _ = s.step(act[b])
+            assert_obs_equal(obs, b, o)
+            assert abs(rew[b] - r) <= 1e-5 * max(1.0, abs(r))
+            assert (term[b], trunc[b]) == (te, tr)
+    assert np.abs(obs["velocity"]).max() > 0 and np.ptp(obs["heading"][..., 1]) > 0
