@@ -161,8 +161,9 @@ def test_copies_with_other_vehicles_are_swarmenv(vehicle: str) -> None:
     from dfswarm.envs.vector import template
     from dfswarm.sim.batch import MissionGenerator
 
-    veh = {"unicycle": dfs.Unicycle(max_speed=3.0, max_turn_rate=2.0, min_speed=0.1),
-           "double integrator": dfs.DoubleIntegrator(max_accel=3.0, max_speed=3.0)}[vehicle]  # fmt: skip
+    models = {"unicycle": dfs.Unicycle(max_speed=3.0, max_turn_rate=2.0, min_speed=0.1),
+              "double integrator": dfs.DoubleIntegrator(max_accel=3.0, max_speed=3.0)}  # fmt: skip
+    veh = models[vehicle]
     sc = template("fig4a", **OPTS)
     sc = dataclasses.replace(sc, agents=[dataclasses.replace(sc.agents[0], vehicle=veh,
                                                              max_speed=None)])  # fmt: skip
