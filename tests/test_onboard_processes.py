@@ -33,7 +33,7 @@ from dfswarm.apps.onboard.wire import Topics  # noqa: E402
 from dfswarm.output.io import load_trajectory  # noqa: E402
 from test_onboard import SMALL  # noqa: E402
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 DOMAIN = 1 + os.getpid() % 229  # this test run's domain (ports stay below 65536)
 CONVERGED = 1e-2  # the bound: final J below 1 % of J(0) (the simulation reaches 2e-8)
 

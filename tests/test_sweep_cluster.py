@@ -23,7 +23,7 @@ import pytest
 pytest.importorskip("distributed")
 pa = pytest.importorskip("pyarrow.parquet")
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 MISSION = """
 [domain]
