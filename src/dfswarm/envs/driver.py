@@ -83,6 +83,15 @@ class MissionDriver:
         fallback = DEFAULT_SPEED if speed_limit is None else float(speed_limit)
         per_group = [v.max_speed or fallback for v in self.sim.vehicles]
         self.speed = np.array([per_group[g] for g in self.group], dtype=float)
+        # altitude missions: a third action component, the climb rate (0 for agents whose
+        # group flies at no altitude; a vehicle with no max_climb_rate gets the fallback)
+        self.aerial = bool(self.sim.aerial)
+        self.width = 3 if self.aerial else 2
+        climb = [(lim.max_climb_rate or fallback) if g.altitudes is not None else 0.0
+                 for g, lim in zip(groups, self.sim.altitude_limits, strict=True)]  # fmt: skip
+        self.climb = np.array([climb[g] for g in self.group], dtype=float)
+        cols = [self.speed, self.speed] + ([self.climb] if self.aerial else [])
+        self.action_high = np.stack(cols, axis=1)  # (n, width) the action bounds
         self.names = [f"agent_{i}" for i in range(self.n)]
         self.state: SimState | None = None  # set by reset()
         self.evaluation: Evaluation | None = None
@@ -108,7 +117,7 @@ class MissionDriver:
         return obs
 
     def step(self, command: np.ndarray) -> np.ndarray:
-        """One simulator step under ``command`` ((n, 2), NaN rows: the law's); returns the
+        """One simulator step under ``command`` ((n, width), NaN rows: the law's); returns the
         per-agent reward (−ΔJ, or each agent's share of it)."""
         state, ev, _ = self.current()
         before, map_before = ev.cost, self._cost_map
@@ -135,8 +144,9 @@ class MissionDriver:
 
     # ------------------------------------------------------------------ actions
     def command(self, actions: dict[int, Any]) -> np.ndarray:
-        """(n, 2) velocity commands from {agent index: action}; the others' rows NaN."""
-        u = np.full((self.n, 2), np.nan)
+        """(n, width) velocity (and climb) commands from {agent index: action}; the others'
+        rows NaN. Discrete moves are in the plane (an altitude mission's agents hold z)."""
+        u = np.full((self.n, 2 if self.actions == "discrete" else self.width), np.nan)
         idx = np.fromiter(actions.keys(), dtype=np.int64, count=len(actions))
         try:  # all at once; a bad action falls back to one at a time, which names it
             a = np.array(list(actions.values()))
@@ -147,13 +157,18 @@ class MissionDriver:
             if ok and ((a >= 0) & (a < len(MOVES))).all():
                 u[idx] = self.speed[idx, None] * MOVES[a]
                 return u
-        elif a is not None and a.shape == (len(idx), 2) and np.issubdtype(a.dtype, np.number):
+        elif (
+            a is not None and a.shape == (len(idx), self.width)
+            and np.issubdtype(a.dtype, np.number)
+        ):  # fmt: skip
             a = a.astype(float)
             if np.isfinite(a).all():
                 norm = np.hypot(a[:, 0], a[:, 1])
                 s = self.speed[idx]
                 scale = np.where(norm > s, s / np.where(norm > 0, norm, 1.0), 1.0)
-                u[idx] = a * scale[:, None]  # clipped to the vehicle's speed
+                u[idx, :2] = a[:, :2] * scale[:, None]  # clipped to the vehicle's speed
+                if self.aerial:  # the climb rate, clipped to ±max_climb_rate
+                    u[idx, 2] = np.clip(a[:, 2], -self.climb[idx], self.climb[idx])
                 return u
         for i, v in actions.items():
             u[i] = self._one(i, v)
@@ -167,16 +182,23 @@ class MissionDriver:
                 raise ActionError(f"action of {name}: expected a move 0..{len(MOVES) - 1} "
                                   f"(got {action!r})")  # fmt: skip
             return s * MOVES[int(a)]
+        what = "(vx, vy, vz)" if self.aerial else "(vx, vy)"
         try:
             a = np.asarray(action, dtype=float)
         except (TypeError, ValueError):
-            raise ActionError(f"action of {name}: expected (vx, vy) (got {action!r})") from None
-        if a.shape != (2,):
-            raise ActionError(f"action of {name}: expected shape (2,), got {a.shape}")
+            raise ActionError(f"action of {name}: expected {what} (got {action!r})") from None
+        if a.shape != (self.width,):
+            raise ActionError(f"action of {name}: expected shape ({self.width},), "
+                              f"got {a.shape} (an action is {what})")  # fmt: skip
         if not np.isfinite(a).all():
             raise ActionError(f"action of {name}: velocity is not finite ({a.tolist()})")
+        out = a.copy()
         norm = float(np.hypot(a[0], a[1]))
-        return a * (s / norm) if norm > s else a  # clipped to the vehicle's speed
+        if norm > s:  # clipped to the vehicle's speed
+            out[:2] = a[:2] * (s / norm)
+        if self.aerial:
+            out[2] = np.clip(a[2], -self.climb[i], self.climb[i])
+        return out
 
     # ------------------------------------------------------------------ rewards
     def cost_map(self, ev) -> np.ndarray:

@@ -18,19 +18,28 @@ from ..core.binding import Local
 SENSED = ("descent", "coverage", "pull", "demand_near")  # the only observations it reads
 
 
-def _law_command(law, descent, coverage, pull, near) -> np.ndarray:
-    """(n, 2) commands of ``law`` for rows of observations."""
+def _law_command(law, descent, coverage, pull, near, gain=None, descent_z=None) -> np.ndarray:
+    """(n, 2) commands of ``law`` for rows of observations; (n, 3) with the climb rates
+    (:func:`dfswarm.sim.altitude.climb_rates` of ``descent_z``, its ``gain``) when given."""
     command_from = getattr(law, "command_from", None)
     if command_from is None:
         raise ValueError(f"expert_policy: no expert for law {getattr(law, 'name', law)!r}")
     loc = Local(descent, np.zeros(len(descent)), coverage[:, 1], coverage[:, 0])
-    return command_from(loc, pull, near[:, 0] != 0)[0]
+    u, mode = command_from(loc, pull, near[:, 0] != 0)
+    if descent_z is None:
+        return u
+    from ..sim.altitude import climb_rates
+
+    climb = climb_rates(descent_z[:, 0], mode, [np.arange(len(u))], [gain])
+    return np.column_stack([u, climb])
 
 
 def expert_policy(env) -> Callable:
     """A policy ``obs -> actions`` for ``env`` (a :class:`ParallelSwarmEnv`, giving a dict of
     actions, or a :class:`SwarmEnv`, giving an (N, 2) array) that commands what the mission's
-    law would (continuous actions only)."""
+    law would (continuous actions only). In an altitude mission the command is 3-D: the
+    law's climb rate, gain · (−∂J/∂z) from the ``descent_z`` observation (0 where the law
+    holds the altitude)."""
     from .parallel import ParallelSwarmEnv
 
     base = env.unwrapped
@@ -39,14 +48,19 @@ def expert_policy(env) -> Callable:
         raise ValueError("expert_policy needs actions='continuous'")
     laws = mission.sim.laws
     group = mission.group
+    aerial = mission.aerial
+    gains = [g if grp.altitudes is not None else 0.0 for g, grp in
+             zip(mission.sim.altitude_gains, mission.sim.groups, strict=True)]  # fmt: skip
 
     def team(obs: dict[str, np.ndarray]) -> np.ndarray:
         d, c, p, near = (np.asarray(obs[k], dtype=float) for k in SENSED)
-        u = np.zeros((len(group), 2))
+        dz = np.asarray(obs["descent_z"], dtype=float) if aerial else None
+        u = np.zeros((len(group), mission.width))
         for gi, law in enumerate(laws):
             rows = group == gi
             if rows.any():
-                u[rows] = _law_command(law, d[rows], c[rows], p[rows], near[rows])
+                z = None if dz is None else dz[rows]
+                u[rows] = _law_command(law, d[rows], c[rows], p[rows], near[rows], gains[gi], z)
         return u.astype(np.float32)
 
     if isinstance(base, ParallelSwarmEnv):
@@ -57,9 +71,11 @@ def expert_policy(env) -> Callable:
             for a, o in obs.items():
                 if a not in pz.agents:
                     continue
-                law = laws[group[pz.agent_index(a)]]
-                rows = [np.asarray(o[k], dtype=float)[None] for k in SENSED]
-                out[a] = _law_command(law, *rows)[0].astype(np.float32)
+                gi = group[pz.agent_index(a)]
+                d, c, p, near = (np.asarray(o[k], dtype=float)[None] for k in SENSED)
+                z = np.asarray(o["descent_z"], dtype=float)[None] if aerial else None
+                u = _law_command(laws[gi], d, c, p, near, gains[gi], z)
+                out[a] = u[0].astype(np.float32)
             return out
 
         return per_agent

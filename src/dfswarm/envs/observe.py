@@ -17,6 +17,14 @@ that are not active are zero. One observation, per agent ``i``:
   ``demand_near`` (1,): 1 where D* > 0 at some cell within R/2 of the agent (the switching
   law's cruise-speed rule reads it), else 0.
 
+In a mission with altitudes (:mod:`dfswarm.sim.altitude`) every agent also observes
+
+* ``altitude`` (1,): z_i above take-off; ``altitude_range`` (2,): its vehicle's
+  (min_altitude, max_altitude) (a missing max: :data:`UNBOUNDED`), so a policy can normalise
+  z itself; ``descent_z`` (1,): −∂J/∂z_i, the altitude descent the laws climb by (α = 1).
+
+(rows of agents whose group flies at no altitude are zero). Planar missions have none of them.
+
 The last three are what an agent computes from its own sensor over its footprint (the first
 two) and from a map of the far error (the pull): the potential field needs the error far from
 the agent, which no local patch carries, so it is given as a vector. With them a policy can
@@ -36,6 +44,9 @@ from ..sim.laws import PotentialLaw, SwitchingLaw
 from ..sim.laws.switching import demand_near
 
 VECTOR_KEYS = ("position", "velocity", "heading", "descent", "coverage", "pull")
+ALTITUDE_KEYS = ("altitude", "altitude_range", "descent_z")  # altitude missions only
+# the field integrals have no useful bound; Gymnasium's checker asks for finite ones
+UNBOUNDED = 1e9
 DEFAULT_RADIUS = 2.0  # C_i^R radius for laws that have none (SwitchingLaw's default)
 
 
@@ -148,7 +159,24 @@ class Observer:
             obs["pull"][members] = fs.potential(members, gpf, gd)
             clock("pull (Eq. 15)")
             obs["demand_near"][members, 0] = demand_near(fs, pos[members], radius / 2)
+        if state.altitudes is not None:
+            self._altitude(obs, state, ev)
         return obs
+
+    def _altitude(self, obs: dict[str, np.ndarray], state, ev) -> None:
+        """The altitude observations (altitude missions): z, its bounds and −∂J/∂z."""
+        n = state.n_agents
+        obs["altitude"], obs["descent_z"] = np.zeros((n, 1)), np.zeros((n, 1))
+        obs["altitude_range"] = np.zeros((n, 2))
+        z = state.altitudes
+        ok = state.active & np.isfinite(z)
+        obs["altitude"][ok, 0] = z[ok]
+        if ev.descent_z is not None:
+            obs["descent_z"][ok, 0] = ev.descent_z[ok]
+        for i in np.flatnonzero(ok):
+            lim = self.sim.altitude_limits[state.group[i]]
+            hi = UNBOUNDED if lim.max_altitude is None else lim.max_altitude
+            obs["altitude_range"][i] = (lim.min_altitude, hi)
 
     def _clock(self):
         """A function that appends the time since its last call to ``timings[part]``."""

@@ -20,8 +20,12 @@ class ParallelSwarmEnv(ParallelEnv):
 
     ``actions``: ``"continuous"`` (a velocity, clipped to the vehicle's speed limit, or
     ``speed_limit`` for vehicles without one) or ``"discrete"`` (stay, or one of eight
-    headings at full speed). The mission's safety filter (``safety``) is applied after them,
-    by the simulator. ``reward``: ``"team"`` (every agent gets −ΔJ of the step) or
+    headings at full speed). In a mission with altitudes a continuous action is
+    (vx, vy, vz): vz the climb rate, clipped to ±max_climb_rate (or ``speed_limit``), then z
+    kept within the vehicle's altitude bounds by the simulator; the observation adds the
+    altitude, its bounds and −∂J/∂z (:mod:`dfswarm.envs.observe`). The mission's safety
+    filter (``safety``) is applied after them, by the simulator. ``reward``: ``"team"``
+    (every agent gets −ΔJ of the step) or
     ``"share"`` (−ΔJ over the cells the agent's footprint reaches). An episode terminates when
     J ≤ ``tolerance`` (default: the scenario's stop tolerance; None there: never) and is
     truncated at the mission's duration. Agents lost in an event are terminated and leave

@@ -73,12 +73,14 @@ class SwarmEnv(gym.Env):
                 raise ActionError(f"action: expected shape ({m.n},) (one move per agent), "
                                   f"got {a.shape}")  # fmt: skip
         else:
+            w = m.width
             try:
                 a = np.asarray(action, dtype=float)
             except (TypeError, ValueError):
-                raise ActionError(f"action: expected an ({m.n}, 2) array of velocities") from None
-            if a.shape != (m.n, 2):
-                raise ActionError(f"action: expected shape ({m.n}, 2), got {a.shape}")
+                raise ActionError(f"action: expected an ({m.n}, {w}) array of velocities") \
+                    from None  # fmt: skip
+            if a.shape != (m.n, w):
+                raise ActionError(f"action: expected shape ({m.n}, {w}), got {a.shape}")
         command = m.command({int(i): a[i] for i in np.flatnonzero(act)})
         reward = float(m.step(command)[0])
         terminated, truncated = m.done()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .driver import MOVES, MissionDriver
-from .observe import VECTOR_KEYS
+from .observe import UNBOUNDED, VECTOR_KEYS
 
 DTYPE = np.float32
 
@@ -17,11 +17,9 @@ def _shapes(mission: MissionDriver) -> dict[str, tuple[int, ...]]:
     shapes.update(
         error=(k, k), desired=(k, k), neighbours=(m, 2), neighbour_mask=(m,), demand_near=(1,)
     )
+    if mission.aerial:
+        shapes.update(altitude=(1,), altitude_range=(2,), descent_z=(1,))
     return shapes
-
-
-# the field integrals have no useful bound; Gymnasium's checker asks for finite ones
-UNBOUNDED = 1e9
 
 
 def _bounds(mission: MissionDriver) -> dict[str, tuple[np.ndarray | float, np.ndarray | float]]:
@@ -41,6 +39,10 @@ def _bounds(mission: MissionDriver) -> dict[str, tuple[np.ndarray | float, np.nd
         neighbour_mask=(0.0, 1.0),
         demand_near=(0.0, 1.0),
     )
+    if mission.aerial:
+        tops = [lim.max_altitude for lim in mission.sim.altitude_limits]
+        top = big if None in tops else float(max(t for t in tops if t is not None))
+        out.update(altitude=(0.0, top), altitude_range=(0.0, big), descent_z=(-big, big))
     return out
 
 
@@ -61,13 +63,14 @@ def agent_observation_space(mission: MissionDriver):
 
 
 def agent_action_space(mission: MissionDriver, i: int):
-    """Agent ``i``'s action: a velocity within its speed limit, or one of the moves."""
+    """Agent ``i``'s action: a velocity within its speed limit (in an altitude mission with
+    a third component, the climb rate within ±max_climb_rate), or one of the moves."""
     from gymnasium import spaces
 
     if mission.actions == "discrete":
         return spaces.Discrete(len(MOVES))
-    s = float(mission.speed[i])
-    return spaces.Box(-s, s, (2,), DTYPE)
+    high = mission.action_high[i].astype(DTYPE)
+    return spaces.Box(-high, high, dtype=DTYPE)
 
 
 def team_observation_space(mission: MissionDriver):
@@ -83,10 +86,11 @@ def team_observation_space(mission: MissionDriver):
 
 
 def team_action_space(mission: MissionDriver):
-    """(N, 2) velocities (rows of inactive agents are ignored), or N moves."""
+    """(N, 2) velocities, (N, 3) with the climb rates in an altitude mission (rows of
+    inactive agents are ignored), or N moves."""
     from gymnasium import spaces
 
     if mission.actions == "discrete":
         return spaces.MultiDiscrete(np.full(mission.n, len(MOVES)))
-    s = np.repeat(mission.speed[:, None], 2, axis=1).astype(DTYPE)
+    s = mission.action_high.astype(DTYPE)
     return spaces.Box(-s, s, dtype=DTYPE)

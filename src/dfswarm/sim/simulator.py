@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .commands import CommandError as CommandError  # re-exported
+from .commands import parse_command
 from .context import Context, Probe, SafetyFilterLike
 from .control import run_laws
 from .dynamics import Vehicle, group_vehicle
@@ -36,10 +38,6 @@ if TYPE_CHECKING:
     from .scenario import AgentGroup, Scenario
 
 MAX_STEPS = 10_000_000  # past this the record alone would not fit in memory
-
-
-class CommandError(ValueError):
-    """An outside command that cannot be applied (wrong shape, not finite, inactive agent)."""
 
 
 MAX_STEP_IN_DIAGONALS = 1000.0  # a commanded step longer than this many diagonals: an error
@@ -75,6 +73,7 @@ class Evaluation:
     members: list[np.ndarray] = field(default_factory=list)  # per group: its active agents
     informed: Any = None  # what the laws read when agents act on their own estimates
     climb: np.ndarray | None = None  # (n,) the laws' climb rates (altitude missions)
+    descent_z: np.ndarray | None = None  # (n,) −∂J/∂z_i (altitude missions)
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,7 +249,7 @@ class Simulator(MissionEdits):
         )
         for m in methods:
             self.pf_counts[m] = self.pf_counts.get(m, 0) + 1
-        climb = None
+        climb = descent = None
         if state.altitudes is not None:
             from .altitude import altitude_descent, climb_rates
 
@@ -269,6 +268,7 @@ class Simulator(MissionEdits):
             informed=None if view is fs else view,
             members=members,
             climb=climb,
+            descent_z=descent,
         )
         if not math.isfinite(fs.cost):
             raise SimulationError(state.step, state.time, "the cost J")
@@ -345,12 +345,15 @@ class Simulator(MissionEdits):
     ) -> tuple[SimState, StepInfo]:
         """Advance one step of ``dt``. ``command`` replaces the laws' velocity command for the
         agents it names: a mapping {agent: (vx, vy)}, or an (n, 2) array whose NaN rows
-        leave those agents to their law."""
+        leave those agents to their law. In an altitude mission a command may also carry a
+        climb rate, (vx, vy, vz) or an (n, 3) array; without one a commanded agent holds its
+        altitude. The vertical limits clip vz as they clip the laws' climb rates."""
         ev = self.evaluate(state)
         u = ev.command.copy()
         mode = ev.mode.copy()
+        idx, vz = np.zeros(0, dtype=np.int64), None
         if command is not None:
-            idx, cmd = self._parse_command(state, command)
+            idx, cmd, vz = parse_command(state, command)
             u[idx] = cmd
             mode[idx] = Mode.EXTERNAL
         if self.safety is not None:
@@ -376,6 +379,8 @@ class Simulator(MissionEdits):
         if state.altitudes is not None and ev.climb is not None:
             z = np.array(state.altitudes)
             climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
+            if vz is not None:  # outside climb rates (vx, vy, vz commands)
+                climb[idx] = vz
             for gi, ag in enumerate(ev.members):
                 if ag.size and self.groups[gi].altitudes is not None:
                     z[ag], _ = self.altitude_limits[gi].step(z[ag], climb[ag], self.dt)
@@ -403,36 +408,6 @@ class Simulator(MissionEdits):
         """True when the scenario's stop tolerance is met at ``state``."""
         tol = self.scenario.stop_tolerance
         return tol is not None and self.evaluate(state).cost <= tol
-
-    def _parse_command(self, state: SimState, command) -> tuple[np.ndarray, np.ndarray]:
-        n = state.n_agents
-        if isinstance(command, Mapping):
-            idx = np.array([int(a) for a in command], dtype=np.int64)
-            try:
-                cmd = np.array([np.asarray(v, dtype=float) for v in command.values()],
-                               dtype=float).reshape(len(idx), -1)  # fmt: skip
-            except (TypeError, ValueError) as exc:
-                raise CommandError(f"command: values must be (vx, vy) pairs ({exc})") from None
-            if cmd.size and cmd.shape[1] != 2:
-                raise CommandError(f"command: each value must be (vx, vy) (got {cmd.shape[1]})")
-            cmd = cmd.reshape(-1, 2)
-            out = idx[(idx < 0) | (idx >= n)]
-            if out.size:
-                raise CommandError(f"command: agent {int(out[0])} does not exist ({n} agents)")
-        else:
-            arr = np.asarray(command, dtype=float)
-            if arr.shape != (n, 2):
-                raise CommandError(f"command: expected shape ({n}, 2), got {arr.shape}")
-            idx = np.flatnonzero(~np.isnan(arr).any(axis=1))
-            cmd = arr[idx]
-        if not np.isfinite(cmd).all():
-            bad = int(idx[~np.isfinite(cmd).all(axis=1)][0])
-            raise CommandError(f"command: agent {bad}: velocity is not finite")
-        inactive = idx[state.status[idx] != Status.ACTIVE]
-        if inactive.size:
-            a = int(inactive[0])
-            raise CommandError(f"command: agent {a} is {Status(state.status[a]).name.lower()}")
-        return idx, cmd
 
     # ------------------------------------------------------------------ events
     def _apply_due(self, state: SimState, random: bool = True) -> SimState:
