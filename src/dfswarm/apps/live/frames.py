@@ -18,15 +18,19 @@ Layout (little-endian, no padding), format version 1::
     46      u16         map height mh (cells along y)
     48      f32         D* scale: map byte 255 = this value
     52      f32         E scale: map byte 255 = this value
-    56      u8          flags: bit 0 running
+    56      u8          flags: bit 0 running; bit 1 altitudes (the block at the end)
     57      3 bytes     reserved
     60      M × f64     per-task cost J_k
     ...     n × 16      agents: f32 x, f32 y, f32 heading, i8 status, i8 mode, u16 group
     ...     W × 12      targets: f32 x, f32 y, u16 task, u16 reserved
     ...     mw × mh u8  D* (summed over tasks), image rows from the top (+y) down, x left→right
     ...     mw × mh u8  max(0, E) (summed over tasks), same layout
+    ...     n × 8       altitude missions only (flags bit 1): f32 z above take-off (NaN for an
+                        agent that flies at no altitude), f32 ground support of its footprint
+                        at z (the radius the page draws; 0 for inactive agents)
 
 Maps are block maxima of the grid, down-sampled to at most ``MAP_CELLS`` cells per side.
+Planar missions' frames have no altitude block (bit 1 clear).
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ AGENT = np.dtype(
     ]
 )
 TARGET = np.dtype([("x", "<f4"), ("y", "<f4"), ("task", "<u2"), ("reserved", "<u2")])
+ALTITUDE = np.dtype([("z", "<f4"), ("ground", "<f4")])
+ALTITUDES_FLAG = 2
 
 
 def downsample(field: np.ndarray, cells: int = MAP_CELLS) -> np.ndarray:
@@ -69,6 +75,23 @@ def _quantise(img: np.ndarray) -> tuple[bytes, float]:
         return bytes(img.size), 0.0
     q = np.clip(np.rint(img * (255.0 / top)), 0, 255).astype(np.uint8)
     return q.tobytes(), top
+
+
+def altitude_block(sim, s) -> np.ndarray:
+    """(n,) ALTITUDE rows of state ``s``: z and the ground support of each active agent's
+    footprints at z (the largest over its tasks; an altitude-dependent DF's member at z)."""
+    from ...core.altitude import AltitudeFootprint
+
+    out = np.zeros(s.n_agents, ALTITUDE)
+    z = s.altitudes
+    out["z"] = z
+    h = min(sim.grid.dx, sim.grid.dy)
+    for a in np.flatnonzero(s.active & np.isfinite(z)):
+        fps = s.taskmaps[a].values()
+        out["ground"][a] = max((float(fp.member(float(z[a]), h).support)
+                                if isinstance(fp, AltitudeFootprint) else float(fp.support)
+                                for fp in fps), default=0.0)  # fmt: skip
+    return out
 
 
 def encode(mission, seq: int) -> bytes:
@@ -105,10 +128,13 @@ def encode(mission, seq: int) -> bytes:
         mh,
         dmax,
         emax,
-        int(mission.running),
+        int(mission.running) | (ALTITUDES_FLAG if s.altitudes is not None else 0),
     )
     costs = np.asarray(ev.task_cost, "<f8").tobytes()
-    return b"".join((head, costs, agents.tobytes(), targets.tobytes(), dbytes, ebytes))
+    parts = [head, costs, agents.tobytes(), targets.tobytes(), dbytes, ebytes]
+    if s.altitudes is not None:
+        parts.append(altitude_block(sim, s).tobytes())
+    return b"".join(parts)
 
 
 def decode(frame: bytes) -> dict:
@@ -128,6 +154,8 @@ def decode(frame: bytes) -> dict:
     dstar = np.frombuffer(frame, np.uint8, mw * mh, o).reshape(mh, mw) * (dmax / 255.0)
     o += mw * mh
     err = np.frombuffer(frame, np.uint8, mw * mh, o).reshape(mh, mw) * (emax / 255.0)
+    o += mw * mh
+    alt = np.frombuffer(frame, ALTITUDE, n, o) if flags & ALTITUDES_FLAG else None
     return {
         "seq": seq,
         "version": version,
@@ -140,4 +168,6 @@ def decode(frame: bytes) -> dict:
         "dstar": dstar,
         "error": err,
         "running": bool(flags & 1),
+        "altitudes": None if alt is None else alt["z"],
+        "ground": None if alt is None else alt["ground"],
     }

@@ -69,6 +69,12 @@ function decode(buf) {
   }
   f.dstar = new Uint8Array(buf, o, f.mw * f.mh);
   f.error = new Uint8Array(buf, o + f.mw * f.mh, f.mw * f.mh);
+  o += 2 * f.mw * f.mh;
+  f.alt = null;  // altitude missions (flags bit 1): per agent z and its footprint's ground support
+  if (v.getUint8(56) & 2) {
+    f.alt = [];
+    for (let i = 0; i < f.n; i++, o += 8) f.alt.push({ z: v.getFloat32(o, true), ground: v.getFloat32(o + 4, true) });
+  }
   return f;
 }
 
@@ -240,7 +246,7 @@ function draw() {
     if (a.status === 0) return;
     const [px, py] = toPx(a.x, a.y);
     const colour = a.status === 2 ? "#999" : MODE_COLOURS[a.mode] || "#000";
-    const r = (state.agents.support[i] || 0) * s;
+    const r = (f.alt ? f.alt[i].ground : state.agents.support[i] || 0) * s;
     if (a.status === 1 && r > 0) {
       ctx.strokeStyle = colour; ctx.globalAlpha = 0.35;
       ctx.beginPath(); ctx.arc(px, py, r, 0, 2 * Math.PI); ctx.stroke();
@@ -251,6 +257,11 @@ function draw() {
     if (a.status === 1) {
       ctx.strokeStyle = colour; ctx.beginPath(); ctx.moveTo(px, py);
       ctx.lineTo(px + 8 * Math.cos(a.heading), py - 8 * Math.sin(a.heading)); ctx.stroke();
+    }
+    if (f.alt && a.status === 1 && Number.isFinite(f.alt[i].z)) {  // the altitude beside the agent
+      ctx.save(); ctx.fillStyle = "#000"; ctx.font = "11px system-ui, sans-serif";
+      ctx.textAlign = "left"; ctx.textBaseline = "bottom";
+      ctx.fillText(`${i}: z ${f.alt[i].z.toFixed(2)}`, px + 6, py - 4); ctx.restore();
     }
     if (selected.has(i)) { ctx.strokeStyle = "#000"; ctx.lineWidth = 2; ctx.beginPath(); ctx.arc(px, py, 7, 0, 2 * Math.PI); ctx.stroke(); ctx.lineWidth = 1; }
   });
