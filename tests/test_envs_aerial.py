@@ -36,6 +36,13 @@ def test_spaces_carry_the_altitude_and_the_climb():
     # −∂J/∂z observed is the simulator's own altitude descent
     ev = env.mission.current()[1]
     assert np.allclose(o["descent_z"][0], ev.descent_z[0], rtol=1e-6)
+    # the team expert commands what the per-agent one does, climb included
+    team = SwarmEnv("aerial", **FAST)
+    tobs, _ = team.reset()
+    per = expert_policy(env)(obs)
+    u = expert_policy(team)(tobs)
+    assert u.shape == (4, 3) and np.array_equal(u, np.stack([per[a] for a in env.agents]))
+    assert (u[:, 2] != 0).any()
     # a planar mission has none of it
     flat = ParallelSwarmEnv("fig4a", **FAST)
     fo, _ = flat.reset()
