@@ -135,7 +135,8 @@ def test_expert_from_observations_matches_simulate_aerial():
     res = dfs.simulate(env.mission.scenario, duration=opts["duration"])
     assert len(costs) == len(res.cost)
     j0 = res.cost[0]
-    assert np.max(np.abs(np.array(costs) - res.cost)) <= 0.05 * j0
+    # the observations are float32: the runs agree to ~1e-9 (measured), asked to 1e-6
+    assert np.max(np.abs(np.array(costs) - res.cost)) <= 1e-6 * j0
     # the altitudes too: the cameras climb and descend as the law flies them
-    assert np.max(np.abs(np.array(alts) - res.altitudes)) <= 0.05
+    assert np.max(np.abs(np.array(alts) - res.altitudes)) <= 1e-6
     assert np.ptp(res.altitudes[-1]) > 1.0  # they did choose different altitudes
