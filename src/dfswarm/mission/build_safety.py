@@ -65,7 +65,32 @@ class SafetyInputs:
                         (*loc, a),
                         f"starts inside obstacles[{z}] (got {_show(list(g.positions[a]))})",
                     )
-        if d is not None:
+        hz = cfg.vertical_separation if cfg is not None else None
+        if hz is not None:
+            if d is None:
+                raise Invalid(("safety", "vertical_separation"),
+                              "needs safety.min_separation (the horizontal one)")  # fmt: skip
+            if all(g.altitudes is None for _, g in starts):
+                raise Invalid(("safety", "vertical_separation"),
+                              "no group gives altitudes (a planar mission)")  # fmt: skip
+            from ..sim.safety_vertical import check_start
+
+            where = [(loc, a) for loc, g in starts[: len(groups)] for a in range(len(g))]
+            p = np.concatenate([g.positions for g in groups])
+            alt = np.concatenate([np.full(len(g), np.nan) if g.altitudes is None else g.altitudes
+                                for g in groups])  # fmt: skip
+            bad = check_start(d, hz, p, alt)
+            if bad is not None:
+                i, j = bad
+                (li, ai), (lj, aj) = where[i], where[j]
+                raise Invalid(
+                    (*lj, aj),
+                    f"closer than safety.min_separation = {d:g} horizontally and "
+                    f"safety.vertical_separation = {hz:g} vertically to {key_at(li, ai)} "
+                    f"(distances {float(np.hypot(*(p[i] - p[j]))):.4g}, "
+                    f"{abs(float(alt[i] - alt[j])):.4g})",
+                )
+        elif d is not None:
             from scipy.spatial import cKDTree
 
             where = [(loc, a) for loc, g in starts[: len(groups)] for a in range(len(g))]
@@ -82,7 +107,8 @@ class SafetyInputs:
                 )
         try:
             extra = {} if cfg is None else {"decay": cfg.decay, "hold_time": cfg.hold_time,
-                                            "filter": cfg.filter}  # fmt: skip
+                                            "filter": cfg.filter,
+                                            "vertical_separation": hz}  # fmt: skip
             return SafetyConfig(d, tuple(zones), **extra)
         except ValueError as exc:
             raise Invalid(("safety",), str(exc)) from None

@@ -329,6 +329,8 @@ class _Dump:
         d: dict[str, Any] = {}
         if s.min_separation is not None:
             d["min_separation"] = _num(s.min_separation)
+        if getattr(s, "vertical_separation", None) is not None:
+            d["vertical_separation"] = _num(s.vertical_separation)
         doc["safety"] = {**d, "decay": _num(s.decay), "hold_time": _num(s.hold_time)}
         obstacles: list[dict[str, Any]] = []
         for z in s.zones:

@@ -525,6 +525,9 @@ class SafetySpec(_Table):
     """Agents the filter holds still this long are reported as deadlocked [s]."""
     filter: Name = "cbf"  # a registered safety filter (dfswarm.sim.safety.SAFETY_FILTERS)
     """The safety filter: a registered one (built in: cbf, a control-barrier-function QP)."""
+    vertical_separation: Length | None = None
+    """Altitude missions: agents this far apart vertically need not be min_separation apart
+    horizontally (omitted: horizontal separation at any altitude) [length]."""
 
     @field_validator("filter")
     @classmethod

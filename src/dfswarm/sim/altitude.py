@@ -76,6 +76,15 @@ class AltitudeLimits:
         new = np.clip(z + dt * rate, self.min_altitude, hi)
         return new, (new - z) / dt
 
+    def rate_bounds(self, z: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) climb rates allowed this step: ±max_climb_rate, narrowed so that
+        z + dt·rate stays within [min_altitude, max_altitude] (never past 0)."""
+        cr = np.inf if self.max_climb_rate is None else self.max_climb_rate
+        hi_z = np.inf if self.max_altitude is None else self.max_altitude
+        lo = np.minimum(np.maximum(-cr, (self.min_altitude - z) / dt), 0.0)
+        hi = np.maximum(np.minimum(cr, (hi_z - z) / dt), 0.0)
+        return lo, hi
+
 
 ALTITUDE_PARAMS: tuple[Param, ...] = params_of(AltitudeLimits)
 ALTITUDE_KEYS = tuple(p.name for p in ALTITUDE_PARAMS)

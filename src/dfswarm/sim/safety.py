@@ -64,13 +64,16 @@ class SafetyConfig:
     """What the filter keeps: ``min_separation`` between agents (None: no pair constraint),
     ``zones`` (:mod:`dfswarm.core.zones`) no agent enters; ``decay`` γ ∈ (0, 1] (how fast an
     agent may close in on a barrier: h' ≥ (1 − γ) h each step); ``hold_time`` (s): agents
-    held at least this long are reported as deadlocked."""
+    held at least this long are reported as deadlocked; ``vertical_separation`` (altitude
+    missions, None: none): agents that far apart vertically need no horizontal separation
+    (:mod:`dfswarm.sim.safety_vertical`)."""
 
     min_separation: float | None = None
     zones: tuple[Any, ...] = ()
     decay: float = 0.5
     hold_time: float = 5.0
     filter: str = "cbf"  # the registered filter that keeps them (SAFETY_FILTERS)
+    vertical_separation: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "zones", tuple(self.zones))
@@ -79,6 +82,11 @@ class SafetyConfig:
             raise ValueError(f"min_separation must be > 0 (got {d})")
         if not 0 < self.decay <= 1:
             raise ValueError(f"decay must lie in (0, 1] (got {self.decay})")
+        h = self.vertical_separation
+        if h is not None and not (h > 0 and np.isfinite(h)):
+            raise ValueError(f"vertical_separation must be > 0 (got {h})")
+        if h is not None and d is None:
+            raise ValueError("vertical_separation needs min_separation (the horizontal one)")
         if not self.hold_time > 0:
             raise ValueError(f"hold_time must be > 0 (got {self.hold_time})")
         SAFETY_FILTERS[self.filter]  # "unknown safety filter 'x' (choose one of 'cbf')"
@@ -113,6 +121,8 @@ class SafetyFilter:
         self._pairs = np.zeros((0, 2), dtype=np.int64)
         self._skip_small = 0
         self.qp_agents = 0  # agents in the last QP (0: no constraint could bind)
+        # altitude missions: the simulator calls filter_3d (command and climb rate) instead
+        self.vertical = config.vertical_separation is not None
 
     # ------------------------------------------------------------------ the hook
     @property
@@ -134,6 +144,17 @@ class SafetyFilter:
             out[act] = self._filter(sim, state.positions[act], out[act], vmax, room, vel)
         self._count_held(state, u, out, act)
         return out
+
+    def filter_3d(
+        self, sim: Context, state: SimState, u: np.ndarray, climb: np.ndarray,
+        bounds: tuple[np.ndarray, np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Altitude missions with ``vertical_separation``: the safe (command (n, 2), climb
+        rate (n,)), the climb within ``bounds`` (lo, hi)
+        (:func:`dfswarm.sim.safety_vertical.filter_3d`)."""
+        from .safety_vertical import filter_3d
+
+        return filter_3d(self, sim, state, u, climb, bounds)
 
     def _filter(self, sim, p, ud, vmax, room, vel) -> np.ndarray:
         dt, cfg = sim.dt, self.config

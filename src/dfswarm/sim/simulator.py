@@ -353,8 +353,16 @@ class Simulator(MissionEdits):
             idx, cmd = self._parse_command(state, command)
             u[idx] = cmd
             mode[idx] = Mode.EXTERNAL
+        climb = None
+        if state.altitudes is not None and ev.climb is not None:
+            climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
         if self.safety is not None:
-            u = self.safety(self.context, state, u)
+            if climb is not None and getattr(self.safety, "vertical", False):
+                u, climb = self.safety.filter_3d(  # type: ignore[attr-defined]
+                    self.context, state, u, climb, self._climb_bounds(state, ev.members)
+                )
+            else:
+                u = self.safety(self.context, state, u)
         act = state.active
         if not np.isfinite(u[act]).all():
             bad = int(np.flatnonzero(act & ~np.isfinite(u).all(axis=1))[0])
@@ -373,9 +381,8 @@ class Simulator(MissionEdits):
             raise SimulationError(state.step, state.time, "a position")
         k = state.step + 1
         changes: dict[str, Any] = {}
-        if state.altitudes is not None and ev.climb is not None:
+        if state.altitudes is not None and climb is not None:
             z = np.array(state.altitudes)
-            climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
             for gi, ag in enumerate(ev.members):
                 if ag.size and self.groups[gi].altitudes is not None:
                     z[ag], _ = self.altitude_limits[gi].step(z[ag], climb[ag], self.dt)
@@ -390,6 +397,17 @@ class Simulator(MissionEdits):
             **changes,
         )
         return self._communicate(self._apply_due(nxt), state), StepInfo(ev, u, mode, {})
+
+    def _climb_bounds(self, state: SimState, members) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) per agent: the climb rates its vehicle allows this step (0 for a planar
+        group's agents and the inactive)."""
+        n = state.n_agents
+        lo, hi = np.zeros(n), np.zeros(n)
+        z = np.asarray(state.altitudes, float)
+        for gi, ag in enumerate(members):
+            if ag.size and self.groups[gi].altitudes is not None:
+                lo[ag], hi[ag] = self.altitude_limits[gi].rate_bounds(z[ag], self.dt)
+        return lo, hi
 
     def _communicate(self, state: SimState, before: SimState | None) -> SimState:
         """One communication round on the new poses (nothing with global knowledge)."""
