@@ -15,6 +15,7 @@ from scipy.spatial.distance import pdist
 import dfswarm as dfs
 from dfswarm.apps.cli import main
 from dfswarm.sim.safety import SafetyConfig
+from dfswarm.sim.safety_vertical import filter_3d
 
 D, H = 0.5, 0.4  # min_separation, vertical_separation
 ZMIN, ZMAX, CLIMB = 0.5, 2.0, 0.3
@@ -118,7 +119,7 @@ def test_a_closing_vertical_gap_is_kept_exactly(tmp_path, decay):
     for _ in range(40):
         u = np.zeros((2, 2))
         lo, hi = sim._climb_bounds(s, [np.arange(2)])
-        u2, w = sim.safety.filter_3d(sim.context, s, u, np.array([CLIMB, -CLIMB]), (lo, hi))
+        u2, w = filter_3d(sim.safety, sim.context, s, u, np.array([CLIMB, -CLIMB]), (lo, hi))
         np.testing.assert_array_equal(u2, u)  # nothing horizontal to change
         assert (w >= lo).all() and (w <= hi).all() and (np.abs(w) <= CLIMB).all()
         s = s.replace(altitudes=s.altitudes + sim.dt * w, step=s.step + 1)

@@ -121,7 +121,8 @@ class SafetyFilter:
         self._pairs = np.zeros((0, 2), dtype=np.int64)
         self._skip_small = 0
         self.qp_agents = 0  # agents in the last QP (0: no constraint could bind)
-        # altitude missions: the simulator calls filter_3d (command and climb rate) instead
+        # altitude missions: the simulator calls safety_vertical.filter_3d (command and climb
+        # rate) with this filter instead
         self.vertical = config.vertical_separation is not None
 
     # ------------------------------------------------------------------ the hook
@@ -144,17 +145,6 @@ class SafetyFilter:
             out[act] = self._filter(sim, state.positions[act], out[act], vmax, room, vel)
         self._count_held(state, u, out, act)
         return out
-
-    def filter_3d(
-        self, sim: Context, state: SimState, u: np.ndarray, climb: np.ndarray,
-        bounds: tuple[np.ndarray, np.ndarray],
-    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """Altitude missions with ``vertical_separation``: the safe (command (n, 2), climb
-        rate (n,)), the climb within ``bounds`` (lo, hi)
-        (:func:`dfswarm.sim.safety_vertical.filter_3d`)."""
-        from .safety_vertical import filter_3d
-
-        return filter_3d(self, sim, state, u, climb, bounds)
 
     def _filter(self, sim, p, ud, vmax, room, vel) -> np.ndarray:
         dt, cfg = sim.dt, self.config

@@ -43,12 +43,13 @@ if TYPE_CHECKING:
 
 
 def filter_3d(
-    flt: SafetyFilter, sim: Context, state: SimState, u: np.ndarray, climb: np.ndarray,
+    flt: SafetyFilter | Any, sim: Context, state: SimState, u: np.ndarray, climb: np.ndarray,
     bounds: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The safe (horizontal command (n, 2), climb rate (n,)): the smallest change keeping
     every pair d apart horizontally or h apart vertically, every zone and the domain at the
-    next step; ``bounds`` (lo, hi) (n,) are the climb rates the vehicles allow this step."""
+    next step; ``bounds`` (lo, hi) (n,) are the climb rates the vehicles allow this step.
+    ``flt``: the :class:`dfswarm.sim.safety.SafetyFilter` whose settings and memory it uses."""
     act = np.flatnonzero(state.active)
     out = np.array(u, dtype=float)
     w_out = np.zeros(len(out))

@@ -358,9 +358,10 @@ class Simulator(MissionEdits):
             climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
         if self.safety is not None:
             if climb is not None and getattr(self.safety, "vertical", False):
-                u, climb = self.safety.filter_3d(  # type: ignore[attr-defined]
-                    self.context, state, u, climb, self._climb_bounds(state, ev.members)
-                )
+                from .safety_vertical import filter_3d
+
+                bounds = self._climb_bounds(state, ev.members)
+                u, climb = filter_3d(self.safety, self.context, state, u, climb, bounds)
             else:
                 u = self.safety(self.context, state, u)
         act = state.active
