@@ -14,6 +14,7 @@ from scipy.spatial.distance import pdist
 
 import dfswarm as dfs
 from dfswarm.apps.cli import main
+from dfswarm.sim.altitude import climb_bounds
 from dfswarm.sim.safety import SafetyConfig
 from dfswarm.sim.safety_vertical import filter_3d
 
@@ -118,7 +119,7 @@ def test_a_closing_vertical_gap_is_kept_exactly(tmp_path, decay):
     hz = [abs(s.altitudes[1] - s.altitudes[0]) - H]
     for _ in range(40):
         u = np.zeros((2, 2))
-        lo, hi = sim._climb_bounds(s, [np.arange(2)])
+        lo, hi = climb_bounds(sim.groups, sim.altitude_limits, s, [np.arange(2)], sim.dt)
         u2, w = filter_3d(sim.safety, sim.context, s, u, np.array([CLIMB, -CLIMB]), (lo, hi))
         np.testing.assert_array_equal(u2, u)  # nothing horizontal to change
         assert (w >= lo).all() and (w <= hi).all() and (np.abs(w) <= CLIMB).all()

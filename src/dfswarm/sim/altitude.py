@@ -176,3 +176,18 @@ def climb_rates(
     driven = (mode == GRADIENT) | (mode == POTENTIAL)
     rate[~driven | (mode == BASELINE)] = 0.0
     return rate
+
+
+def climb_bounds(
+    groups: Sequence[AgentGroup], limits: Sequence[AltitudeLimits], state: Any,
+    members: Sequence[np.ndarray], dt: float,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(lo, hi) per agent: the climb rates its group's vehicle allows this step
+    (:meth:`AltitudeLimits.rate_bounds`; 0 for a planar group's agents and the inactive)."""
+    n = state.n_agents
+    lo, hi = np.zeros(n), np.zeros(n)
+    z = np.asarray(state.altitudes, float)
+    for gi, ag in enumerate(members):
+        if ag.size and groups[gi].altitudes is not None:
+            lo[ag], hi[ag] = limits[gi].rate_bounds(z[ag], dt)
+    return lo, hi

@@ -358,9 +358,10 @@ class Simulator(MissionEdits):
             climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
         if self.safety is not None:
             if climb is not None and getattr(self.safety, "vertical", False):
+                from .altitude import climb_bounds
                 from .safety_vertical import filter_3d
 
-                bounds = self._climb_bounds(state, ev.members)
+                bounds = climb_bounds(self.groups, self.altitude_limits, state, ev.members, self.dt)
                 u, climb = filter_3d(self.safety, self.context, state, u, climb, bounds)
             else:
                 u = self.safety(self.context, state, u)
@@ -398,17 +399,6 @@ class Simulator(MissionEdits):
             **changes,
         )
         return self._communicate(self._apply_due(nxt), state), StepInfo(ev, u, mode, {})
-
-    def _climb_bounds(self, state: SimState, members) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) per agent: the climb rates its vehicle allows this step (0 for a planar
-        group's agents and the inactive)."""
-        n = state.n_agents
-        lo, hi = np.zeros(n), np.zeros(n)
-        z = np.asarray(state.altitudes, float)
-        for gi, ag in enumerate(members):
-            if ag.size and self.groups[gi].altitudes is not None:
-                lo[ag], hi[ag] = self.altitude_limits[gi].rate_bounds(z[ag], self.dt)
-        return lo, hi
 
     def _communicate(self, state: SimState, before: SimState | None) -> SimState:
         """One communication round on the new poses (nothing with global knowledge)."""
