@@ -356,8 +356,20 @@ class Simulator(MissionEdits):
             idx, cmd, vz = parse_command(state, command)
             u[idx] = cmd
             mode[idx] = Mode.EXTERNAL
+        climb = None
+        if state.altitudes is not None and ev.climb is not None:
+            climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
+            if vz is not None:  # outside climb rates (vx, vy, vz commands)
+                climb[idx] = vz
         if self.safety is not None:
-            u = self.safety(self.context, state, u)
+            if climb is not None and getattr(self.safety, "vertical", False):
+                from .altitude import climb_bounds
+                from .safety_vertical import filter_3d
+
+                bounds = climb_bounds(self.groups, self.altitude_limits, state, ev.members, self.dt)
+                u, climb = filter_3d(self.safety, self.context, state, u, climb, bounds)
+            else:
+                u = self.safety(self.context, state, u)
         act = state.active
         if not np.isfinite(u[act]).all():
             bad = int(np.flatnonzero(act & ~np.isfinite(u).all(axis=1))[0])
@@ -376,11 +388,8 @@ class Simulator(MissionEdits):
             raise SimulationError(state.step, state.time, "a position")
         k = state.step + 1
         changes: dict[str, Any] = {}
-        if state.altitudes is not None and ev.climb is not None:
+        if state.altitudes is not None and climb is not None:
             z = np.array(state.altitudes)
-            climb = np.where(mode == Mode.EXTERNAL, 0.0, ev.climb)
-            if vz is not None:  # outside climb rates (vx, vy, vz commands)
-                climb[idx] = vz
             for gi, ag in enumerate(ev.members):
                 if ag.size and self.groups[gi].altitudes is not None:
                     z[ag], _ = self.altitude_limits[gi].step(z[ag], climb[ag], self.dt)
