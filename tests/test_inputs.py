@@ -203,6 +203,10 @@ PLACES: dict[tuple[str, str], tuple[str, dict]] = {
     ("LossesSpec", "start"): ("losses.start", {"losses": True}),
     ("SafetySpec", "min_separation"): ("safety.min_separation", {"safety": True}),
     ("SafetySpec", "hold_time"): ("safety.hold_time", {"safety": True}),
+    ("SafetySpec", "vertical_separation"): (
+        "safety.vertical_separation",
+        {"safety": True, "aerial": True},
+    ),
     ("ObstacleSpec", "center"): ("obstacles[0].center", {"obstacle": True, "x2": True}),
     ("ObstacleSpec", "radius"): ("obstacles[0].radius", {"obstacle": True}),
     ("ObstacleSpec", "vertices"): ("obstacles[1].vertices[0][1]", {"obstacle": True}),

@@ -172,11 +172,14 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
         m.Knowledge(7, 1, 0, 0.0, [m.PoseEntry(1, 0.0, 0.0, 0.0, 2.0)]),
     ]
     nan_twist = m.Twist(m.Vector3(math.nan, 0, 0), m.Vector3(0, 0, 0))
-    for _ in range(3):
+    # sent again at ten world steps, mission time 1.0 to 2.5 s, so that a reader that matched
+    # the observer late (DDS discovery) still gets some of them
+    for k in range(10):
         for b in bad:
             observer.publish(topics.knowledge, b)
         observer.publish(topics.cmd_vel_of(1), nan_twist)
-    _wait_status(status, lambda s: s.running and s.time > 2.5, drain=caught)
+        t_next = 1.0 + 0.15 * (k + 1)
+        _wait_status(status, lambda s, t=t_next: s.running and s.time > t, drain=caught)
     os.kill(ags[0].pid, signal.SIGKILL)
     killed = time.time()
     assert ags[0].wait(timeout=10) == -signal.SIGKILL
