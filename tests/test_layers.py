@@ -32,12 +32,6 @@ def _type_checking_nodes(tree: ast.AST) -> set[int]:
     return skip
 
 
-def _is_module(dotted: str) -> bool:
-    """Whether a dotted name (without the dfswarm prefix) is a module or package of dfswarm."""
-    p = PKG.joinpath(*dotted.split("."))
-    return p.with_suffix(".py").is_file() or (p / "__init__.py").is_file()
-
-
 def _imports(path: Path, *, typing_too: bool = True) -> list[str]:
     """Dotted names (within dfswarm, without the prefix) of every import in a module, however
     nested; ``typing_too=False`` leaves out those under ``if TYPE_CHECKING:``."""
@@ -57,12 +51,8 @@ def _imports(path: Path, *, typing_too: bool = True) -> list[str]:
                 continue
             up = pkg[: len(pkg) - (node.level - 1)]
             mod = ".".join([*up, *(node.module.split(".") if node.module else [])])
-            names = [f"{mod}.{a.name}" if mod else a.name for a in node.names]
-            # `from . import kernel` imports the submodule; the package itself only where a
-            # name is not a submodule (then it is read from the package's __init__)
-            if mod and not all(_is_module(n) for n in names):
-                out.append(mod)
-            out += names
+            out += [mod] if mod else []
+            out += [f"{mod}.{a.name}" if mod else a.name for a in node.names]
         elif isinstance(node, ast.Import):
             out += [a.name.removeprefix("dfswarm.") for a in node.names
                     if a.name.startswith("dfswarm.")]  # fmt: skip

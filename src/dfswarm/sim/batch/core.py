@@ -25,8 +25,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+import dfswarm.sim.batch.kernel as K  # the module, not the package: no cycle through __init__
+
 from ...core.fieldpass import tiles_of
-from . import kernel as K
 
 if TYPE_CHECKING:
     from ..scenario import Scenario
