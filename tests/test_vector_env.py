@@ -43,12 +43,18 @@ def test_every_copy_is_swarmenv_on_its_mission() -> None:
     rng = np.random.default_rng(1)
     for _ in range(8):
         act = rng.uniform(-25, 25, (3, 5, 2)).clip(-20, 20).astype(np.float32)
-        obs, rew, term, trunc, _ = env.step(act)
-        for b, s in enumerate(singles):
-            o, r, te, tr, _ = s.step(act[b])
-            assert_obs_equal(obs, b, o)
-            assert abs(rew[b] - r) <= 1e-5 * max(1.0, abs(r))
-            assert (term[b], trunc[b]) == (te, tr)
+        obs = step_alike(env, singles, act)
+
+
+def step_alike(env, singles, act):
+    """One step of the batch and of each copy alone: the same observations, rewards and ends."""
+    obs, rew, term, trunc, _ = env.step(act)
+    for b, s in enumerate(singles):
+        o, r, te, tr, _ = s.step(act[b])
+        assert_obs_equal(obs, b, o)
+        assert abs(rew[b] - r) <= 1e-5 * max(1.0, abs(r))
+        assert (term[b], trunc[b]) == (te, tr)
+    return obs
 
 
 def test_one_copy_passes_gymnasiums_checker_and_spaces_agree() -> None:
@@ -174,11 +180,5 @@ def test_copies_with_other_vehicles_are_swarmenv(vehicle: str) -> None:
         assert_obs_equal(obs, b, s.reset()[0])
     rng = np.random.default_rng(2)
     for _ in range(6):
-        act = rng.uniform(-3, 3, (2, 5, 2)).astype(np.float32)
-        obs, rew, term, trunc, _ = env.step(act)
-        for b, s in enumerate(singles):
-            o, r, te, tr, _ = s.step(act[b])
-            assert_obs_equal(obs, b, o)
-            assert abs(rew[b] - r) <= 1e-5 * max(1.0, abs(r))
-            assert (term[b], trunc[b]) == (te, tr)
+        obs = step_alike(env, singles, rng.uniform(-3, 3, (2, 5, 2)).astype(np.float32))
     assert np.abs(obs["velocity"]).max() > 0 and np.ptp(obs["heading"][..., 1]) > 0
