@@ -281,6 +281,15 @@ class Simulator(MissionEdits):
         g = state.group[act]
         return [act[g == gi] for gi in range(len(self.groups))]
 
+    def _bind_slots(self, slots: list, state: SimState) -> None:
+        """Bind ``slots``; with altitudes, each DF taken at its agent's altitude."""
+        if state.altitudes is None:
+            self.engine.bind(slots)
+            return
+        from .altitude import planar_slots
+
+        self.engine.bind(planar_slots(slots, state.altitudes, min(self.grid.dx, self.grid.dy)))
+
     def _bind(self, state: SimState) -> None:
         """Tell the engine who serves which task with which DF (only when that changed)."""
         key = (state.status.tobytes(), id(state.taskmaps), id(state.primary), self.version,
@@ -294,10 +303,7 @@ class Simulator(MissionEdits):
             and b[0][:4] == key[:4]
             and b[1] is state.taskmaps
         ):  # only the altitudes changed: the same slots, new members
-            from .altitude import planar_slots
-
-            h = min(self.grid.dx, self.grid.dy)
-            self.engine.bind(planar_slots(self._slots, state.altitudes, h))
+            self._bind_slots(self._slots, state)
             self._bound = (key, state.taskmaps)
             return
         sc = self.scenario
@@ -306,13 +312,8 @@ class Simulator(MissionEdits):
         for a in np.flatnonzero(state.active):
             grp = self.groups[state.group[a]]
             slots += scn.slots_for(int(a), grp, state.taskmaps[a], state.primary[a])
-        if state.altitudes is not None:
-            from .altitude import planar_slots
-
-            self._slots = slots
-            self.engine.bind(planar_slots(slots, state.altitudes, min(self.grid.dx, self.grid.dy)))
-        else:
-            self.engine.bind(slots)
+        self._slots = slots
+        self._bind_slots(slots, state)
         serving = np.zeros((state.n_agents, len(self.tasks)), dtype=bool)
         for s in slots:
             serving[s.agent, s.task] = True
