@@ -215,10 +215,15 @@ def test_a_lost_scheduler_stops_the_sweep_and_the_same_command_finishes_it(
     assert lost == f"lost the Dask scheduler {address}; waiting up to 3 s for it to return"
     assert error == (f"error: lost the Dask scheduler {address}, not back within 3 s: "
                      f"{k} of {N} runs done, {N - k} left; to resume: {resume}")  # fmt: skip
-    assert re.fullmatch(rf"Dask's log: \d+ lines in {re.escape(str(out))}/dask\.log \(.*\)",
+    said = re.fullmatch(rf"Dask's log: (\d+) lines in {re.escape(str(out))}/dask\.log \(.*\)",
                         summary)  # fmt: skip
+    assert said, summary
     assert "CancelledError" not in "\n".join([*run.err[:-1]])  # but as Dask's last words
-    assert "Traceback" in (out / "dask.log").read_text()  # Dask's own, kept out of the terminal
+    # Dask's own complaints (which ones depends on timing: a traceback or only "failed to
+    # reconnect") are kept out of the terminal, in the log the summary names
+    # (the workers' stderr may be appended to it too: not counted)
+    log = (out / "dask.log").read_text()
+    assert int(said[1]) >= 1 and " - distributed." in log
     assert not (out / "table.parquet").exists()
     # the run that failed by itself is among the results, recorded as failed
     (failed,) = [r for r in done.values() if r["status"] == "failed"]
