@@ -6,12 +6,19 @@ in the left 40 % of Q, half the agents near a target and half in the right half 
 ``Simulator.step`` (fields, what each agent knows, laws, motion, the communication round).
 Every case starts from the same state; the first steps compile and fill the tables, then the
 median of ``--reps`` steps is reported, and its ratio to the global step measured in the same
-run. Usage: ``python benchmarks/bench_communication.py [--n 1000] [--reps 5] [--json out]``.
+run. With ``--accuracy A`` each decentralised case is also stepped with ``[communication]
+accuracy = A`` (the potential field's corrections on a coarser grid away from each agent), and
+the per-agent error of that potential field against the exact method is measured at the exact
+run's last state (max over the agents on the potential field of |u − u_exact|, over the largest
+|u_exact|; and the largest change of the ``estimate_error`` probe).
+Usage: ``python benchmarks/bench_communication.py [--n 1000] [--reps 5] [--accuracy 0.02]
+[--json out]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
@@ -22,7 +29,7 @@ import numpy as np
 import dfswarm as dfs
 from dfswarm.apps.bench import paper_case
 from dfswarm.apps.bench_table import processor_name
-from dfswarm.sim.information import Communication
+from dfswarm.sim.information import Communication, knowledge_model
 
 
 def scenario(n: int, comm: Communication | None) -> dfs.Scenario:
@@ -50,7 +57,22 @@ def time_steps(sc: dfs.Scenario, reps: int, warm: int = 2) -> dict:
     if view is not None:  # the per-agent corrections the potential field needed
         splats = int(view.splats(0, np.flatnonzero(ev.mode == 1), None)[1][-1])
     return {"median_s": statistics.median(times), "min_s": min(times), "pf_agents": pf,
-            "pf_splats": splats}  # fmt: skip
+            "pf_splats": splats, "_at": (sim, s, ev)}  # fmt: skip
+
+
+def accuracy_error(at, comm: Communication) -> tuple[float, float]:
+    """(potential-field error, estimate_error change) of ``comm`` against the exact method,
+    at the exact run's last state, for its agents on the potential field."""
+    sim, s, ev = at
+    agents = np.flatnonzero(ev.mode == 1)
+    exact = ev.informed
+    approx = knowledge_model(comm).fields(exact.fs, s)
+    law = sim.laws[0].potential if hasattr(sim.laws[0], "potential") else sim.laws[0]
+    gpf, gd = law.gamma_pf, law.gamma_d
+    want, got = exact.potential(agents, gpf, gd), approx.potential(agents, gpf, gd)
+    err = float(np.linalg.norm(got - want, axis=1).max() / np.linalg.norm(want, axis=1).max())
+    est = float(np.nanmax(np.abs(approx.estimate_error() - exact.estimate_error())))
+    return err, est
 
 
 def machine() -> str:
@@ -78,6 +100,8 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--json", default=None)
     ap.add_argument("--only", default=None, help="comma-separated case names")
+    ap.add_argument("--accuracy", type=float, default=None,
+                    help="also step each decentralised case with this accuracy")  # fmt: skip
     a = ap.parse_args()
     rows = []
     ref = None
@@ -85,17 +109,31 @@ def main() -> None:
         if a.only and name != "global" and name not in a.only.split(","):
             continue
         r = time_steps(scenario(a.n, comm), a.reps)
+        at = r.pop("_at")
         ref = r["median_s"] if ref is None else ref
         r.update(name=name, ratio=r["median_s"] / ref)
         rows.append(r)
-        print(f"{name:16s} {r['median_s'] * 1e3:9.1f} ms  {r['ratio']:6.2f}x  (min "
+        print(f"{name:22s} {r['median_s'] * 1e3:9.1f} ms  {r['ratio']:6.2f}x  (min "
               f"{r['min_s'] * 1e3:.1f} ms, {r['pf_agents']} agents on the potential field, "
               f"{r['pf_splats']} DF corrections)",
               flush=True)  # fmt: skip
+        if a.accuracy is None or comm is None or comm.is_global:
+            continue
+        fast = dataclasses.replace(comm, accuracy=a.accuracy)
+        q = time_steps(scenario(a.n, fast), a.reps)
+        q.pop("_at")
+        err, est = accuracy_error(at, fast)
+        q.update(name=f"{name} accuracy={a.accuracy:g}", ratio=q["median_s"] / ref,
+                 speedup=r["median_s"] / q["median_s"], pf_error=err,
+                 estimate_error_change=est)  # fmt: skip
+        rows.append(q)
+        print(f"{q['name']:22s} {q['median_s'] * 1e3:9.1f} ms  {q['ratio']:6.2f}x  "
+              f"({q['speedup']:.1f}x faster than exact; potential-field error {err:.1e} of "
+              f"the largest, estimate_error changed by {est:.1e})", flush=True)  # fmt: skip
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"n": a.n, "reps": a.reps, "machine": machine(), "rows": rows}, f,
-                      indent=1)  # fmt: skip
+            json.dump({"n": a.n, "reps": a.reps, "accuracy": a.accuracy, "machine": machine(),
+                       "rows": rows}, f, indent=1)  # fmt: skip
 
 
 if __name__ == "__main__":

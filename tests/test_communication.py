@@ -192,6 +192,9 @@ def test_estimate_error_matches_a_dense_computation():
         ({"loss": 1.5}, "communication.loss"),
         ({"delay": 1.5}, "communication.delay"),
         ({"knowledge": "gosip"}, "communication.knowledge"),
+        ({"accuracy": -0.01}, "communication.accuracy"),
+        ({"accuracy": 0.6}, "communication.accuracy"),
+        ({"accuracy": math.nan}, "communication.accuracy"),
     ],
 )
 def test_bad_settings_are_refused_in_python(kw, msg):
@@ -240,6 +243,9 @@ def _write(tmp_path, comm):
         ("delay = 1.5", "communication.delay"),
         ('knowledge = "gosip"', "communication.knowledge"),
         ("latency = 1", "communication.latency"),
+        ("accuracy = -0.01", "communication.accuracy"),
+        ("accuracy = 0.75", "communication.accuracy"),
+        ('accuracy = "high"', "communication.accuracy"),
     ],
 )
 def test_bad_communication_is_one_line_exit_2_nothing_written(tmp_path, line, key):
@@ -359,7 +365,7 @@ def test_gossip_merge_equals_comparing_every_pair(t, n, links, variant):
 
 @pytest.mark.parametrize("spread", [0.3, 4.0])  # overlapping splats (one box), far apart
 def test_pf_correction_equals_a_dense_sum(spread):
-    from dfswarm.core.estimate import footprint_tables, pf_correction
+    from dfswarm.core.estimate import ALL_CELLS, footprint_tables, pf_correction
 
     g = dfs.Grid(BOX, 0.1)
     X, Y = g.mesh()
@@ -375,7 +381,8 @@ def test_pf_correction_equals_a_dense_sum(spread):
     gpf, gd = 0.7, 1e-3
     out = np.zeros((2, 3))
     pf_correction(p, ptr, sp, *footprint_tables([FP], 0.1), base, true_e, dstar, np.empty((0, 0)),
-                  g.cell_area, g.origin[0], g.origin[1], g.dx, g.dy, gpf, gd, out)  # fmt: skip
+                  g.cell_area, g.origin[0], g.origin[1], g.dx, g.dy, gpf, gd, ALL_CELLS,
+                  out)  # fmt: skip
     delta = sum(s * FP.evaluate(X - x, Y - y)[0] for _, x, y, _, s in sp)
     cells = (delta != 0) & (dstar > 0)
     est, b0 = np.maximum(0.0, base + delta), np.maximum(0.0, base)
@@ -390,7 +397,7 @@ def test_pf_correction_equals_a_dense_sum(spread):
 
 
 def test_correction_kernels_give_the_same_bits_on_one_thread_and_in_parallel():
-    from dfswarm.core.estimate import footprint_tables, local_corrected, pf_correction
+    from dfswarm.core.estimate import ALL_CELLS, footprint_tables, local_corrected, pf_correction
 
     g = dfs.Grid(BOX, 0.1)
     X, Y = g.mesh()
@@ -424,6 +431,7 @@ def test_correction_kernels_give_the_same_bits_on_one_thread_and_in_parallel():
             *geo,
             0.7,
             1e-3,
+            ALL_CELLS,
             pf,
         )
         getattr(local_corrected, variant)(

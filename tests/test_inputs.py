@@ -212,7 +212,7 @@ PLACES: dict[tuple[str, str], tuple[str, dict]] = {
     ("ObstacleSpec", "vertices"): ("obstacles[1].vertices[0][1]", {"obstacle": True}),
     **{
         ("CommunicationSpec", k): (f"communication.{k}", {"comm": True})
-        for k in ("range", "delay", "period", "max_age", "seed")
+        for k in ("range", "delay", "period", "max_age", "seed", "accuracy")
     },
 }
 

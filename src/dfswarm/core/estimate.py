@@ -165,12 +165,18 @@ def _local_block(own_kind, own_prm, own_ras, pos, th, ptr, splats, kinds, prms, 
 @_PAR
 def pf_correction(
     pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma, area,
-    x0, y0, dx, dy, gpf, gd, out,
+    x0, y0, dx, dy, gpf, gd, part, out,
 ):  # fmt: skip
     """out[a, 0:2] += Σ_q K(q − p_a)·(max(0, B + Δ_a) − max(0, B))·σΔA over the cells where
     D* > 0 that the splats of agent a touch (Δ_a: their sum); out[a, 2] += Σ_q over the same
     cells of |max(0, B + Δ_a) − max(0, E)| − |max(0, B) − max(0, E)| (the change of the
-    estimate's L1 error, ``E`` the true error). In parallel over blocks of agents."""
+    estimate's L1 error, ``E`` the true error). In parallel over blocks of agents.
+
+    ``part`` = (ρ², near, c, bx0, by0, bdx, bdy) splits the cells between two calls (the
+    coarse corrections, :mod:`dfswarm.core.coarse`): a cell counts when its block (cell
+    (i, j) is in block (i // c, j // c) of the grid (bx0, by0, bdx, bdy)) has its centre
+    nearer than ρ to the agent (near = 1) or not (near = 0); ρ² = 0 (:data:`ALL_CELLS`):
+    every cell, as the exact method."""
     nx, ny = base.shape
     weighted = sigma.size > 0
     nblk, bounds = _blocks(pos.shape[0], SCRATCH_BLOCKS)
@@ -181,19 +187,24 @@ def pf_correction(
         lo, hi = np.empty(nx, dtype=np.int64), np.empty(nx, dtype=np.int64)
         frag = np.empty(nx, dtype=np.bool_)
         _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar,
-                  sigma, weighted, area, x0, y0, dx, dy, gpf, gd, gpf * gpf, out, delta,
+                  sigma, weighted, area, x0, y0, dx, dy, gpf, gd, gpf * gpf, part, out, delta,
                   owner, order, lo, hi, frag, bounds[blk], bounds[blk + 1])  # fmt: skip
 
 
 @nb.njit(**_JIT)
 def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, dstar, sigma,
-              weighted, area, x0, y0, dx, dy, gpf, gd, g2, out, delta, owner, order, lo, hi,
-              frag, a0, a1):  # fmt: skip
+              weighted, area, x0, y0, dx, dy, gpf, gd, g2, part, out, delta, owner, order, lo,
+              hi, frag, a0, a1):  # fmt: skip
     """:func:`pf_correction` for agents a0 … a1 − 1 (``delta``: a zero scratch grid, left
     zero; ``owner``, ``order``, ``lo``, ``hi``, ``frag``: scratch)."""
     nx, ny = base.shape
+    near = part[0] > 0.0 and part[1] > 0.0
     for a in range(a0, a1):
         px, py = pos[a, 0], pos[a, 1]
+        if near:  # only the cells of the blocks near the agent: splat there alone
+            reach = math.sqrt(part[0]) + 0.75 * (part[5] + part[6])  # (a block's half diagonal)
+            ni0, ni1 = _span(px, reach, x0, dx, nx)
+            nj0, nj1 = _span(py, reach, y0, dy, ny)
         # the splats' union, bounded by a box: visited once when it holds a quarter of the
         # cells of the splats' windows together or fewer (DFs piled up: sorting the union is
         # then cheaper than rescanning each window), else window by window (the same cells
@@ -204,15 +215,17 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
             prm = prms[int(sp[0])]
             i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
             j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+            if near:
+                i0, i1, j0, j1 = max(i0, ni0), min(i1, ni1), max(j0, nj0), min(j1, nj1)
             _add_splat(kinds, prms, ras, ras_shape, sp, x0, y0, dx, dy, i0, i1, j0, j1, delta)
             if i1 > i0 and j1 > j0:
                 bi0, bi1, bj0, bj1 = min(bi0, i0), max(bi1, i1), min(bj0, j0), max(bj1, j1)
                 cells += (i1 - i0) * (j1 - j0)
         ux = uy = l1 = 0.0
-        if bi1 > bi0 and 4 * (bi1 - bi0) * (bj1 - bj0) <= cells:
+        if not near and bi1 > bi0 and 4 * (bi1 - bi0) * (bj1 - bj0) <= cells:
             ux, uy, l1 = _pf_union(ptr[a], ptr[a + 1], splats, prms, delta, owner, order, lo,
                                    hi, frag, base, true_error, dstar, sigma, weighted, area,
-                                   x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
+                                   x0, y0, dx, dy, px, py, gpf, gd, g2, part, bi0, bi1, bj0,
                                    bj1)  # fmt: skip
         else:
             for k in range(ptr[a], ptr[a + 1]):
@@ -220,9 +233,11 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
                 prm = prms[int(sp[0])]
                 i0, i1 = _span(sp[1], prm[3], x0, dx, nx)
                 j0, j1 = _span(sp[2], prm[3], y0, dy, ny)
+                if near:
+                    i0, i1, j0, j1 = max(i0, ni0), min(i1, ni1), max(j0, nj0), min(j1, nj1)
                 ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area,
-                                       x0, y0, dx, dy, px, py, gpf, gd, g2, i0, i1, j0, j1,
-                                       ux, uy, l1)  # fmt: skip
+                                       x0, y0, dx, dy, px, py, gpf, gd, g2, part, i0, i1, j0,
+                                       j1, ux, uy, l1)  # fmt: skip
         out[a, 0] += ux
         out[a, 1] += uy
         out[a, 2] += l1
@@ -230,7 +245,7 @@ def _pf_block(pos, ptr, splats, kinds, prms, ras, ras_shape, base, true_error, d
 
 @nb.njit(**_JIT)
 def _pf_union(k0, k1, splats, prms, delta, owner, order, lo, hi, frag, base, true_error, dstar,
-              sigma, weighted, area, x0, y0, dx, dy, px, py, gpf, gd, g2, bi0, bi1, bj0,
+              sigma, weighted, area, x0, y0, dx, dy, px, py, gpf, gd, g2, part, bi0, bi1, bj0,
               bj1):  # fmt: skip
     """:func:`_pf_cells` over the splats' union (in the box [bi0, bi1) × [bj0, bj1)), in the
     order of the footprint-by-footprint pass — each cell under the first splat whose window
@@ -285,16 +300,18 @@ def _pf_union(k0, k1, splats, prms, delta, owner, order, lo, hi, frag, base, tru
     for t in range(start[k1 - k0]):  # the total (the last entry is never advanced)
         i, j = order[t] // ny, order[t] % ny
         ux, uy, l1 = _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0,
-                               dx, dy, px, py, gpf, gd, g2, i, i + 1, j, j + 1, ux, uy,
+                               dx, dy, px, py, gpf, gd, g2, part, i, i + 1, j, j + 1, ux, uy,
                                l1)  # fmt: skip
     return ux, uy, l1
 
 
 @nb.njit(**_JIT)
 def _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0, dx, dy, px, py,
-              gpf, gd, g2, i0, i1, j0, j1, ux, uy, l1):  # fmt: skip
+              gpf, gd, g2, part, i0, i1, j0, j1, ux, uy, l1):  # fmt: skip
     """:func:`pf_correction`'s sums over the cells of [i0, i1) × [j0, j1) that the splats
-    touched (delta ≠ 0), each reset to 0 as it is counted (so counted once)."""
+    touched (delta ≠ 0), each reset to 0 as it is counted (so counted once); with ``part``,
+    only those of its half."""
+    split = part[0] > 0.0
     for i in range(i0, i1):
         for j in range(j0, j1):
             dl = delta[i, j]
@@ -302,6 +319,8 @@ def _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0, dx,
                 continue
             delta[i, j] = 0.0
             if dstar[i, j] <= 0.0:
+                continue
+            if split and _is_near(part, i, j, px, py) != (part[1] > 0.0):
                 continue
             b = base[i, j]
             est = max(0.0, b + dl)
@@ -316,6 +335,18 @@ def _pf_cells(delta, base, true_error, dstar, sigma, weighted, area, x0, y0, dx,
                 ux += c * ox
                 uy += c * oy
     return ux, uy, l1
+
+
+@nb.njit(**_JIT)
+def _is_near(part, i, j, px, py):
+    """Whether cell (i, j)'s block has its centre nearer than ρ to (px, py) (see ``part``)."""
+    c = int(part[2])
+    bx = part[3] + (i // c) * part[5] - px
+    by = part[4] + (j // c) * part[6] - py
+    return bx * bx + by * by < part[0]
+
+
+ALL_CELLS = np.zeros(7)  # pf_correction's ``part`` for the exact method: every cell
 
 
 def footprint_tables(footprints, spacing: float):

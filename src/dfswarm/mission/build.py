@@ -155,7 +155,8 @@ class Builder(FileInputs, SafetyInputs, AerialInputs):
             return None
         inf = math.inf
         return Communication(c.knowledge, inf if c.range is None else c.range, c.loss, c.delay,
-                             c.period, inf if c.max_age is None else c.max_age, c.seed)  # fmt: skip
+                             c.period, inf if c.max_age is None else c.max_age, c.seed,
+                             c.accuracy)  # fmt: skip
 
     def _grid(self) -> Grid:
         d = self.spec.domain

@@ -323,6 +323,8 @@ class _Dump:
         if math.isfinite(c.max_age):
             d["max_age"] = _num(c.max_age)
         d["seed"] = int(c.seed)
+        if c.accuracy > 0:
+            d["accuracy"] = _num(c.accuracy)
         return d
 
     def _safety(self, s: Any, doc: dict[str, Any]) -> None:

@@ -34,6 +34,7 @@ from pydantic_core import PydanticCustomError
 
 from ..core import altitude as _altitude  # noqa: F401  (registers camera, scale_with_altitude)
 from ..core import limits
+from ..sim.communication import MAX_ACCURACY
 
 if TYPE_CHECKING:
     from ..core.params import Param
@@ -166,6 +167,8 @@ Velocity = Annotated[
 Interval = Annotated[list[Coordinate], _exactly(2, "[min, max]"), _Items(2)]
 Bounds = Annotated[list[Interval], _exactly(2, "[[xmin, xmax], [ymin, ymax]]"), _Items(2)]
 WAYPOINT = Limit(ge=-MAX_EXTENT, le=MAX_EXTENT, why="times (s) and coordinates lie within ±1e12")
+# past half the coarse cells outgrow the footprints whose fields they sum
+ACCURACY = Limit(le=MAX_ACCURACY, why="a coarser grid than that misses the footprints it sums")
 Waypoint = Annotated[list[Annotated[float, WAYPOINT]], _exactly(3, "a row [t, x, y]"), _Items(3)]
 
 
@@ -592,6 +595,9 @@ class CommunicationSpec(_Table):
     """An entry older than this is forgotten (omitted: never) [s]."""
     seed: Seed = 0
     """Seed of the message losses."""
+    accuracy: Annotated[float, Field(ge=0), ACCURACY] = 0.0
+    """Neighbors and gossip: 0 is exact; a fraction such as 0.02 lets each agent's potential-field
+    correction err by about that much, computed on a coarser grid away from the agent."""
 
     @field_validator("knowledge")
     @classmethod

@@ -23,6 +23,7 @@ from ..core.registry import Registry
 if TYPE_CHECKING:
     from .state import SimState
 
+MAX_ACCURACY = 0.5  # the largest error accepted for the per-agent corrections (0: exact)
 KNOWLEDGE_NAMES = ("global", "neighbors", "gossip")  # the built-in knowledge models
 # name -> factory(Communication) -> knowledge model; filled by dfswarm.sim.information
 KNOWLEDGE: Registry[Any] = Registry("knowledge model")
@@ -32,7 +33,10 @@ ENTRY_BYTES = 36  # one table entry on the wire: agent id (int32), x, y, θ, sta
 @dataclass(frozen=True)
 class Communication:
     """How agents learn each other's poses (see the module's text). ``range`` in length units
-    (inf: everyone hears everyone), ``delay`` and ``period`` in steps, ``max_age`` in s."""
+    (inf: everyone hears everyone), ``delay`` and ``period`` in steps, ``max_age`` in s.
+    ``accuracy``: 0 (the default) computes every agent's estimate exactly; > 0 lets its
+    potential-field correction err by about that fraction, for speed
+    (:mod:`dfswarm.core.coarse`)."""
 
     knowledge: str = "global"
     range: float = math.inf
@@ -41,6 +45,7 @@ class Communication:
     period: int = 1
     max_age: float = math.inf
     seed: int = 0
+    accuracy: float = 0.0
 
     def __post_init__(self) -> None:
         if self.knowledge not in KNOWLEDGE and self.knowledge not in KNOWLEDGE_NAMES:
@@ -64,6 +69,10 @@ class Communication:
             )
         if not (self.max_age >= 0):
             raise ValueError(f"communication.max_age: must be >= 0 (got {self.max_age})")
+        if not (0.0 <= self.accuracy <= MAX_ACCURACY):
+            raise ValueError(
+                f"communication.accuracy: must be in [0, {MAX_ACCURACY}] (got {self.accuracy})"
+            )
 
     @property
     def is_global(self) -> bool:

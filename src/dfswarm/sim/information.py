@@ -170,7 +170,7 @@ class TableKnowledge:
         tables = state.extra.get(KEY)
         if tables is None:  # a state made elsewhere: what one round at this instant would give
             tables = communicate(self.comm, state, empty_tables(self.comm, state.n_agents))
-        return InformedFields(fs, tables, state)
+        return InformedFields(fs, tables, state, self.comm.accuracy)
 
 
 KNOWLEDGE.register("global", GlobalKnowledge)

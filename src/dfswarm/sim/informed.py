@@ -4,6 +4,11 @@ Agent i acts on Ê_i = D* − D_i − Σ_j D_j(p̂_j) over the agents it knows (
 :class:`InformedFields` answers the laws' questions (``local``, ``potential``) on Ê_i from the
 shared fields plus per-agent corrections (:mod:`dfswarm.core.estimate`): DF *splats* over the
 agents i knows wrongly or not at all, on the base (E or D*) that needs fewer of them.
+
+With ``[communication] accuracy`` > 0 the potential field's corrections are computed on a
+coarser grid away from the agent (:mod:`dfswarm.core.coarse`): the shared part of every
+answer and the local integrals stay exact; the corrections' error stays under the accuracy
+asked (measured, not proven).
 """
 
 from __future__ import annotations
@@ -13,6 +18,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .communication import Tables, fit_tables
+
+NEAR_BLOCKS = 2  # coarse corrections: the potential field's kernel is exact this many coarse
+# cells around the agent (it is steep there: ≈ 1/d² at the default γ_D)
 
 if TYPE_CHECKING:
     from ..core.binding import Local
@@ -33,7 +41,10 @@ class InformedFields:
     error = None  # no agent knows E: a law that reads it declares requires_global()
     descent_optional = False  # local(descent=False) computes the same as local()
 
-    def __init__(self, fs: FieldState, tables: Tables, state: SimState) -> None:
+    def __init__(
+        self, fs: FieldState, tables: Tables, state: SimState, accuracy: float = 0.0
+    ) -> None:
+        from ..core.coarse import coarsening
         from ..core.estimate import footprint_tables
         from ..core.estimate_lists import known_exact
         from ..core.jit import use_threads
@@ -48,7 +59,10 @@ class InformedFields:
         eng = fs.engine
         self._h = min(eng.grid.dx, eng.grid.dy)
         fps = [grp.footprint for grp in eng.groups]
-        self._fp_tables: Any = footprint_tables(fps, self._h) if fps else None
+        tables_: Any = footprint_tables(fps, self._h) if fps else None
+        self._fp_tables = tables_
+        # the corrections' coarsening factor (1: exact)
+        self.coarsening = coarsening(accuracy, tables_[0], tables_[1], self._h) if fps else 1
         self._cache: dict[tuple, Any] = {}
         n = len(fs.positions)
         t = self.tables
@@ -118,6 +132,30 @@ class InformedFields:
                            self.headings, r, self._cache[key], self._sat(k), g.origin[0],
                            g.origin[1], g.dx, g.dy)  # fmt: skip
 
+    # -------------------------------------------------------------- the coarse grid
+    def _frame(self, coarse: bool) -> tuple[float, float, float, float, float]:
+        """(x0, y0, dx, dy, cell area) of the grid the corrections are computed on."""
+        from ..core.coarse import coarse_frame
+
+        g = self.engine.grid
+        if not coarse:
+            return g.origin[0], g.origin[1], g.dx, g.dy, g.cell_area
+        c = self.coarsening
+        x0, y0, dx, dy = coarse_frame(g.origin[0], g.origin[1], g.dx, g.dy, c)
+        return x0, y0, dx, dy, c * c * g.cell_area
+
+    def _coarse(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Task k's (E, D*, σ) as block means on the coarse grid (σ empty: σ = 1)."""
+        from ..core.coarse import block_mean
+
+        key = ("coarse", k)
+        if key not in self._cache:
+            fs, c = self.fs, self.coarsening
+            sig = self.engine.sigma[k]
+            self._cache[key] = (block_mean(fs.error[k], c), block_mean(fs.desired[k], c),
+                                _sigma(None if sig is None else block_mean(sig, c)))  # fmt: skip
+        return self._cache[key]
+
     # -------------------------------------------------------------- the laws' questions
     def local(self, agents: np.ndarray, radius: float = 0.0, descent: bool = True) -> Local:
         """As :meth:`FieldState.local`, each agent on its own Ê_i (``descent`` is ignored:
@@ -164,27 +202,37 @@ class InformedFields:
 
     def _corrections(self, k: int, uniq_agents: np.ndarray, gamma_pf: float, gamma_d: float):
         """(base, out (n, 3)) for these agents of task k: PF and L1 corrections."""
-        from ..core.estimate import pf_correction
+        from ..core.estimate import ALL_CELLS, pf_correction
         from ..core.jit import use_threads
 
         fs, eng = self.fs, self.engine
-        g = eng.grid
         base, ptr, sp = self.splats(k, uniq_agents, None)
         out = np.zeros((len(uniq_agents), 3))
-        sig = _sigma(eng.sigma[k])
-        bases = (fs.error[k], fs.desired[k])
+        fine = (fs.error[k], fs.desired[k], _sigma(eng.sigma[k]), *self._frame(False))
+        # exact: every cell on the mission's grid; coarse: the blocks near the agent (where
+        # the kernel is steep) on the mission's grid, the others on the coarse grid
+        passes = [(fine, ALL_CELLS, 1.0)]
+        if self.coarsening > 1:
+            c = self.coarsening
+            cf = self._frame(True)
+            coarse, frame = (*self._coarse(k), *cf), cf[:4]
+            rho = NEAR_BLOCKS * max(frame[2], frame[3])
+            passes = [(fine, np.array([rho * rho, 1.0, c, *frame]), 1.0),
+                      (coarse, np.array([rho * rho, 0.0, 1.0, *frame]), float(c * c))]  # fmt: skip
         for b in (0, 1):
             pick = np.flatnonzero((base == b) & (np.diff(ptr) > 0))
             if pick.size == 0:
                 continue
             pp, ss = _subset(ptr, sp, pick)
-            o = np.zeros((pick.size, 3))
             use_threads(eng.threads, self._work(ss))
-            pf_correction(np.ascontiguousarray(self.positions[uniq_agents[pick]]), pp, ss,
-                          *self._fp_tables, np.ascontiguousarray(bases[b]), fs.error[k],
-                          fs.desired[k], sig, g.cell_area, g.origin[0], g.origin[1], g.dx,
-                          g.dy, float(gamma_pf), float(gamma_d), o)  # fmt: skip
-            out[pick] = o
+            for (E, D, sig, x0, y0, dx, dy, area), part, cells in passes:
+                o = np.zeros((pick.size, 3))
+                pf_correction(np.ascontiguousarray(self.positions[uniq_agents[pick]]), pp, ss,
+                              *self._fp_tables, np.ascontiguousarray((E, D)[b]), E, D, sig,
+                              area, x0, y0, dx, dy, float(gamma_pf), float(gamma_d), part,
+                              o)  # fmt: skip
+                o[:, 2] *= cells  # the L1 change: a sum of cells (a coarse one is c² of them)
+                out[pick] += o
         return base, out
 
     def _work(self, rows: np.ndarray) -> float:
