@@ -17,8 +17,8 @@ potential field stayed below 0.02·s/σ of the largest exact one in the swarm, a
 estimate's L1 error (the ``estimate_error`` probe) below ≈ 0.25·(s/σ)², for coarse cells of
 side s; ``c`` takes the side where the latter is 2/3 of ``accuracy``: s ≤ σ·√(accuracy/0.4).
 A disk or a raster has a sharp edge, whose cells are a fraction ≈ 2s/r of its area:
-s ≤ r·accuracy/2. ``tests/test_comm_accuracy.py`` and ``benchmarks/bench_decentralised.py``
-check the error against the exact method.
+s ≤ r·accuracy/2. ``tests/test_comm_accuracy.py`` and
+``benchmarks/bench_communication.py --accuracy`` check the error against the exact method.
 """
 
 from __future__ import annotations
