@@ -25,7 +25,7 @@ from ..sim.information import Communication
 from ..sim.laws import Law, make_law
 from ..sim.scenario import AgentGroup, Event, RandomLosses, Scenario
 from ..sim.simulator import MAX_STEPS
-from .build_aerial import AerialInputs
+from .build_aerial import AerialInputs, TerrainInput
 from .build_files import FileInputs, TableFiles
 from .build_safety import SafetyInputs
 from .geo import export_settings, frame_of
@@ -60,7 +60,7 @@ def _given(value: _T | None) -> _T:
     return value
 
 
-class Builder(FileInputs, SafetyInputs, AerialInputs):
+class Builder(FileInputs, SafetyInputs, AerialInputs, TerrainInput):
     """Builds the Scenario objects from a validated spec, checking what types cannot."""
 
     def __init__(self, spec: ScenarioSpec, source: str, base: Path) -> None:
@@ -98,6 +98,7 @@ class Builder(FileInputs, SafetyInputs, AerialInputs):
                 loc: Loc = ("tasks", k) if s.tasks is not None else ("agents",)
                 raise Invalid(loc, f"no agent group serves task {name!r}")
         safety = self._safety(groups, events)
+        terrain = self._terrain(any(g.altitudes is not None for g in groups))
         losses = None
         if s.losses is not None:
             losses = RandomLosses(s.losses.rate, s.losses.seed, s.losses.start)
@@ -122,6 +123,7 @@ class Builder(FileInputs, SafetyInputs, AerialInputs):
                 safety=safety,
                 geo=self._geo_attrs(groups, events),
                 controller=s.controller.gains(),
+                terrain=terrain,
             )
         except ValueError as exc:
             raise Invalid((), str(exc)) from None

@@ -1,11 +1,13 @@
 """A group's altitudes and vertical limits, built from a validated spec: ``[[agents]]
 altitudes`` and the ``min_altitude``, ``max_altitude``, ``max_climb_rate`` keys of
-``[agents.vehicle]`` (any model), checked against each other and against the group's DFs."""
+``[agents.vehicle]`` (any model), checked against each other and against the group's DFs;
+and the ground they fly over (``[domain] terrain``)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,6 +16,7 @@ from ..core.altitude import AltitudeFootprint
 from ..core.footprints import Footprint
 from ..core.limits import LENGTH
 from ..sim.altitude import ALTITUDE_KEYS, ALTITUDE_PARAMS, AltitudeLimits
+from ..sim.terrain import Terrain
 from .plugins import validate_params
 from .spec import AgentSpec, Invalid, Loc, _show
 
@@ -82,3 +85,61 @@ class AerialInputs:
                 loc, f"expected one number or {n} (one per agent) (got {len(values)} numbers)"
             )
         return np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy()
+
+
+class TerrainInput:
+    """``[domain] terrain``, mixed into :class:`dfswarm.mission.build.Builder` (needs
+    ``spec``, ``grid``, ``geo``, ``base`` and the file checks of ``FileInputs``)."""
+
+    spec: Any
+    grid: Any
+    geo: Any
+    base: Any
+
+    def _terrain(self, aerial: bool) -> Terrain | None:
+        """The ground under the mission (None without ``terrain``): a .npy with one elevation
+        per grid cell (row 0 at the top), or a GeoTIFF reprojected onto the grid."""
+        name = self.spec.domain.terrain
+        if name is None:
+            return None
+        loc: Loc = ("domain", "terrain")
+        if not aerial:
+            raise Invalid(loc, "only a mission whose agents have altitudes flies over terrain "
+                          "(give [[agents]] altitudes)")  # fmt: skip
+        from .geo_files import geotiff_on_grid, is_geotiff
+
+        g = self.grid
+        if is_geotiff(name):
+            if self.geo is None:
+                why = "a GeoTIFF terrain needs a mission on a map ([domain] crs or origin)"
+                raise Invalid(loc, f"{why}; else give a .npy with one elevation per grid cell")
+            img = geotiff_on_grid(name, None, "bilinear", self.geo, g, self.base, ("domain",),
+                                  key="terrain")  # fmt: skip
+            p = Path(name).expanduser()
+            name = str(p if p.is_absolute() else Path(self.base) / p)
+            if np.isnan(img).any():
+                gaps = int(np.isnan(img).sum())
+                raise Invalid(loc, f"{name} has no elevation for {gaps} of the grid's "
+                              f"{g.size} cells (nodata, or outside the file)")  # fmt: skip
+        elif Path(name).suffix.lower() == ".npy":
+            path = self._path(name, loc)  # type: ignore[attr-defined]
+            try:
+                arr = np.load(path, mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise Invalid(loc, f"cannot read {path}: {exc}") from None
+            if arr.dtype.kind not in "biuf":
+                raise Invalid(loc, f"{path} must hold real numbers (its dtype is {arr.dtype})")
+            if arr.shape != (g.ny, g.nx):
+                got = " x ".join(map(str, arr.shape)) or "a scalar"
+                raise Invalid(loc, f"{path} is {got}; the grid needs {g.ny} x {g.nx} (rows x "
+                              "columns: one elevation per cell, row 0 at the top)")  # fmt: skip
+            img = np.asarray(arr, dtype=float)
+            if not np.isfinite(img).all():
+                raise Invalid(loc, f"{path} holds values that are not finite")
+            name = str(path)
+        else:
+            raise Invalid(loc, f"must be a .npy (one elevation per grid cell) or a GeoTIFF "
+                          f"(.tif, on a map) (got {name!r})")  # fmt: skip
+        if (np.abs(img) > LENGTH.le).any():
+            raise Invalid(loc, f"elevations must lie within ±{LENGTH.le:g} ({LENGTH.why})")
+        return Terrain.from_image(g, img, name)

@@ -284,6 +284,10 @@ class _Dump:
             doc["domain"]["origin"] = [float(v) for v in geo["origin"]]
         elif geo.get("crs") is not None:  # every point is written in the CRS's metres
             doc["domain"]["crs"] = str(geo["crs"])
+        if getattr(sc, "terrain", None) is not None:  # on the grid, as the file gives it
+            file = self._file("terrain", "ground")
+            self.arrays[file] = sc.terrain.image()
+            doc["domain"]["terrain"] = file
         self._exports = _group_exports(sc)
         doc["footprints"] = self.footprints  # filled as groups and targets name theirs
         tasks = [self._task(k, t) for k, t in enumerate(sc.tasks)]

@@ -65,9 +65,35 @@ def _file(name: str, base: Path, loc: Loc) -> Path:
 def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: Loc) -> np.ndarray:
     """The GeoTIFF of region ``r`` on the mission grid, as an image (row 0 at the top, +y;
     nodata and cells outside the file are 0), times ``scale``."""
-    floc = (*loc, "file")
     assert r.file is not None
-    path = _file(r.file, base, floc)
+    floc = (*loc, "file")
+    dst = geotiff_on_grid(r.file, r.band, r.resampling, frame, grid, base, loc)
+    dst = np.where(np.isnan(dst), 0.0, dst)
+    if not np.isfinite(dst).all():
+        raise Invalid(floc, f"{r.file} holds infinite values on the domain")
+    if (dst < 0).any():
+        raise Invalid(
+            floc, f"{r.file} holds negative values on the domain (min {dst.min():g}): D* is >= 0"
+        )
+    return dst * (1.0 if r.scale is None else r.scale)
+
+
+def geotiff_on_grid(
+    name: str,
+    band: int | None,
+    resampling: str | None,
+    frame: GeoFrame,
+    grid: Grid,
+    base: Path,
+    loc: Loc,
+    key: str = "file",
+) -> np.ndarray:
+    """A GeoTIFF's band reprojected onto the mission grid with rasterio, as an image (row 0 at
+    the top, +y); NaN where it has no data (its nodata, or outside it). Refused in one line at
+    ``loc + (key,)``: a missing, foreign, damaged, CRS-less or too large file, one that does
+    not overlap the domain, a band it does not have."""
+    floc = (*loc, key)
+    path = _file(name, base, floc)
     rasterio = need("rasterio", floc)
     from affine import Affine
     from rasterio.crs import CRS
@@ -82,14 +108,14 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
             warnings.simplefilter("ignore")  # e.g. NotGeoreferencedWarning: checked just below
             with rasterio.open(path) as src:
                 if src.crs is None:
-                    raise Invalid(floc, f"{r.file} states no CRS: not a GeoTIFF that can be placed")
-                band = r.band or 1
+                    raise Invalid(floc, f"{name} states no CRS: not a GeoTIFF that can be placed")
+                band = band or 1
                 if band > src.count:
-                    raise Invalid((*loc, "band"), f"{r.file} has {src.count} band(s) (got {band})")
+                    raise Invalid((*loc, "band"), f"{name} has {src.count} band(s) (got {band})")
                 if src.width * src.height > limit:
                     raise Invalid(
                         floc,
-                        f"{r.file} is too large: {src.width} x {src.height} pixels (at most "
+                        f"{name} is too large: {src.width} x {src.height} pixels (at most "
                         f"{limit:,} for this {grid.nx} x {grid.ny} grid)",
                     )
                 dst_crs = CRS.from_wkt(frame.crs.to_wkt())
@@ -97,7 +123,7 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
                 if not (left < x1 and right > x0 and bottom < y1 and top > y0):
                     raise Invalid(
                         floc,
-                        f"{r.file} does not overlap the domain: it covers x {left:.6g} to "
+                        f"{name} does not overlap the domain: it covers x {left:.6g} to "
                         f"{right:.6g}, y {bottom:.6g} to {top:.6g} in the mission's CRS "
                         f"({src.crs.to_string() or 'its CRS'} transformed)",
                     )
@@ -111,20 +137,13 @@ def raster_values(r: RegionSpec, frame: GeoFrame, grid: Grid, base: Path, loc: L
                     dst_transform=Affine(grid.dx, 0.0, x0, 0.0, -grid.dy, y1),
                     dst_crs=dst_crs,
                     dst_nodata=np.nan,
-                    resampling=Resampling[r.resampling or "bilinear"],
+                    resampling=Resampling[resampling or "bilinear"],
                 )
     except Invalid:
         raise
     except Exception as exc:  # rasterio's and GDAL's errors: a truncated or foreign file
-        raise Invalid(floc, f"cannot read GeoTIFF {r.file}: {_one_line(exc)}") from None
-    dst = np.where(np.isnan(dst), 0.0, dst)
-    if not np.isfinite(dst).all():
-        raise Invalid(floc, f"{r.file} holds infinite values on the domain")
-    if (dst < 0).any():
-        raise Invalid(
-            floc, f"{r.file} holds negative values on the domain (min {dst.min():g}): D* is >= 0"
-        )
-    return dst * (1.0 if r.scale is None else r.scale)
+        raise Invalid(floc, f"cannot read GeoTIFF {name}: {_one_line(exc)}") from None
+    return dst
 
 
 # --------------------------------------------------------------------------- vector layers

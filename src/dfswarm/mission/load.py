@@ -68,8 +68,9 @@ def bundled_description(name: str) -> str:
 
 
 def data_files(data: Mapping[str, Any]) -> list[str]:
-    """The relative file names a parsed scenario reads (rasters of footprints and regions, σ
-    images), in file order, each once; absolute names are left out (they travel by themselves)."""
+    """The relative file names a parsed scenario reads (the terrain, rasters of footprints and
+    regions, σ images), in file order, each once; absolute names are left out (they travel by
+    themselves)."""
     names: list[str] = []
 
     def add(value: Any) -> None:
@@ -80,6 +81,9 @@ def data_files(data: Mapping[str, Any]) -> list[str]:
     def tables(value: Any) -> list[Mapping[str, Any]]:
         return [t for t in value if isinstance(t, Mapping)] if isinstance(value, list) else []
 
+    domain = data.get("domain")
+    if isinstance(domain, Mapping):
+        add(domain.get("terrain"))
     footprints = data.get("footprints")
     for fp in footprints.values() if isinstance(footprints, Mapping) else ():
         if isinstance(fp, Mapping):

@@ -201,6 +201,9 @@ class DomainSpec(_Table):
         Annotated[list[Annotated[float, Field(ge=-180, le=180)]], _exactly(2, "[lat, lon]")] | None
     ) = None
     """[lat, lon] (WGS 84) of a local tangent plane; bounds are metres east/north of it [deg]."""
+    terrain: Annotated[str, Field(min_length=1)] | None = None
+    """Aerial missions: the ground's elevation, a .npy (grid rows x columns, row 0 at the top)
+    or a GeoTIFF on a map; the agents' altitudes are heights above it [length]."""
 
 
 # --------------------------------------------------------------------------- plug-in tables
@@ -366,8 +369,8 @@ class AgentSpec(_Table):
     """This group's vehicle model and its limits (default: the single integrator)."""
     altitudes: Any = Field(None, json_schema_extra={"anyOf": [_ALTITUDE, _ALTITUDES]})
     # a number or one per agent: checked when the group is built
-    """Initial altitudes above take-off, one number or one per agent: the agents choose
-    their altitude (omitted: a planar group) [length]."""
+    """Initial altitudes above take-off (above the ground with [domain] terrain), one number or
+    one per agent: the agents choose their altitude (omitted: a planar group) [length]."""
     altitude_gain: Gain | None = None
     """Gain of the altitude descent ż = −gain ∂J/∂z (default: the law's gradient gain α)."""
     export: ExportSpec | None = None

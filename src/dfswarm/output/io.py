@@ -128,6 +128,9 @@ def summary(result: Result) -> dict[str, Any]:
         last = z.shape[0] - 1 - np.argmax(ok[::-1], axis=0)
         out["final_altitudes"] = [None if not ok[:, a].any() else float(z[last[a], a])
                                   for a in range(z.shape[1])]  # fmt: skip
+        ground = ground_elevation(result)
+        if ground is not None:  # the altitudes are heights above it
+            out["terrain"] = terrain_summary(result, ground)
     return _jsonable(out)
 
 
@@ -181,13 +184,45 @@ def communication_summary(result: Result) -> dict[str, Any] | None:
 
 
 # ------------------------------------------------------------------ NetCDF
+def ground_elevation(result: Result) -> np.ndarray | None:
+    """(T, N) the terrain's elevation under each agent at each sample (NaN before it joins),
+    for a mission over ``[domain] terrain``; None for any other."""
+    terrain = getattr(result.scenario, "terrain", None)
+    return None if terrain is None else terrain.at(result.positions)
+
+
+def terrain_summary(result: Result, ground: np.ndarray) -> dict[str, Any]:
+    """The ground under the run: its file, its range, and the largest vertical speed that
+    following it took (height change and ground change together, between samples)."""
+    terrain = result.scenario.terrain
+    assert result.altitudes is not None
+    climb = np.diff(result.altitudes + ground, axis=0) / np.diff(result.time)[:, None]
+    return {"file": terrain.source, "elevation_min": float(terrain.elevation.min()),
+            "elevation_max": float(terrain.elevation.max()),
+            "max_vertical_speed_m_s": float(np.nanmax(np.abs(climb), initial=0.0)),
+            "note": "altitudes are heights above the ground under each agent; above the "
+            "terrain's datum: ground_elevation + altitudes (trajectory.nc)"}  # fmt: skip
+
+
 def _altitude_var(result: Result, var, units: str) -> dict[str, Any]:
-    """The ``altitudes`` variable of an altitude mission (nothing for a planar one)."""
+    """The ``altitudes`` variable of an altitude mission (nothing for a planar one), and the
+    ``ground_elevation`` under the agents of one over terrain."""
     if result.altitudes is None:
         return {}
-    return {"altitudes": var(("time", "agent"), result.altitudes, "agent altitude", units,
-                             comment="above take-off (the ground at z = 0); NaN before an "
-                             "agent joins")}  # fmt: skip
+    ground = ground_elevation(result)
+    if ground is None:
+        return {"altitudes": var(("time", "agent"), result.altitudes, "agent altitude", units,
+                                 comment="above take-off (the ground at z = 0); NaN before an "
+                                 "agent joins")}  # fmt: skip
+    return {
+        "altitudes": var(("time", "agent"), result.altitudes, "agent altitude", units,
+                         comment="above the ground under the agent ([domain] terrain; the "
+                         "agents follow it); NaN before an agent joins"),
+        "ground_elevation": var(("time", "agent"), ground, "terrain elevation under the agent",
+                                units, comment="the mission's [domain] terrain, bilinear "
+                                "between its cells; above the terrain's datum an agent flies "
+                                "at ground_elevation + altitudes"),
+    }  # fmt: skip
 
 
 def to_dataset(result: Result) -> xr.Dataset:

@@ -132,6 +132,9 @@ class Scenario:
     # the [controller] gains: the law's own and any other law's the file gives (each law reads
     # those of its own law): what `dfswarm compare` gives each law it runs
     controller: Mapping[str, Any] = field(default_factory=dict)
+    # the ground under an aerial mission (a dfswarm.sim.terrain.Terrain): the agents' altitudes
+    # are heights above it; it changes no step, only what the recording and exports call altitude
+    terrain: Any = None
 
     def __post_init__(self) -> None:
         from .laws import law_settings
@@ -155,6 +158,14 @@ class Scenario:
         names = [t.name for t in self.tasks]
         if len(set(names)) != len(names):
             raise ValueError(f"task names must be distinct (got {names})")
+        if self.terrain is not None:
+            if self.terrain.grid != self.grid:
+                raise ValueError("terrain: its grid is not the scenario's")
+            if self.initial_altitudes is None:
+                raise ValueError(
+                    "terrain: only a mission whose agents have altitudes flies over it "
+                    "(give [[agents]] altitudes)"
+                )
 
     # ------------------------------------------------------------ agents
     @property

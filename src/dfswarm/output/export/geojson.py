@@ -36,7 +36,7 @@ def features(run: RunData) -> list[dict[str, Any]]:
             continue
         xy = run.positions[samples, a]
         lon, lat = run.to_lonlat(xy[:, 0], xy[:, 1])
-        alt, reference = run.altitude(a, samples)
+        alt, reference = run.elevation(a, samples)
         coords = np.column_stack([lon, lat, alt])
         if len(coords) == 1:  # a LineString needs two positions
             coords = np.vstack([coords, coords])

@@ -22,6 +22,7 @@ from .run import RunData, need
 NAV_WAYPOINT, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 20, 21, 22
 DO_CHANGE_SPEED = 178
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
+FRAME_GLOBAL_TERRAIN_ALT = 10  # MAV_FRAME: altitude above the terrain (the vehicle follows it)
 NAN = float("nan")
 
 
@@ -95,7 +96,7 @@ def plan_for(run: RunData, agent: int) -> Plan | None:
     alt, reference = run.altitude(agent, samples[kept])
     lon, lat = run.to_lonlat(xy[kept, 0], xy[kept, 1])
     speed = float(run.setting("speed", agent))
-    rel = FRAME_GLOBAL_RELATIVE_ALT
+    rel = FRAME_GLOBAL_TERRAIN_ALT if run.above_terrain else FRAME_GLOBAL_RELATIVE_ALT
     items = [
         Item(NAV_TAKEOFF, rel, (0.0, 0.0, 0.0, NAN, lat[0], lon[0], alt[0])),
         Item(DO_CHANGE_SPEED, FRAME_MISSION, (1.0, speed, -1.0, 0.0, 0.0, 0.0, 0.0)),

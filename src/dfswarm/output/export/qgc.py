@@ -15,6 +15,7 @@ from .plans import Plan, plans
 from .run import RunData
 
 MAV_AUTOPILOT_GENERIC, MAV_TYPE_QUADROTOR = 0, 2
+ALT_RELATIVE, ALT_TERRAIN_FRAME = 1, 4  # QGroundControlQmlGlobal::AltMode
 
 
 def _number(x: float) -> float | None:
@@ -22,6 +23,8 @@ def _number(x: float) -> float | None:
 
 
 def plan_document(run: RunData, plan: Plan) -> dict[str, Any]:
+    # QGroundControl's AltMode: 1 relative to home (frame 3), 4 terrain frame (frame 10)
+    mode = ALT_TERRAIN_FRAME if run.above_terrain else ALT_RELATIVE
     items = [
         {
             "type": "SimpleItem",
@@ -31,7 +34,7 @@ def plan_document(run: RunData, plan: Plan) -> dict[str, Any]:
             "autoContinue": True,
             "doJumpId": i + 1,
             "AMSLAltAboveTerrain": None,
-            "AltitudeMode": 1,
+            "AltitudeMode": mode,
             "Altitude": _number(it.params[6]),
         }
         for i, it in enumerate(plan.items)
@@ -46,7 +49,7 @@ def plan_document(run: RunData, plan: Plan) -> dict[str, Any]:
             "vehicleType": MAV_TYPE_QUADROTOR,
             "cruiseSpeed": plan.speed,
             "hoverSpeed": plan.speed,
-            "globalPlanAltitudeMode": 1,  # relative to home (frame 3)
+            "globalPlanAltitudeMode": mode,
             "plannedHomePosition": list(plan.home),
             "items": items,
         },

@@ -79,7 +79,7 @@ def write(run: RunData, directory: Path, scenario: Any = None) -> list[dict[str,
     alt = np.zeros((steps, n))
     refs = set()
     for a in range(n):
-        alt[:, a], ref = run.altitude(a, np.arange(steps))
+        alt[:, a], ref = run.elevation(a, np.arange(steps))
         refs.add(ref)
     x, y = run.positions[..., 0] - ox, run.positions[..., 1] - oy
     half = 0.5 * run.headings

@@ -69,6 +69,9 @@ class RunData:
     support: np.ndarray  # (N,) footprint support radius, mission units
     geo: dict[str, Any] | None
     altitude_series: np.ndarray | None  # (T, N) m, when the run has its own altitude
+    # (T, N) m, the terrain's elevation under each agent when the run flew over [domain]
+    # terrain (its altitudes are then heights above it)
+    ground_series: np.ndarray | None = None
     _to_lonlat: Any = field(default=None, repr=False)
 
     @property
@@ -117,15 +120,35 @@ class RunData:
         }[key]
         return default if value is None else value
 
+    @property
+    def above_terrain(self) -> bool:
+        """Whether the run's altitudes are heights above the terrain (not above take-off)."""
+        return self.altitude_series is not None and self.ground_series is not None
+
     def altitude(self, agent: int, samples: np.ndarray) -> tuple[np.ndarray, str]:
         """The agent's altitude at ``samples`` and what it is: the run's own altitude series
         when it has one, else the constant ``[agents.export] altitude``."""
+        if self.above_terrain:
+            assert self.altitude_series is not None
+            return self.altitude_series[
+                samples, agent
+            ], "the run's altitude z, m above the terrain under the agent ([domain] terrain)"
         if self.altitude_series is not None:
             return self.altitude_series[
                 samples, agent
             ], "the run's altitude z, m above take-off (home)"
         alt = float(self.setting("altitude", agent))
         return np.full(len(samples), alt), "[agents.export] altitude, m above home (constant)"
+
+    def elevation(self, agent: int, samples: np.ndarray) -> tuple[np.ndarray, str]:
+        """The agent's altitude as one vertical coordinate for tracks and bags, and what it
+        is: above the terrain's datum (ground + height) over terrain, else :meth:`altitude`."""
+        if not self.above_terrain:
+            return self.altitude(agent, samples)
+        assert self.altitude_series is not None and self.ground_series is not None
+        z = self.ground_series[samples, agent] + self.altitude_series[samples, agent]
+        return z, ("m above the terrain's datum: the ground's elevation ([domain] terrain) "
+                   "plus the run's height above it")  # fmt: skip
 
     def present(self, agent: int) -> np.ndarray:
         """Sample indices of an agent's track: from when it joins to its last active sample."""
@@ -199,4 +222,7 @@ def read_run(path: str | Path) -> RunData:
         support=support,
         geo=geo,
         altitude_series=_altitude(ds),
+        ground_series=np.asarray(ds["ground_elevation"].values, float)
+        if "ground_elevation" in ds
+        else None,
     )
