@@ -112,7 +112,8 @@ def plot(res: dict, path: str) -> None:
     ax.set_xlabel("missions stepped together, B")
     ax.set_ylabel("environment steps per second")
     ax.set_title("5 agents on 100 × 100 cells, observations included\n"
-                 f"(2-core machine, load {res['load_before']} → {res['load_after']})",
+                 f"({res.get('processor', 'this machine')}, {res['cpus']} logical CPUs, load "
+                 f"{res['load_before']} → {res['load_after']})",
                  fontsize=10)  # fmt: skip
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
@@ -126,7 +127,9 @@ def main() -> None:
     ap.add_argument("--json", help="write the results to this JSON file")
     ap.add_argument("--plot", help="write the scaling plot to this PNG")
     args = ap.parse_args()
-    res: dict = {"load_before": load(), "cpus": os.cpu_count()}
+    from dfswarm.apps.bench_table import processor_name
+
+    res: dict = {"load_before": load(), "cpus": os.cpu_count(), "processor": processor_name()}
     VectorSwarmEnv(scenario(), 2).reset()  # compile (or load) the kernels first
     res["single"] = bench_single(40 if args.quick else 200)
     sizes = [b for b in SIZES if not args.quick or b <= 1024]

@@ -492,13 +492,17 @@ def check_targets(rows: list[dict], fig: dict, fig_all: dict, first: dict) -> li
            "s", lambda v: v < 0.25)  # fmt: skip
     target("full demand 10,000 agents 1024²: memory < 2 GB (peak RSS)", "full 1024² 10000",
            "rss_peak_mb", "MB", lambda v: v < 2048)  # fmt: skip
+    target("full demand 100,000 agents 4096², switching < 2 s", "full 4096² 100000", "fast_s",
+           "s", lambda v: v < 2.0)  # fmt: skip
+    target("full demand 100,000 agents 4096²: memory < 8 GB (peak RSS)", "full 4096² 100000",
+           "rss_peak_mb", "MB", lambda v: v < 8192)  # fmt: skip
     target("gradient, 1000 agents 400² ≥ 1.5e9 agent·cell/s", "1000 agents gradient",
            "updates_per_s", "/s", lambda v: v >= 1.5e9)  # fmt: skip
     for shape in ("disk", "raster"):
         target(f"{shape} footprints ≥ 3e8 agent·cell/s", f"1000 {shape}", "updates_per_s", "/s",
                lambda v: v >= 3e8)  # fmt: skip
     for case in ("1000 agents switching", "full 1000 switching", "1024² 10000",
-                 "full 1024² 10000"):  # fmt: skip
+                 "full 1024² 10000", "full 4096² 100000"):  # fmt: skip
         target(f"all cores ≥ 1.7× one core: {case}", case, "speedup", "×", lambda v: v >= 1.7)
     for n, lim in ((32, 0.0018), (128, 0.0045), (512, 0.012)):
         target(f"CoverageControl-like {n} robots, switching, simulate() ≤ {lim * 1e3:g} ms a step",

@@ -186,6 +186,9 @@ def case_list(quick: bool) -> list[Case]:
                                dense=False)]  # fmt: skip
     cc_laws = ("switching",) if quick else ("switching", "gradient")
     cases += [coverage_case(f"CC {n} {lw}", lw, n) for lw in cc_laws for n in sizes]
+    if not quick:  # the largest: last, so that its memory is not counted in another case's RSS
+        cases += [full_demand_case("full 4096² 100000", "switching", 100_000, 4096, 4096.0, 32,
+                                   11, dense=False)]  # fmt: skip
     return cases
 
 
