@@ -620,10 +620,17 @@ def format_report(res: dict) -> str:
 
 
 # ------------------------------------------------------------------ plot
+def _grids(rows: list[dict]) -> str:
+    """The grids of a series whose points differ in grid too ("400² / 1024²")."""
+    sides = sorted({round(math.sqrt(r["cells"])) for r in rows})
+    return " / ".join(f"{s}²" for s in sides)
+
+
 def plot_scaling(res: dict, path: str | Path) -> Path:
     """Step time against N (at 400² and 1024² cells) and against G (at 128 agents), log-log,
     one core and all cores."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     from ..output.plot import save_figure
 
@@ -638,12 +645,13 @@ def plot_scaling(res: dict, path: str | Path) -> Path:
     by_n_full = series(("full ",), "n_agents")
     by_n_cc = series(("CC ",), "n_agents")
     by_g = series(("G sweep ",), "cells")
-    fig = Figure(figsize=(12, 4.6))
-    axes = fig.subplots(1, 2)
+    fig = Figure(figsize=(13, 6.2))
+    axes = fig.subplots(1, 2, gridspec_kw={"width_ratios": (1.4, 1.0)})
     th = res["threads"]
     for ax, groups, key, xlabel in (
         (axes[0], ((by_n, "400², k = 80"), (by_n_big, "1024², k = 64"),
-                   (by_n_full, "full demand"), (by_n_cc, "CoverageControl-like 1024²")),
+                   (by_n_full, "full demand, " + _grids(by_n_full)),
+                   (by_n_cc, "CoverageControl-like 1024²")),
          "n_agents", "agents N"),
         (axes[1], ((by_g, "128 agents, k = 64"),), "cells", "grid cells G"),
     ):  # fmt: skip
@@ -664,7 +672,13 @@ def plot_scaling(res: dict, path: str | Path) -> Path:
         ax.set_xlabel(xlabel)
         ax.set_ylabel("switching step time (s)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax is axes[0]:  # many series: under the panel, not over its points
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
+        else:
+            ax.legend(fontsize=7)
+            cells = sorted({r["cells"] for r in by_g})
+            ax.xaxis.set_minor_formatter(NullFormatter())  # the measured sizes instead
+            ax.set_xticks(cells, [f"{round(math.sqrt(c))}²" for c in cells])
     fig.suptitle(f"dfswarm bench, {res['machine']['cpu']}: one core and {th} cores", fontsize=9)
     fig.tight_layout()
     path = Path(path)
