@@ -3,17 +3,25 @@ run alone: with the suite spread over several workers (pytest-xdist), a `realtim
 until the other workers' current tests end, and no other test starts while it runs, so that
 another worker's compiled kernels do not take the cores its processes need. Every other test
 holds a shared lock; a realtime test an exclusive one, taken through a turnstile so that the
-shared holders cannot starve it (readers-writer lock with writer preference, by flock)."""
+shared holders cannot starve it (readers-writer lock with writer preference, by flock).
+
+The tests that press Ctrl-C on a child process need SIGINT delivered: a test run started as a
+background job of a non-interactive shell (``(pytest &)``) begins with SIGINT ignored, which
+every process it starts inherits; a handler here is reset to the default at each ``exec``."""
 
 from __future__ import annotations
 
 import fcntl
 import os
+import signal
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _lock_dir(config: pytest.Config) -> Path | None:
