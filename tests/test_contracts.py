@@ -655,6 +655,7 @@ def test_an_installed_plugin_is_found_by_the_command_line(tmp_path):
            "RuntimeError: no licence" in broken.stderr  # fmt: skip
 
 
+@pytest.mark.slow
 def test_the_cli_law_option_takes_a_registered_law(plugins, tmp_path):
     res = CliRunner().invoke(main, ["run", "fig4a", "--out", str(tmp_path / "o"), "--law",
                                     "steepest-test", "--duration", "0.2"])  # fmt: skip

@@ -91,6 +91,7 @@ def _commands(block: str) -> list[tuple[str, list[str]]]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where,index,block", _checked("console"))
 def test_console_block_prints_what_it_shows(where, index, block, tmp_path):
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",

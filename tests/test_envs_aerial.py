@@ -122,6 +122,7 @@ def test_bad_actions_refused():
         sim.step(sim.reset(), command=np.zeros((n, 3)))
 
 
+@pytest.mark.slow
 def test_expert_from_observations_matches_simulate_aerial():
     opts = {"spacing": 0.25, "duration": 40.0}
     env = ParallelSwarmEnv("aerial", **opts)

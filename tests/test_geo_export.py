@@ -339,6 +339,7 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           text=True, cwd=cwd)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_plans_of_a_run_without_crs_are_refused_in_one_line(tmp_path):
     res = dfs.simulate(dfs.load_scenario("fig4a"), duration=0.5)
     res.save(tmp_path / "r", figure=False)

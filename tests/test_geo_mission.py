@@ -188,6 +188,7 @@ def test_geotiff_nodata_is_zero_and_scale_multiplies(tmp_path):
         ("wrong_geometry", "is a Point, and role = 'obstacle' takes polygons"),
     ],
 )
+@pytest.mark.slow
 def test_bad_map_files_are_one_line_and_exit_2(tmp_path, setup, expect):
     lon, lat = INSIDE
     extra, domain, agents = "", UTM, START

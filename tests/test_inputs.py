@@ -350,6 +350,7 @@ def test_past_a_bound_the_key_and_the_reason_are_named(tmp_path, old, new, key, 
     assert re.search(r"\): \w|: .{20,}", line), line  # "(got ...): <why>"
 
 
+@pytest.mark.slow
 def test_a_cost_that_vanishes_at_t0_is_refused_by_run(tmp_path):
     """Every term in bounds, yet max(0, E)^64 underflows to 0 on every uncovered cell: the
     target is already covered by agent 0 sitting on it, the faint region's 1e-6^64 is 0. The

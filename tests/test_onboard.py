@@ -329,6 +329,7 @@ def _cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_exit_2(small, tmp_path):
     r = _cli("agent", str(small), "--id", "7", "--quiet")
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr

@@ -110,6 +110,7 @@ def test_the_eq15_kernel_is_one_function_for_numpy_and_the_compiled_kernels():
     assert pf_weight_masked(1.0, np.array([0.0]), 1.0, 1e-6)[0] == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", bench.LAW_NAMES)
 def test_every_benchmarked_law_is_checked_against_the_dense_step(law):
     """Each law `dfswarm bench` times has a dense reference, and on a small paper-like case

@@ -356,6 +356,7 @@ def _refusing_port():
     return s, s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line_and_exit_4(base):
     f = _sweep(base, "[parameters]\nseed = {range = 3}\n")
     held, port = _refusing_port()
@@ -378,6 +379,7 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_4(base):
         assert problem in r.output
 
 
+@pytest.mark.slow
 def test_dry_run_counts_times_one_run_and_submits_nothing(base, cluster):
     from dfswarm.apps.sweep import estimate, sweep
 
