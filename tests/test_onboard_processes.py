@@ -353,3 +353,66 @@ def test_a_second_world_is_refused_and_ctrl_c_stops_every_process(
     assert len(pids) == 4
     for pid in pids:  # each child stopped and reaped by fly before it exited
         assert not Path(f"/proc/{pid}").exists(), pid
+
+
+def _children(pid: int) -> set[int]:
+    """The pids whose parent is ``pid`` (from /proc/*/stat: field 4 is the parent)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the process ended meanwhile
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.parametrize("restart", [True, False], ids=["restart", "no-restart"])
+def test_fly_reports_a_crashed_agent_and_restarts_it_when_asked(
+    procs, observer, mission, tmp_path, restart
+):
+    """kill -9 of one agent under ``fly``: one line names it, its pid and its status; with
+    ``--restart`` a new agent process takes its place, without it none does; Ctrl-C then stops
+    every child, a restarted one too."""
+    import queue
+    import re
+    import threading
+
+    ns = _ns("crash")
+    status = observer.subscribe(Topics(ns).world, wire.types().WorldStatus)
+    again = ["--restart"] if restart else []
+    fly = _start(procs, "fly", str(mission), "--out", str(tmp_path / "run"), "--no-figure",
+                 *again, *_dds(ns))  # fmt: skip
+    lines: queue.Queue[str] = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(ln) for ln in fly.stderr], daemon=True)
+    reader.start()
+
+    def next_line(starting: str, timeout: float = 60.0) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            try:
+                ln = lines.get(timeout=max(0.01, end - time.monotonic())).rstrip("\n")
+            except queue.Empty:
+                break
+            if ln.startswith(starting):
+                return ln
+        raise AssertionError(f"fly never printed a line starting {starting!r}")
+
+    first = next_line("fly: world (pid")
+    pids = {name: int(pid) for name, pid in re.findall(r"(world|agent \d+) \(pid (\d+)\)", first)}
+    assert set(pids) == {"world", "agent 0", "agent 1", "agent 2"}, first
+    _wait_status(status, lambda s: s.running)
+    os.kill(pids["agent 1"], signal.SIGKILL)
+    line = next_line("fly: agent 1")
+    then = "restarting it" if restart else "not restarted"
+    assert line == f"fly: agent 1 (pid {pids['agent 1']}) exited with status -9; {then}"
+    end = time.monotonic() + (30.0 if restart else 0.0)
+    while len(kids := _children(fly.pid)) < 4 and time.monotonic() < end:
+        time.sleep(0.05)
+    assert pids["agent 1"] not in kids and len(kids) == (4 if restart else 3), (kids, pids)
+    assert fly.poll() is None
+    os.kill(fly.pid, signal.SIGINT)
+    assert fly.wait(timeout=60) == 130
+    for pid in kids:  # the restarted agent too: stopped and reaped by fly
+        assert not Path(f"/proc/{pid}").exists(), pid
