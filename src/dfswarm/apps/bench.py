@@ -189,6 +189,21 @@ def time_simulate(case: Case, step_s: float, budget: float, reps: int = 3) -> di
             "sim_overhead_s": (sim_s - loop_s) * taken}  # fmt: skip
 
 
+def time_control(case: Case, threads: int) -> dict[str, Any]:
+    """``Scenario.control`` (the fields and one law's command at one configuration, computed
+    from scratch: no incremental tiles) at the case's start, on one core and on ``threads``."""
+    sc = case.scenario()
+    out: dict[str, Any] = {}
+    for key, n in (("control_s", 1), ("control_all_s", threads)):
+        sc.engine.threads = n  # the scenario's own engine, on n threads (results are the same)
+        sc.control(case.positions, case.law_name)  # compiled, D* drawn
+        t = _times(lambda: sc.control(case.positions, case.law_name), reps=7, min_total=0.3,
+                   max_total=5.0)  # fmt: skip
+        out[key] = statistics.median(t)
+    out["control_updates_per_s"] = case.n * case.k**2 / out["control_s"]
+    return out
+
+
 def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], log,
              threads: int, sim_budget_s: float = 1.5) -> dict:  # fmt: skip
     """Time dfswarm's step on one core and on ``threads`` cores, the mission through
@@ -231,6 +246,8 @@ def run_case(case: Case, dense_budget_s: float, dense_cost: dict[str, float], lo
         "threads": threads,
         **simulated,
     }
+    if case.kind == "full demand" and case.n <= 1000:  # the issue's Scenario.control figure
+        row.update(time_control(case, threads))
     if threads > 1:
         many = FastStep(case, threads=threads)
         ev_m = many.evaluate0()
@@ -496,6 +513,10 @@ def check_targets(rows: list[dict], fig: dict, fig_all: dict, first: dict) -> li
            "s", lambda v: v < 2.0)  # fmt: skip
     target("full demand 100,000 agents 4096²: memory < 8 GB (peak RSS)", "full 4096² 100000",
            "rss_peak_mb", "MB", lambda v: v < 8192)  # fmt: skip
+    target("full demand, 1000 agents 400²: Scenario.control(switching) ≥ 5e8 agent·cell/s",
+           "full 1000 switching", "control_updates_per_s", "/s", lambda v: v >= 5e8)  # fmt: skip
+    target("full demand, 1000 agents 400²: a switching step ≥ 5e8 agent·cell/s",
+           "full 1000 switching", "updates_per_s", "/s", lambda v: v >= 5e8)  # fmt: skip
     target("gradient, 1000 agents 400² ≥ 1.5e9 agent·cell/s", "1000 agents gradient",
            "updates_per_s", "/s", lambda v: v >= 1.5e9)  # fmt: skip
     for shape in ("disk", "raster"):
