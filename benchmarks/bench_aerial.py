@@ -10,12 +10,13 @@ right after it (interleaved, so that the machine's load falls on both alike).
 
 Reported: the median :meth:`Simulator.step` time of each (the first steps, which compile, left
 out) and their ratio (the issue's target: at most 1.5). What the aerial step adds: binding
-each agent's member at its altitude (one engine group, so one kernel call, per agent: the
-agents' DFs differ) and the compiled −∂J/∂z over each agent's window; a Gaussian planar
+each agent's member at its altitude (the disks as one row group: one kernel call, one
+parameter row per agent) and the compiled −∂J/∂z over each agent's window; a Gaussian planar
 mission would also lose the incremental tile path, a disk mission has none to lose.
-Measured 2026-12-22 on the 2-core development machine at load 3.4: 0.95 vs 0.60 ms (1.57×)
-for the 4 cameras, 4.08 vs 1.41 ms (2.9×) for 32: over the target, from the per-agent kernel
-calls (a kernel that reads one parameter row per agent is what would close it).
+Measured 2026-12-22 on the 2-core development machine (load 0.8–1.6, three runs): 0.58 vs
+0.43 ms (1.34–1.40×) for the 4 cameras, 1.56 vs 1.08 ms (1.45–1.47×) for 32, with the disks
+bound as one row group (core/disk_rows.py); a run just before, with one kernel call per agent:
+1.66× and 2.89×.
 
     python benchmarks/bench_aerial.py            # both worlds, 200 steps each
     python benchmarks/bench_aerial.py --steps 60 --json out.json

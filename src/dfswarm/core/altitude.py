@@ -212,9 +212,13 @@ class CameraFootprint(AltitudeFootprint):
         one-cell ramp makes the discrete J a staircase in z with flat steps)."""
         if self.edge is not None:
             return self
+        mine = self.__dict__.get("_resolved_at")  # this instance's last answer: no hashing
+        if mine is not None and mine[0] == spacing:
+            return mine[1]
         key = (self, spacing)
         if key not in _RESOLVED:
             _RESOLVED[key] = replace(self, edge=CAMERA_EDGE_CELLS * spacing)
+        object.__setattr__(self, "_resolved_at", (spacing, _RESOLVED[key]))
         return _RESOLVED[key]
 
     def ground_radius(self, z: float) -> float:

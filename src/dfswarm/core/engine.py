@@ -24,10 +24,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import incremental, kernels, pf_kernels, splat, window
+from . import disk_rows, incremental, kernels, pf_kernels, splat, window
 from .binding import Local, Slot
+from .disk_rows import ROW
 from .fieldpass import PassBuffers, error_fields, new_buffers, tiles_of
-from .footprints import GAUSSIAN, NO_KERNEL, Footprint, kernel_code
+from .footprints import DISK, GAUSSIAN, NO_KERNEL, Footprint, kernel_code
 from .grid import Grid
 from .jit import resolve_threads, use_threads
 from .pfkernel import pf_weight_masked
@@ -47,6 +48,9 @@ class _Group(NamedTuple):
     agents: np.ndarray
     weights: np.ndarray
     code: int  # the compiled kernel's code (footprints.GAUSSIAN, ...) or NO_KERNEL
+    # a row group (disks, one parameter row per agent; :mod:`.disk_rows`): (n, 4), else None;
+    # its ``footprint`` is then its first agent's and ``prm`` the row of largest support
+    rows: np.ndarray | None = None
 
 
 class Engine:
@@ -111,18 +115,32 @@ class Engine:
             buf.rho.fill(0.0)
 
     # ----------------------------------------------------------------- binding
-    def bind(self, slots: Sequence[Slot]) -> None:
-        """Set which agent serves which task with which DF (call again after any change)."""
+    def bind(self, slots: Sequence[Slot], per_agent: bool = False) -> None:
+        """Set which agent serves which task with which DF (call again after any change).
+
+        ``per_agent``: the slots' DFs differ from agent to agent (altitude missions): the disks
+        among them are bound as one row group per task (:mod:`.disk_rows`), one kernel call for
+        all of them instead of one per agent, with the same values."""
         self.slots = tuple(slots)
         self._last = None
         self._reach = None  # per agent: its DFs' largest support radius (from the binding)
+        h = min(self.grid.dx, self.grid.dy)
         by_key: dict[tuple[int, int], list[Slot]] = {}
         fps: dict[int, Footprint] = {}
+        disks: dict[int, list[tuple[Slot, Footprint]]] = {}
+        codes: dict[type, int] = {}  # kernel_code depends on the class only
         for s in self.slots:
+            if per_agent and self.backend == "fast":
+                fp = s.footprint.resolve(h)
+                cls = type(fp)
+                if cls not in codes:
+                    codes[cls] = kernel_code(fp)
+                if codes[cls] == DISK:
+                    disks.setdefault(s.task, []).append((s, fp))
+                    continue
             by_key.setdefault((s.task, id(s.footprint)), []).append(s)
             fps[id(s.footprint)] = s.footprint
-        self.groups = []
-        h = min(self.grid.dx, self.grid.dy)
+        self.groups = [self._row_group(k, members, h) for k, members in disks.items()]
         for (k, fid), members in by_key.items():
             fp = fps[fid].resolve(h)
             self.groups.append(
@@ -136,6 +154,15 @@ class Engine:
                     kernel_code(fp),
                 )
             )
+
+    @staticmethod
+    def _row_group(k: int, members: list[tuple[Slot, Footprint]], h: float) -> _Group:
+        rows = np.array([fp.params(h) for _, fp in members], dtype=float).reshape(-1, ROW)
+        widest = int(np.argmax(rows[:, 3]))
+        return _Group(k, members[0][1], rows[widest].copy(), np.zeros((1, 1)),
+                      np.array([s.agent for s, _ in members], dtype=np.int64),
+                      np.array([s.weight for s, _ in members], dtype=float), DISK,
+                      np.ascontiguousarray(rows))  # fmt: skip
 
     # ----------------------------------------------------------------- fields
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
@@ -212,7 +239,11 @@ class Engine:
             c.fill(0.0) if mask is None else incremental.zero_tiles(c, mask, ts)
         for grp in self.groups:
             a = grp.agents
-            if mask is None:
+            if grp.rows is not None:  # never incremental: the tiles are for Gaussians only
+                use_threads(self.threads, len(a) * _window_cells(grp.prm[3], g))
+                disk_rows.splat_disks(grp.rows, np.ascontiguousarray(pos[a]), *g.origin, g.dx,
+                                      g.dy, current[grp.task])  # fmt: skip
+            elif mask is None:
                 self._splat(grp.footprint, grp.code, grp.prm, grp.ras, pos[a], th[a],
                             current[grp.task])  # fmt: skip
             else:
@@ -429,6 +460,14 @@ class FieldState:
                 out = _local_dense(
                     eng, grp.footprint, self.positions[ids], self.headings[ids], w, e, radius
                 )
+            elif grp.rows is not None:
+                out = np.zeros((len(ids), 5))
+                g = eng.grid
+                use_threads(eng.threads, len(ids) * _window_cells(max(grp.prm[3], radius), g))
+                disk_rows.local_disks(
+                    np.ascontiguousarray(grp.rows[sel]), np.ascontiguousarray(self.positions[ids]),
+                    g.origin[0], g.origin[1], g.dx, g.dy, w, e, float(radius), out,
+                )  # fmt: skip
             elif grp.code == NO_KERNEL:
                 out = window.local(grp.footprint, eng.grid, eng.mesh(), self.positions[ids],
                                    self.headings[ids], w, e, float(radius))  # fmt: skip

@@ -109,15 +109,17 @@ def altitude_descent(fs: FieldState, slots: Sequence[Slot], altitudes: np.ndarra
     (:meth:`AltitudeFootprint.dz_from`) for the others."""
     eng = fs.engine
     grid = eng.grid
-    h = min(grid.dx, grid.dy)
     out = np.zeros(len(fs.positions))
+    # the engine holds these slots bound by planar_slots: each DF's member at its altitude
+    bound = eng.slots
+    assert len(bound) == len(slots), "altitude_descent: the slots are not the bound ones"
     batch: dict[tuple[int, bool], tuple[list[int], list[list[float]], list[float]]] = {}
-    for s in slots:
+    for s, b in zip(slots, bound, strict=True):
         fp = s.footprint
         if not isinstance(fp, AltitudeFootprint) or s.weight == 0.0:
             continue
         z = float(altitudes[s.agent])
-        member = fp.member(z, h)
+        member = b.footprint
         if isinstance(member, DiskFootprint | SquareFootprint):
             size = member.radius if isinstance(member, DiskFootprint) else member.half_side
             row = [member.amplitude, size, member._edge(), member.support,

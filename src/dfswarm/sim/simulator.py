@@ -288,7 +288,9 @@ class Simulator(MissionEdits):
             return
         from .altitude import planar_slots
 
-        self.engine.bind(planar_slots(slots, state.altitudes, min(self.grid.dx, self.grid.dy)))
+        h = min(self.grid.dx, self.grid.dy)
+        # every agent's DF is its own: its disks bound as one row group (one kernel call)
+        self.engine.bind(planar_slots(slots, state.altitudes, h), per_agent=True)
 
     def _bind(self, state: SimState) -> None:
         """Tell the engine who serves which task with which DF (only when that changed)."""
