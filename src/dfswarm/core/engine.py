@@ -357,7 +357,8 @@ class Engine:
         if method == "direct":
             X, Y = self.mesh()
             every = np.arange(flat.size) if cells is None else cells
-            qx, qy, q = pf_kernels.positive_cells(every, flat, X.ravel(), Y.ravel())
+            qx, qy, q = pf_kernels.gather_positive(every, flat, X.ravel(), Y.ravel(),
+                                                   n_positive)  # fmt: skip
             use_threads(self.threads, n * q.size)
             pf_kernels.pf_direct(np.ascontiguousarray(pos), qx, qy, q, float(gamma_pf),
                                  float(gamma_d), out)  # fmt: skip

@@ -60,13 +60,24 @@ def positive_cells(cells, rho, X, Y):
     n = 0
     for t in range(cells.shape[0]):
         n += rho[cells[t]] > 0.0
+    return gather_positive(cells, rho, X, Y, n)
+
+
+@nb.njit(**_JIT)
+def gather_positive(cells, rho, X, Y, n):
+    """:func:`positive_cells` when their number ``n`` is known (the error pass counts them):
+    the fill pass alone."""
     qx, qy, q = np.empty(n), np.empty(n), np.empty(n)
     k = 0
     for t in range(cells.shape[0]):
         c = cells[t]
         if rho[c] > 0.0:
+            if k == n:  # a wrong count must not write past the arrays
+                raise ValueError("gather_positive: more cells with rho > 0 than counted")
             qx[k], qy[k], q[k] = X[c], Y[c], rho[c]
             k += 1
+    if k != n:
+        raise ValueError("gather_positive: fewer cells with rho > 0 than counted")
     return qx, qy, q
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from ...core.fieldpass import TILE, tile_pass
 from ...core.jit import nb
 from ...core.kernels import _gauss_lim, _gauss_table, _local_gauss_agent, _span, _width
-from ...core.pf_kernels import _pf_sum, positive_cells
+from ...core.pf_kernels import _pf_sum, gather_positive
 from ...core.splat import _splat_gauss_tiles
 
 LAW_GRADIENT, LAW_POTENTIAL, LAW_SWITCHING = 0, 1, 2
@@ -177,8 +177,10 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
     Jt, Pt = np.zeros(ntx * nty), np.zeros(ntx * nty, np.int64)
     _tile_pass(mask, TILE, dstar[b], D, E, np.zeros((0, 0)), power, area, W, rho, Jt, Pt)
     J = 0.0
+    npos = 0  # cells with ρ > 0: all on need tiles, which the pass covers
     for t in range(Jt.shape[0]):
         J += Jt[t]
+        npos += Pt[t]
     cost[b] = J
     if not math.isfinite(J):
         status[b] = BAD_COST
@@ -193,8 +195,8 @@ def _mission(b, law, gains, prm, dstar, cdes, xs, ys, grid, pos, th, vel, cmd, h
     ox_, ex, xsum, eyo = np.empty(mx), np.empty(mx), np.empty(mx + 1), np.empty(m)
     res = np.empty(5)
     # the direct sum's cells: Engine.potential's gather over the need cells (D* > 0)
-    qx, qy, q = positive_cells(cells[b, 1 : 1 + cells[b, 0]], rho.reshape(nx * ny), mesh[0],
-                               mesh[1])  # fmt: skip
+    qx, qy, q = gather_positive(cells[b, 1 : 1 + cells[b, 0]], rho.reshape(nx * ny), mesh[0],
+                                mesh[1], npos)  # fmt: skip
     for a in range(n):
         _local_gauss_agent(0, pm, np.zeros((1, 1)), p[a, 0], p[a, 1], th[b, a], x0, y0, dx, dy,
                            W, E, R, lim, inv, Qx, Qy, same, oy, oy2, ey, csum, ox_, ex, xsum,
