@@ -16,8 +16,8 @@ import numpy as np
 
 from .footprints import DISK
 from .jit import nb
-from .kernels import _JIT, _PAR, _blocks, _local_shape_agent, _offsets, _span, _width
-from .splat import _band_rows, _disk_rows
+from .kernels import _JIT, _PAR, _blocks, _local_shape_agent, _width
+from .splat import _band_rows, _disk_rows, band_window
 
 # a disk's rows: amplitude, radius, ramp width, support (DiskFootprint.params)
 ROW = 4
@@ -42,12 +42,10 @@ def _splat_disks(rows, pos, x0, y0, dx, dy, out, bands):
             prm = rows[a]
             supp = prm[3]
             px, py = pos[a, 0], pos[a, 1]
-            i0, i1 = _span(px, supp, x0, dx, nx)
-            b0, b1 = max(i0, r0), min(i1, r1)
+            b0, b1, j0, j1, jc = band_window(px, py, supp, x0, y0, dx, dy, nx, ny, r0, r1, oy,
+                                             oy2)  # fmt: skip
             if b1 <= b0:
                 continue
-            j0, j1 = _span(py, supp, y0, dy, ny)
-            jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
             _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, oy2[: j1 - j0], ivy)
 
 

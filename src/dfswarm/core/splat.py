@@ -168,12 +168,10 @@ def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, rows):
         for t in range(order.shape[0]):
             a = order[t]
             px, py = pos[a, 0], pos[a, 1]
-            i0, i1 = _span(px, supp, x0, dx, nx)
-            b0, b1 = max(i0, r0), min(i1, r1)
+            b0, b1, j0, j1, jc = band_window(px, py, supp, x0, y0, dx, dy, nx, ny, r0, r1, oy,
+                                             oy2)  # fmt: skip
             if b1 <= b0:
                 continue
-            j0, j1 = _span(py, supp, y0, dy, ny)
-            jc = _offsets(py, y0, dy, j0, j1, oy, oy2)
             sq = oy2[: j1 - j0]
             if kind == DISK:
                 _disk_rows(prm, out, b0, b1, x0, dx, px, j0, jc, oy, sq, ivy)
@@ -195,6 +193,20 @@ def _splat_shape(kind, prm, ras, pos, th, x0, y0, dx, dy, out, order, rows):
                     for j in range(ja, jb):
                         v, _, _, _ = _cell(kind, prm, ras, ox, oy[j], c, s)
                         out[i, j0 + j] += v
+
+
+@nb.njit(inline="always", **_JIT)
+def band_window(px, py, supp, x0, y0, dx, dy, nx, ny, r0, r1, oy, oy2):
+    """(b0, b1, j0, j1, jc): the rows b0 … b1−1 of the window of support ``supp`` at (px, py)
+    that lie in the band [r0, r1) (none if b1 ≤ b0; then the rest is not computed), its
+    columns j0 … j1−1 with their offsets and squares in ``oy``, ``oy2`` and the point's
+    position in them (:func:`dfswarm.core.kernels._offsets`)."""
+    i0, i1 = _span(px, supp, x0, dx, nx)
+    b0, b1 = max(i0, r0), min(i1, r1)
+    if b1 <= b0:
+        return b0, b1, 0, 0, 0.0
+    j0, j1 = _span(py, supp, y0, dy, ny)
+    return b0, b1, j0, j1, _offsets(py, y0, dy, j0, j1, oy, oy2)
 
 
 @nb.njit(**_JIT)

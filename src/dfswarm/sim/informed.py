@@ -58,6 +58,9 @@ class InformedFields:
         self.tables = fit_tables(tables, len(fs.positions))
         eng = fs.engine
         self._h = min(eng.grid.dx, eng.grid.dy)
+        if any(grp.rows is not None for grp in eng.groups):  # one footprint per group here
+            raise ValueError("decentralised knowledge: agents whose DFs are bound as rows "
+                             "(altitude missions) need global knowledge")  # fmt: skip
         fps = [grp.footprint for grp in eng.groups]
         tables_: Any = footprint_tables(fps, self._h) if fps else None
         self._fp_tables = tables_
