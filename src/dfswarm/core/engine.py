@@ -231,6 +231,7 @@ class Engine:
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
         th = np.ascontiguousarray(np.asarray(headings, float).reshape(-1))
         mask = self._changed_tiles(pos, th)
+        dirty = 1.0 if mask is None else float(np.count_nonzero(mask)) / mask.size
         self._last = None  # until this evaluation has filled the buffers
         self.stamp += 1
         current = [self._buffer(k)[0] for k in range(len(self.tasks))]
@@ -247,10 +248,10 @@ class Engine:
                 self._splat(grp.footprint, grp.code, grp.prm, grp.ras, pos[a], th[a],
                             current[grp.task])  # fmt: skip
             else:
-                use_threads(self.threads, len(a) * _window_cells(grp.prm[3], g) * mask.mean())
+                use_threads(self.threads, len(a) * _window_cells(grp.prm[3], g) * dirty)
                 splat.splat_tiles(grp.prm, np.ascontiguousarray(pos[a]), *g.origin, g.dx, g.dy,
                                   current[grp.task], mask, ts)  # fmt: skip
-        self.last_dirty = 1.0 if mask is None else float(mask.mean())
+        self.last_dirty = dirty
         fs = FieldState(self, pos, th, t, current, mask)
         if self.incremental:
             self._last = (pos.copy(), th.copy())
@@ -324,6 +325,7 @@ class Engine:
         cells: np.ndarray | None = None,
         n_positive: int | None = None,
         changed=None,
+        positive: tuple[np.ndarray, int] | None = None,
     ):
         """Σ_q K(q − p) ρ_q for each point (Eq. 15 without β), ρ = max(0, E)·σ·ΔA.
 
@@ -331,7 +333,9 @@ class Engine:
         the task); None scans the whole grid. ``n_positive``: the number of cells with ρ > 0,
         if known (then the cells are listed only for the direct sum). ``changed``: where ρ, a
         buffer of this engine, changed since the previous evaluation (see
-        :meth:`PotentialFFT.node_masses`).
+        :meth:`PotentialFFT.node_masses`). ``positive`` = (cells with ρ > 0 per tile, as
+        (tiles along x, along y), tile size), as the error pass counts them: the near sums
+        skip the rows of tiles with none (the same bits).
         """
         n = len(pos)
         out = np.zeros((n, 2))
@@ -363,7 +367,7 @@ class Engine:
             pf_kernels.pf_direct(np.ascontiguousarray(pos), qx, qy, q, float(gamma_pf),
                                  float(gamma_d), out)  # fmt: skip
             return out
-        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos, changed)
+        return self._fft_for(gamma_pf, gamma_d, n)(rho, pos, changed, positive)
 
 
 class FieldState:
@@ -384,6 +388,8 @@ class FieldState:
         self._rho: dict[int, np.ndarray] = {}
         self.need: list[np.ndarray] = []  # per task: flat cells where D* > 0 (fast backend)
         self.positive: list[int] = []  # per task: cells with ρ > 0 (fast backend)
+        # per task: (cells with ρ > 0 per tile, (tiles along x, along y)), tile size)
+        self.positive_tiles: list[tuple[np.ndarray, int]] = []
         # per task: (stamp, tiles recomputed, tile size) when ρ is a reused buffer, else None
         self.changed: list[tuple | None] = []
         if engine.backend == "fast":
@@ -399,6 +405,7 @@ class FieldState:
                 self.error.append(buf.E)
                 self._w[k], self._rho[k] = buf.W, buf.rho
                 self.positive.append(npos)
+                self.positive_tiles.append((buf.Pt.reshape(tiles.nt), tiles.size))
                 costs.append(j)
             self.task_cost = np.array(costs)
         else:
@@ -497,14 +504,19 @@ class FieldState:
         for k, parts in by_task.items():
             rows = np.concatenate([r for r, _ in parts])
             wts = np.concatenate([w for _, w in parts])
-            # an agent may carry several DFs for one task: evaluate each agent once
-            uniq, inv = np.unique(rows, return_inverse=True)
+            # an agent may carry several DFs for one task: evaluate each agent once (rows that
+            # already ascend, one DF per agent, are their own unique rows: skip the sort)
+            if len(rows) < 2 or bool(np.all(rows[1:] > rows[:-1])):
+                uniq, inv = rows, np.arange(len(rows))
+            else:
+                uniq, inv = np.unique(rows, return_inverse=True)
             eng = self.engine
             cells = self.need[k] if self.need else None
             npos = self.positive[k] if self.positive else None
             changed = self.changed[k] if self.changed else None
+            tiles = self.positive_tiles[k] if self.positive_tiles else None
             u = eng.potential(self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d,
-                              cells, npos, changed)  # fmt: skip
+                              cells, npos, changed, tiles)  # fmt: skip
             np.add.at(acc, rows, wts[:, None] * u[inv])
         return acc
 

@@ -88,8 +88,10 @@ class Grid:
         """Project points onto the closed box (a step that would leave Q ends on its edge)."""
         (x0, x1), (y0, y1) = self.bounds
         out = np.array(points, dtype=float, copy=True)
-        np.clip(out[..., 0], x0, x1, out=out[..., 0])
-        np.clip(out[..., 1], y0, y1, out=out[..., 1])
+        # max then min, as np.clip computes them, without its Python wrapper (a few agents'
+        # step spent more in np.clip's dispatch than in the clipping)
+        np.maximum(out, (x0, y0), out=out)
+        np.minimum(out, (x1, y1), out=out)
         return out
 
     def window(self, center: tuple[float, float], radius: float) -> tuple[slice, slice]:

@@ -119,6 +119,11 @@ def _order(pos, x0, y0, dx, dy, tile):
     (compiling one costs seconds on the first run; the order is the same)."""
     if len(pos) <= 1:  # nothing to order (one agent's group: an aerial mission binds those)
         return np.zeros(len(pos), dtype=np.int64)
+    if len(pos) <= _FEW:
+        try:
+            return _order_few(pos, x0, y0, dx, dy, tile)
+        except ValueError:  # a NaN coordinate: NumPy's path orders it as it always has
+            pass
     fx = (pos[:, 0] - x0) / dx
     fy = (pos[:, 1] - y0) / dy
     for f in (fx, fy):
@@ -126,6 +131,20 @@ def _order(pos, x0, y0, dx, dy, tile):
         np.minimum(f, 1e9, out=f)
     key = fx.astype(np.int64) // tile * 2_000_000_001 + fy.astype(np.int64)
     return np.argsort(key, kind="stable")
+
+
+_FEW = 16  # below this many agents, NumPy's calls cost more than the sort (16 µs for 5 agents)
+
+
+def _order_few(pos, x0, y0, dx, dy, tile):
+    """:func:`_order` in plain Python, the same order: the same float arithmetic, truncation
+    (``int``) and floor division, and a stable sort of the same keys as (strip, row) pairs."""
+    keys = []
+    for px, py in pos.tolist():
+        fx = min(max((px - x0) / dx, -1.0), 1e9)
+        fy = min(max((py - y0) / dy, -1.0), 1e9)
+        keys.append((int(fx) // tile, int(fy)))
+    return np.array(sorted(range(len(keys)), key=keys.__getitem__), dtype=np.int64)
 
 
 def _width_py(r, h):

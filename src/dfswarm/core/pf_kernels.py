@@ -81,19 +81,28 @@ def gather_positive(cells, rho, X, Y, n):
     return qx, qy, q
 
 
-def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out):
+_NO_COUNTS = np.zeros((0, 0), dtype=np.int64)
+
+
+def pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, positive=None):
     """The near part of Eq. 15, K·w(d), summed directly over cells within r2 of each agent.
 
     w = 1 for d ≤ r1, a smoothstep to 0 at r2. The far part K·(1 − w) is smooth and is
     evaluated for all agents at once by FFT (see :mod:`dfswarm.potential_fft`). In parallel
     over blocks of agents.
+
+    ``positive`` = (counts, tile size): the number of cells with ρ > 0 in each tile of the
+    grid ((tiles along x, along y), as the error pass counts them). A row of a window whose
+    tiles hold none is skipped: its terms are all 0, so the sums are the same bits. An agent
+    in potential-field mode is one with little error near it, so most of its rows are.
     """
+    counts, ts = (_NO_COUNTS, 1) if positive is None else positive
     order = _order(pos, x0, y0, dx, dy, max(_width_py(r2, dy), 16))
-    _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order)
+    _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order, counts, ts)
 
 
 @_PAR
-def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
+def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order, counts, ts):
     m = _width(r2, dy)
     nblk, bounds = _blocks(order.shape[0], 32)
     for blk in nb.prange(nblk):
@@ -103,12 +112,24 @@ def _pf_near(pos, x0, y0, dx, dy, rho, gpf, gd, r1, r2, out, order):
         for t in range(bounds[blk], bounds[blk + 1]):
             a = order[t]
             out[a, 0], out[a, 1] = _near_agent(pos[a, 0], pos[a, 1], x0, y0, dx, dy, rho, gpf,
-                                               gd, r1, r2, oy, oy2, oyf, oy2f, wr)  # fmt: skip
+                                               gd, r1, r2, oy, oy2, oyf, oy2f, wr, counts,
+                                               ts)  # fmt: skip
 
 
 @nb.njit(**_JIT)
-def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f, wr):
+def _none_positive(counts, ti, tj0, tj1):
+    """Whether tiles (ti, tj0 … tj1) hold no cell with ρ > 0."""
+    for tj in range(tj0, tj1 + 1):
+        if counts[ti, tj] != 0:
+            return False
+    return True
+
+
+@nb.njit(**_JIT)
+def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f, wr, counts,
+                ts):  # fmt: skip
     nx, ny = rho.shape
+    skip = counts.shape[0] > 0
     lim = r2 * r2
     ivy = 1.0 / dy
     i0, i1 = _span(px, r2, x0, dx, nx)
@@ -129,6 +150,10 @@ def _near_agent(px, py, x0, y0, dx, dy, rho, gpf, gd, r1, r2, oy, oy2, oyf, oy2f
         ox = x0 + i * dx - px
         ox2 = ox * ox
         ja, jb = _chord_w(ox2, sq, lim, True, jc, wr[i - i0])
+        # ρ = 0 on the whole chord: its terms are ±0 and ux, uy (from +0) would not change
+        if jb <= ja or (skip and _none_positive(counts, i // ts, (j0 + ja) // ts,
+                                                (j0 + jb - 1) // ts)):  # fmt: skip
+            continue
         a, b = _near_row(rho, i, j0, ja, jb, np.float32(ox), np.float32(ox2), oyf, oy2f, g, gdd,
                          g2, r1f, iw)  # fmt: skip
         ux += a

@@ -296,10 +296,15 @@ class PotentialFFT:
         return F
 
     def __call__(
-        self, rho: np.ndarray, positions: np.ndarray, changed: Changed | None = None
+        self,
+        rho: np.ndarray,
+        positions: np.ndarray,
+        changed: Changed | None = None,
+        positive: tuple[np.ndarray, int] | None = None,
     ) -> np.ndarray:
         """Eq. 15 (without β) at points: far part + near part (see :meth:`node_masses` for
-        ``changed``)."""
+        ``changed``; ``positive``, the cells with ρ > 0 per tile, lets the near part skip the
+        rows where there are none: :func:`dfswarm.core.pf_kernels.pf_near`)."""
         g = self.grid
         pos = np.ascontiguousarray(np.asarray(positions, float).reshape(-1, 2))
         far = self.far(rho, pos, changed)
@@ -307,6 +312,6 @@ class PotentialFFT:
         use_threads(self.threads, len(pos) * math.pi * (self.r2 / g.dx) * (self.r2 / g.dy))
         kernels.pf_near(
             pos, *g.origin, g.dx, g.dy, np.ascontiguousarray(rho, dtype=float),
-            self.gamma_pf, self.gamma_d, self.r1, self.r2, near,
+            self.gamma_pf, self.gamma_d, self.r1, self.r2, near, positive,
         )  # fmt: skip
         return far + near

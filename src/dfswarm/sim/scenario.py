@@ -218,6 +218,31 @@ class Scenario:
         index = {t.name: k for k, t in enumerate(self.tasks)}
         return make_slots(self.tasks, index, agent, group, taskmap, primary)
 
+    def _first_slots(self, n: int) -> tuple[Slot, ...]:
+        """The slots of the first ``n`` agents, built once per ``n`` (the groups are frozen, so
+        they cannot change): building 1,000 agents' slots costs more than their fields' pass."""
+        cache = self._slot_cache
+        if n not in cache:
+            slots, a = [], 0
+            for g in self.all_groups():
+                for _ in range(len(g)):
+                    if a < n:
+                        slots += self.slots_for(a, g)
+                    a += 1
+            if n > a:
+                raise ValueError(f"got {n} positions for {a} agents")
+            cache.clear()  # one size at a time: the cache holds no more than the mission's slots
+            cache[n] = tuple(slots)
+        return cache[n]
+
+    @cached_property
+    def _slot_cache(self) -> dict[int, tuple[Slot, ...]]:
+        return {}
+
+    @cached_property
+    def _law_cache(self) -> dict[str, list[Law]]:
+        return {}
+
     # ------------------------------------------------------------ evaluation without a run
     @cached_property
     def engine(self) -> Engine:
@@ -226,25 +251,37 @@ class Scenario:
 
         return Engine(self.grid, self.tasks)
 
-    def _field(self, positions, headings=None, t: float = 0.0, altitudes=None) -> FieldState:
+    @cached_property
+    def _scratch_engine(self) -> Engine:
+        """An engine that reuses its arrays from call to call, every call from scratch (no
+        incremental tiles): for :meth:`cost` and :meth:`control`, which return none of them.
+        Fresh arrays cost page faults: 1 ms of a 13 ms command for 1,000 agents on 400²."""
+        from ..core.engine import Engine
+
+        eng = Engine(self.grid, self.tasks, reuse_buffers=True)
+        eng.incremental = False
+        return eng
+
+    def _field(
+        self, positions, headings=None, t: float = 0.0, altitudes=None, scratch: bool = False
+    ) -> FieldState:
+        """The fields at one configuration. ``scratch``: on the engine whose arrays the next
+        call overwrites, for callers that return none of them (no fresh pages every call)."""
         pos = np.asarray(positions, float).reshape(-1, 2)
         groups = self.all_groups()
-        slots, a = [], 0
-        for g in groups:
-            for _ in range(len(g)):
-                if a < len(pos):
-                    slots += self.slots_for(a, g)
-                a += 1
-        if len(pos) > a:
-            raise ValueError(f"got {len(pos)} positions for {a} agents")
+        slots = self._first_slots(len(pos))
         eng = self.engine
+        if scratch:
+            threads, eng = eng.threads, self._scratch_engine
+            eng.threads = threads  # the scenario's engine's setting
         if altitudes is not None or self.initial_altitudes is not None:  # an aerial mission
             from .altitude import planar_slots
 
             z = np.concatenate([_altitudes(g) for g in groups]) if altitudes is None else \
                 np.asarray(altitudes, float)  # fmt: skip
-            slots = planar_slots(slots, z, min(self.grid.dx, self.grid.dy))
-        eng.bind(slots)
+            eng.bind(planar_slots(list(slots), z, min(self.grid.dx, self.grid.dy)))
+        elif eng.slots is not slots:  # bound already by the last call with as many agents
+            eng.bind(slots)
         th = np.zeros(len(pos)) if headings is None else np.asarray(headings, float)
         return eng.evaluate(pos, th, t)
 
@@ -256,7 +293,7 @@ class Scenario:
     def cost(self, positions, headings=None, t: float = 0.0, altitudes=None) -> float:
         """Mission cost J = Σ_k w_k J_k (Eq. 7) with the first len(positions) agents there
         (and, in an aerial mission, at ``altitudes``: default the groups' initial ones)."""
-        return self._field(positions, headings, t, altitudes).cost
+        return self._field(positions, headings, t, altitudes, scratch=True).cost
 
     def control(
         self, positions, law: str | Law | None = None, headings=None, t: float = 0.0
@@ -264,13 +301,23 @@ class Scenario:
         """Velocity command u (N, 2) of one law at one configuration, without simulating."""
         from .control import run_laws
 
-        fs = self._field(positions, headings, t)
+        fs = self._field(positions, headings, t, scratch=True)
         n = len(fs.positions)
         group = self.group_of()[:n]
-        laws = [resolve_law(law, lw) for lw in self.laws()]
+        laws = self._laws_for(law)
         members = [np.flatnonzero(group == gi) for gi in range(len(laws))]
         states = [lw.init(len(m)) for lw, m in zip(laws, members, strict=True)]
         return run_laws(laws, states, fs, members)[0]
+
+    def _laws_for(self, law: str | Law | None) -> list[Law]:
+        """Each group's law for :meth:`control`; a law given by name is built once per name
+        (the groups and their laws are frozen; building one costs 0.4 ms)."""
+        if not isinstance(law, str):
+            return [resolve_law(law, lw) for lw in self.laws()]
+        cache = self._law_cache
+        if law not in cache:
+            cache[law] = [resolve_law(law, lw) for lw in self.laws()]
+        return list(cache[law])
 
     def local(self, positions, radius: float = 0.0, headings=None) -> Local:
         """The local integrals (gradient, C_i^R within ``radius``, ∫ D_i) of every agent at

@@ -1,0 +1,162 @@
+"""Shortcuts that make a step or a one-off command cheaper without changing a bit.
+
+Each one is checked against the path it replaces: the agents' order computed in plain Python
+for a few agents against NumPy's; the near part of the potential field that skips rows of
+tiles without error against the one that sums every row (and a wrong count, which must
+change the answer, shows the skip is taken); the clip without np.clip; and
+``Scenario.control``/``cost``, which now keep their slots, laws and arrays from call to call,
+against a fresh scenario, with the FieldState that ``Scenario.fields`` returned untouched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dfswarm as dfs
+from dfswarm.core import kernels, pf_kernels
+from dfswarm.core.fieldpass import tiles_of
+from dfswarm.core.potential_fft import PotentialFFT
+
+
+def _order_numpy(pos, x0, y0, dx, dy, tile, monkeypatch):
+    with monkeypatch.context() as m:
+        m.setattr(kernels, "_FEW", 0)
+        return kernels._order(pos, x0, y0, dx, dy, tile)
+
+
+def test_the_order_of_a_few_agents_is_numpys(monkeypatch):
+    """Cell edges, duplicates, agents outside the grid and infinite coordinates included."""
+    rng = np.random.default_rng(4)
+    for trial in range(3000):
+        n = int(rng.integers(2, kernels._FEW + 1))
+        pos = rng.uniform(-12.0, 12.0, (n, 2))
+        if trial % 3 == 0:
+            pos = np.round(pos / 0.05) * 0.05  # on cell edges
+        if trial % 5 == 0:
+            pos[-1] = pos[0]
+        if trial % 7 == 0:
+            pos[0, int(rng.integers(0, 2))] = np.inf if trial % 2 else -np.inf
+        tile = int(rng.integers(1, 90))
+        few = kernels._order(pos, -10.0, -10.0, 0.05, 0.05, tile)
+        np.testing.assert_array_equal(few, _order_numpy(pos, -10.0, -10.0, 0.05, 0.05, tile,
+                                                        monkeypatch))  # fmt: skip
+        assert few.dtype == np.int64
+
+
+def test_a_few_agents_with_a_nan_coordinate_are_ordered_as_numpy_orders_them(monkeypatch):
+    pos = np.array([[1.0, 2.0], [np.nan, 0.0], [-3.0, 4.0]])
+    with np.errstate(invalid="ignore"):  # NumPy's cast of NaN to an integer
+        np.testing.assert_array_equal(
+            kernels._order(pos, -10.0, -10.0, 0.05, 0.05, 83),
+            _order_numpy(pos, -10.0, -10.0, 0.05, 0.05, 83, monkeypatch),
+        )
+
+
+def _rho_with_empty_tiles(g: dfs.Grid, seed: int) -> np.ndarray:
+    """A density that is 0 over most tiles, with patches of error and single cells."""
+    rng = np.random.default_rng(seed)
+    rho = np.zeros(g.shape)
+    for _ in range(3):
+        i, j = rng.integers(0, g.nx - 20), rng.integers(0, g.ny - 20)
+        rho[i : i + 20, j : j + 13] = rng.uniform(0.0, 1e-3, (20, 13))
+    rho.flat[rng.integers(0, rho.size, 5)] = 2e-3
+    return rho
+
+
+def _counts(rho: np.ndarray, ts: int) -> np.ndarray:
+    t = tiles_of(rho.shape, ts)
+    pad = np.zeros((t.nt[0] * ts, t.nt[1] * ts))
+    pad[: rho.shape[0], : rho.shape[1]] = rho
+    return (pad.reshape(t.nt[0], ts, t.nt[1], ts) > 0).sum(axis=(1, 3)).astype(np.int64)
+
+
+@pytest.mark.parametrize("coarsen", [1, 2, 4])
+def test_near_sums_that_skip_tiles_without_error_are_the_same_bits(coarsen):
+    g = dfs.Grid(((-10.0, 10.0), (-7.0, 9.0)), 0.05)
+    P = PotentialFFT(g, 1.0, 1e-6, coarsen=coarsen)
+    rng = np.random.default_rng(coarsen)
+    for seed in range(3):
+        rho = _rho_with_empty_tiles(g, seed)
+        pos = np.column_stack([rng.uniform(-10, 10, 300), rng.uniform(-7, 9, 300)])
+        pos[:5] = [[-10.0, -7.0], [10.0, 9.0], [0.0, 0.0], [0.0, 0.0], [-10.0, 9.0]]
+        args = (*g.origin, g.dx, g.dy, rho, 1.0, 1e-6, P.r1, P.r2)
+        every, skip = np.zeros((len(pos), 2)), np.zeros((len(pos), 2))
+        pf_kernels.pf_near(pos, *args, every)
+        pf_kernels.pf_near(pos, *args, skip, (_counts(rho, 16), 16))
+        np.testing.assert_array_equal(skip, every)
+        assert np.count_nonzero(every) > 0
+        # through the evaluation too
+        np.testing.assert_array_equal(P(rho, pos, None, (_counts(rho, 16), 16)), P(rho, pos))
+
+
+def test_a_wrong_tile_count_changes_the_near_sum_so_the_skip_is_taken():
+    g = dfs.Grid(((-10.0, 10.0), (-10.0, 10.0)), 0.05)
+    P = PotentialFFT(g, 1.0, 1e-6, coarsen=2)
+    rho = _rho_with_empty_tiles(g, 0)
+    i, j = np.argwhere(rho > 0)[0]
+    pos = g.origin + (np.array([[i, j]]) + 0.5) * g.dx + 0.3  # next to error
+    args = (*g.origin, g.dx, g.dy, rho, 1.0, 1e-6, P.r1, P.r2)
+    right, wrong = np.zeros((1, 2)), np.zeros((1, 2))
+    pf_kernels.pf_near(pos, *args, right, (_counts(rho, 16), 16))
+    pf_kernels.pf_near(pos, *args, wrong, (np.zeros_like(_counts(rho, 16)), 16))
+    assert np.count_nonzero(right) == 2
+    np.testing.assert_array_equal(wrong, 0.0)  # told there is no error: every row skipped
+
+
+def test_the_clip_is_np_clip():
+    g = dfs.Grid(((-10.0, 10.0), (-3.0, 5.0)), 0.05)
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-20.0, 20.0, (500, 2))
+    p[0] = (np.nan, 1.0)
+    p[1] = (np.inf, -np.inf)
+    p[2] = (-0.0, 5.0)
+    want = p.copy()
+    want[:, 0] = np.clip(want[:, 0], -10.0, 10.0)
+    want[:, 1] = np.clip(want[:, 1], -3.0, 5.0)
+    got = g.clip(p)
+    np.testing.assert_array_equal(got, want)
+    assert np.signbit(got[2, 0])
+    assert got is not p and np.isnan(p[0, 0])  # a copy: the input is left as it was
+    np.testing.assert_array_equal(g.clip([11.0, -4.0]), [10.0, -3.0])
+
+
+def _mission(n: int, seed: int) -> dfs.Scenario:
+    rng = np.random.default_rng(seed)
+    fp = dfs.GaussianFootprint(1.0, 0.5, 1.0)
+    targets = [dfs.Target(fp, tuple(p)) for p in rng.uniform(-8, 0, (6, 2))]
+    groups = [
+        dfs.AgentGroup(rng.uniform(-9, 9, (n, 2)), fp),
+        dfs.AgentGroup(rng.uniform(-9, 9, (n // 2, 2)), fp, law=dfs.GradientLaw()),
+    ]
+    grid = dfs.Grid(((-10.0, 10.0), (-10.0, 10.0)), 0.1)
+    law = dfs.SwitchingLaw(neighborhood=1.0)
+    return dfs.Scenario(grid, groups, [dfs.Task("t", targets)], law=law)
+
+
+def test_repeated_commands_are_those_of_a_fresh_scenario():
+    """Calls with other positions, other numbers of agents and other laws in between."""
+    sc = _mission(40, 1)
+    rng = np.random.default_rng(2)
+    calls = [(rng.uniform(-9, 9, (n, 2)), law) for n, law in
+             [(60, None), (60, "potential"), (25, None), (60, "switching"), (60, None),
+              (60, "potential"), (1, "gradient")]]  # fmt: skip
+    for pos, law in calls:
+        u = sc.control(pos, law)
+        np.testing.assert_array_equal(u, _mission(40, 1).control(pos, law))
+        assert sc.cost(pos) == _mission(40, 1).cost(pos)
+    with pytest.raises(ValueError, match="got 61 positions for 60 agents"):
+        sc.control(rng.uniform(-9, 9, (61, 2)))
+
+
+def test_fields_returned_earlier_are_not_overwritten_by_later_commands():
+    sc = _mission(40, 3)
+    rng = np.random.default_rng(4)
+    p1, p2 = rng.uniform(-9, 9, (60, 2)), rng.uniform(-9, 9, (60, 2))
+    fs = sc.fields(p1)
+    kept = [a.copy() for a in (*fs.current, *fs.error)]
+    sc.control(p2)
+    sc.cost(p2)
+    for a, b in zip((*fs.current, *fs.error), kept, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert fs.cost == sc.cost(p1)
