@@ -23,7 +23,9 @@ from dfswarm.sim.laws.switching import _DemandIndex
 
 def _scipy_values(region: RasterRegion, grid: dfs.Grid) -> np.ndarray:
     """The raster's D* by SciPy's interpolator on every cell centre (the reference)."""
-    img = np.asarray(region.image, float)[::-1, :].T
+    # a writeable copy (the region's image is read-only, and SciPy evaluates a read-only
+    # array on another path, with other roundings)
+    img = np.array(region.image, float)[::-1, :].T
     (x0, x1), (y0, y1) = region.bounds or grid.bounds
     m, n = img.shape
     xs = x0 + (np.arange(m) + 0.5) * (x1 - x0) / m

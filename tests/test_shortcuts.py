@@ -160,3 +160,66 @@ def test_fields_returned_earlier_are_not_overwritten_by_later_commands():
     for a, b in zip((*fs.current, *fs.error), kept, strict=True):
         np.testing.assert_array_equal(a, b)
     assert fs.cost == sc.cost(p1)
+
+
+def test_a_raster_regions_values_are_kept_per_grid_and_its_image_is_its_own():
+    img = np.arange(12.0).reshape(3, 4)
+    region = dfs.RasterRegion(img, 2.0)
+    g1 = dfs.Grid(((0.0, 4.0), (0.0, 3.0)), 0.5)
+    g2 = dfs.Grid(((0.0, 4.0), (0.0, 3.0)), 0.25)
+    v1 = region.values(g1)
+    assert region.values(dfs.Grid(((0.0, 4.0), (0.0, 3.0)), 0.5)) is v1  # an equal grid
+    v2 = region.values(g2)
+    assert v2.shape == (16, 12) and v1.shape == (8, 6)
+    np.testing.assert_array_equal(region.values(g1), v1)
+    assert not v1.flags.writeable and not region.image.flags.writeable
+    fresh = dfs.RasterRegion(img.copy(), 2.0).values(g1)
+    img[:] = 0.0  # the caller's array: the region keeps its own copy
+    np.testing.assert_array_equal(region.values(g1), fresh)
+    np.testing.assert_array_equal(region.image, np.arange(12.0).reshape(3, 4))
+    assert region.values(g1).max() > 0
+
+
+def test_a_state_replaced_is_what_dataclasses_replace_gives():
+    import dataclasses
+
+    sc = dfs.load_scenario("fig4a")
+    sim = dfs.Simulator(sc)
+    st = sim.reset()
+    assert st.active.all()
+    lost = np.array(st.status)
+    lost[2] = dfs.Status.LOST
+    for changes in ({"step": 3, "time": 0.15}, {"status": lost}, {"positions": st.positions + 1}):
+        new, ref = st.replace(**changes), dataclasses.replace(st, **changes)
+        for f in dataclasses.fields(ref):
+            a, b = getattr(new, f.name), getattr(ref, f.name)
+            assert np.array_equal(a, b) if isinstance(b, np.ndarray) else a == b, f.name
+        np.testing.assert_array_equal(new.active, ref.active)
+        assert not new.positions.flags.writeable
+    assert not st.replace(status=lost).active[2]
+    with pytest.raises(TypeError, match="nonsense"):
+        st.replace(nonsense=1)
+
+
+def test_a_run_hands_over_its_last_fields_and_a_given_simulator_keeps_its_own():
+    sc = dfs.load_scenario("fig4a")
+    own = dfs.simulate(sc, duration=0.5)
+    sim = dfs.Simulator(sc, duration=0.5)
+    given = dfs.simulate(sc, simulator=sim)
+    for a, b in zip(own.final_error + own.final_desired, given.final_error + given.final_desired,
+                    strict=True):  # fmt: skip
+        np.testing.assert_array_equal(a, b)
+    state = sim.reset()
+    sim.step(state)  # the given simulator runs on: the result's arrays are copies
+    np.testing.assert_array_equal(given.final_error[0], own.final_error[0])
+
+
+def test_members_follow_a_status_change():
+    sc = dfs.load_scenario("fig4a")
+    sim = dfs.Simulator(sc)
+    st = sim.reset()
+    np.testing.assert_array_equal(sim.members(st)[0], np.arange(5))
+    lost = np.array(st.status)
+    lost[1] = dfs.Status.LOST
+    np.testing.assert_array_equal(sim.members(st.replace(status=lost))[0], [0, 2, 3, 4])
+    np.testing.assert_array_equal(sim.members(st)[0], np.arange(5))

@@ -394,7 +394,7 @@ class FieldState:
         self.changed: list[tuple | None] = []
         if engine.backend == "fast":
             tiles = engine.tiles
-            n_tiles = tiles.total if todo is None else int(todo.sum())
+            n_tiles = tiles.total if todo is None else int(np.count_nonzero(todo))
             use_threads(engine.threads, tiles.size**2 * n_tiles)
             self.error, costs = [], []
             for k, (d, c) in enumerate(zip(self.desired, current, strict=True)):
@@ -438,9 +438,16 @@ class FieldState:
             self._rho[k] = np.ascontiguousarray(r * eng.grid.cell_area)
         return self._rho[k]
 
-    def _members(self, agents: np.ndarray):
-        """For each bound group: (group, rows of `agents` it covers, the matching agents)."""
+    def _members(self, agents: np.ndarray, slices: bool = False):
+        """For each bound group: (group, rows of `agents` it covers, the matching agents).
+
+        ``slices``: one group that is exactly ``agents`` (one DF, every agent asked: the
+        common case) yields slices, so its rows are read and written without picking them."""
         agents = np.asarray(agents, dtype=np.int64)
+        groups = self.engine.groups
+        if slices and len(groups) == 1 and np.array_equal(groups[0].agents, agents):
+            yield groups[0], slice(None), slice(None)
+            return
         where = np.full(len(self.positions), -1, dtype=np.int64)
         where[agents] = np.arange(len(agents))
         for grp in self.engine.groups:
@@ -460,7 +467,7 @@ class FieldState:
         acc = np.zeros((n, 5))
         eng = self.engine
         area = eng.grid.cell_area
-        for grp, rows, sel in self._members(agents):
+        for grp, rows, sel in self._members(agents, slices=True):
             ids = grp.agents[sel]
             w = self.descent_weight(grp.task)
             e = self.error[grp.task]
@@ -491,7 +498,7 @@ class FieldState:
                     np.ascontiguousarray(self.headings[ids]),
                     g.origin[0], g.origin[1], g.dx, g.dy, w, e, float(radius), out,
                 )  # fmt: skip
-            np.add.at(acc, rows, grp.weights[sel, None] * out)
+            _accumulate(acc, rows, grp.weights[sel, None] * out)
         return Local(acc[:, 0:2], acc[:, 2], acc[:, 3] * area, acc[:, 4] * area)
 
     def potential(self, agents: np.ndarray, gamma_pf: float, gamma_d: float) -> np.ndarray:
@@ -499,9 +506,15 @@ class FieldState:
         agents = np.asarray(agents, dtype=np.int64)
         acc = np.zeros((len(agents), 2))
         by_task: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
-        for grp, rows, sel in self._members(agents):
+        for grp, rows, sel in self._members(agents, slices=True):
             by_task.setdefault(grp.task, []).append((rows, grp.weights[sel]))
         for k, parts in by_task.items():
+            eng = self.engine
+            if len(parts) == 1 and isinstance(parts[0][0], slice):  # every agent, one DF each
+                u = eng.potential(self.density(k), self.positions[agents], gamma_pf, gamma_d,
+                                  *self._pf_inputs(k))  # fmt: skip
+                _accumulate(acc, slice(None), parts[0][1][:, None] * u)
+                continue
             rows = np.concatenate([r for r, _ in parts])
             wts = np.concatenate([w for _, w in parts])
             # an agent may carry several DFs for one task: evaluate each agent once (rows that
@@ -510,15 +523,29 @@ class FieldState:
                 uniq, inv = rows, np.arange(len(rows))
             else:
                 uniq, inv = np.unique(rows, return_inverse=True)
-            eng = self.engine
-            cells = self.need[k] if self.need else None
-            npos = self.positive[k] if self.positive else None
-            changed = self.changed[k] if self.changed else None
-            tiles = self.positive_tiles[k] if self.positive_tiles else None
             u = eng.potential(self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d,
-                              cells, npos, changed, tiles)  # fmt: skip
+                              *self._pf_inputs(k))  # fmt: skip
             np.add.at(acc, rows, wts[:, None] * u[inv])
         return acc
+
+    def _pf_inputs(self, k: int) -> tuple:
+        """What the error pass of task k knows for :meth:`Engine.potential`: its need cells,
+        its count of cells with ρ > 0, the tiles it changed, its counts per tile."""
+        return (
+            self.need[k] if self.need else None,
+            self.positive[k] if self.positive else None,
+            self.changed[k] if self.changed else None,
+            self.positive_tiles[k] if self.positive_tiles else None,
+        )
+
+
+def _accumulate(acc: np.ndarray, rows, values: np.ndarray) -> None:
+    """acc[rows] += values, as ``np.add.at`` adds them (0 + x, so −0 becomes +0, as there):
+    a group's rows are distinct, each agent in it holding one DF for the task."""
+    if isinstance(rows, slice):
+        np.add(acc, values, out=acc)
+    else:
+        np.add.at(acc, rows, values)
 
 
 def _window_cells(reach: float, g: Grid) -> float:

@@ -154,4 +154,4 @@ def error_fields(
     s = _NO_SIGMA if sigma is None else np.ascontiguousarray(sigma, dtype=float)
     tile_pass(todo, tiles.size, dstar, current, buf.E, s, float(power), float(area), buf.W,
               buf.rho, buf.Jt, buf.Pt)  # fmt: skip
-    return buf, float(np.sum(buf.Jt)), int(np.sum(buf.Pt))
+    return buf, float(buf.Jt.sum()), int(buf.Pt.sum())  # the methods: np.sum's sums, sooner

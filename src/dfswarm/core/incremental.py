@@ -49,7 +49,7 @@ def dirty_tiles(
     ok = _mark_moved(mask, reach, p0, t0, p1, t1, x0, y0, grid.dx, grid.dy, ts)
     S, P = SPLAT_CELL_S * splat_cells, PASS_CELL_S * grid.size
     worth = min(MAX_DIRTY, (S + P) / (MASKED_SPLAT * S + P))
-    if not ok or mask.sum() > worth * tiles.total:
+    if not ok or np.count_nonzero(mask) > worth * tiles.total:
         return None
     return mask
 

@@ -221,7 +221,7 @@ class PotentialFFT:
             return kept[3].astype(np.float32)
         if kept is not None and kept[0] is rho and kept[1] == stamp - 1 and mask is not None:
             _, _, tmp, out = kept
-            use_threads(self.threads, rho.size * mask.mean())
+            use_threads(self.threads, rho.size * np.count_nonzero(mask) / mask.size)
             kernels.anterpolate_tiles(rho, *args, mask, ts, tmp, out)
         else:
             tmp, out = np.zeros((self.nodes[0], rho.shape[1])), np.zeros(self.nodes)

@@ -75,8 +75,14 @@ class Recorder:
         )
         self.last = ev
 
-    def result(self, sim: Simulator, *, stopped_early: bool = False) -> Result:
-        """The samples as a :class:`Result` (padded to the largest swarm and target set)."""
+    def result(
+        self, sim: Simulator, *, stopped_early: bool = False, handover: bool = False
+    ) -> Result:
+        """The samples as a :class:`Result` (padded to the largest swarm and target set).
+
+        ``handover``: nothing steps ``sim`` again (:func:`simulate` built it for this run),
+        so the last fields' arrays go into the Result as they are instead of copies (two
+        grid-sized copies per task: 5 ms on 1024² cells, 80 ms on 4096²)."""
         if not self.samples or self.last is None:
             raise ValueError("nothing was recorded")
         S = self.samples
@@ -127,8 +133,8 @@ class Recorder:
             membership=member,
             target_positions=tpos,
             target_task=np.array([task_of.get(i, 0) for i in ids], dtype=np.int64),
-            final_desired=[d.copy() for d in fs.desired],
-            final_error=[e.copy() for e in fs.error],
+            final_desired=[d if handover else d.copy() for d in fs.desired],
+            final_error=[e if handover else e.copy() for e in fs.error],
             wall_time_s=_time.perf_counter() - self.started,
             stopped_early=stopped_early,
             laws=list(sim.laws),

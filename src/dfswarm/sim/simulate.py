@@ -54,4 +54,4 @@ def simulate(
         state, _ = sim.step(state)
         if progress is not None:
             progress(state.step, sim.steps)
-    return rec.result(sim, stopped_early=not sim.finished(state))
+    return rec.result(sim, stopped_early=not sim.finished(state), handover=simulator is None)

@@ -164,6 +164,7 @@ class Simulator(MissionEdits):
         self._bound: tuple | None = None
         self._serving = np.zeros((0, len(self.tasks)), dtype=bool)
         self._cache: tuple[SimState, int, Evaluation] | None = None
+        self._members: tuple | None = None  # (status, group, (groups, version), members)
         self._slots: list = []
         self._init_aerial()
         self._init_target_ids()
@@ -276,10 +277,20 @@ class Simulator(MissionEdits):
         return ev
 
     def members(self, state: SimState) -> list[np.ndarray]:
-        """Per group: its active agents (global indices, ascending)."""
+        """Per group: its active agents (global indices, ascending). Kept while the state's
+        status and group arrays (read-only, so the same object holds the same values) are
+        those of the last call."""
+        m = self._members
+        if m is not None and m[0] is state.status and m[1] is state.group and \
+                m[2] == (len(self.groups), self.version):  # fmt: skip
+            return list(m[3])
         act = np.flatnonzero(state.active)
         g = state.group[act]
-        return [act[g == gi] for gi in range(len(self.groups))]
+        out = [act[g == gi] for gi in range(len(self.groups))]
+        for a in out:
+            a.flags.writeable = False  # shared by the calls that find them here
+        self._members = (state.status, state.group, (len(self.groups), self.version), out)
+        return list(out)
 
     def _bind_slots(self, slots: list, state: SimState) -> None:
         """Bind ``slots``; with altitudes, each DF taken at its agent's altitude."""
@@ -327,6 +338,11 @@ class Simulator(MissionEdits):
         """A step far longer than the whole domain (MAX_STEP_IN_DIAGONALS times its diagonal)
         means gains far too large for ``dt``: the agent would only be thrown against the
         border, and the run would look fine. Stop instead."""
+        (x0, x1), (y0, y1) = self.grid.bounds
+        limit = MAX_STEP_IN_DIAGONALS * math.hypot(x1 - x0, y1 - y0)
+        # |u| ≤ √2·max|u_x|, |u_y|: far below the limit (every sane step), nothing to check
+        if len(u) == 0 or float(np.abs(u).max()) * math.sqrt(2.0) * self.dt < 0.5 * limit:
+            return
         speed = np.hypot(u[:, 0], u[:, 1])
         cap = getattr(vehicle, "max_speed", None)
         if cap is not None:
@@ -374,7 +390,8 @@ class Simulator(MissionEdits):
             else:
                 u = self.safety(self.context, state, u)
         act = state.active
-        if not np.isfinite(u[act]).all():
+        every = bool(act.all())  # then no agent need be picked out (the common case)
+        if not np.isfinite(u if every else u[act]).all():
             bad = int(np.flatnonzero(act & ~np.isfinite(u).all(axis=1))[0])
             raise SimulationError(state.step, state.time, "the velocity command", f"(agent {bad})")
         pos = np.array(state.positions)
@@ -387,7 +404,7 @@ class Simulator(MissionEdits):
                 pos[ag], th[ag], vel[ag] = self.vehicles[gi].move(
                     self.grid, pos[ag], th[ag], vel[ag], u[ag], ev.turn[ag], self.dt
                 )
-        if not np.isfinite(pos[act]).all():
+        if not np.isfinite(pos if every else pos[act]).all():
             raise SimulationError(state.step, state.time, "a position")
         k = state.step + 1
         changes: dict[str, Any] = {}

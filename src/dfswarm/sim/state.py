@@ -9,7 +9,7 @@ generator's state. Its arrays are read-only, so a state can be kept, compared or
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
 from functools import cached_property
 from typing import Any
@@ -89,5 +89,23 @@ class SimState:
         return self.status == ACTIVE
 
     def replace(self, **changes: Any) -> SimState:
-        """A copy of the state with ``changes`` (the arrays stay read-only)."""
-        return replace(self, **changes)
+        """A copy of the state with ``changes`` (the arrays stay read-only).
+
+        What ``dataclasses.replace`` does, without rebuilding every field through ``__init__``
+        (a quarter of a few agents' step went there): the fields are copied, the changes set
+        and checked as ``__init__`` would; ``active`` is kept while ``status`` is the same
+        (read-only) array."""
+        unknown = changes.keys() - _FIELDS
+        if unknown:
+            return replace(self, **changes)  # its TypeError names the field
+        new = object.__new__(SimState)
+        d = new.__dict__
+        d.update(self.__dict__)
+        if "status" in changes:
+            d.pop("active", None)
+        d.update(changes)
+        new.__post_init__()
+        return new
+
+
+_FIELDS = frozenset(f.name for f in fields(SimState))
