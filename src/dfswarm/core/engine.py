@@ -94,6 +94,8 @@ class Engine:
         self._last_need: dict[int, np.ndarray] = {}
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # poses the buffers hold
         self._reach: np.ndarray | None = None
+        # (tiles can follow the binding: static tasks, Gaussian DFs; agent·cells of a splat)
+        self._incremental_binding: tuple[bool, float] | None = None
         self.last_dirty: float = 1.0  # share of the tiles the last evaluate() recomputed
         self.stamp = 0  # evaluations so far (what a reused ρ is "as of", for the FFT's spreading)
 
@@ -110,6 +112,7 @@ class Engine:
         self._need.clear()
         self._last_need.clear()
         self._last = None
+        self._incremental_binding = None
         for _, buf in self._buffers.values():  # W and ρ must be zero off the (new) need cells
             buf.W.fill(0.0)
             buf.rho.fill(0.0)
@@ -124,6 +127,7 @@ class Engine:
         self.slots = tuple(slots)
         self._last = None
         self._reach = None  # per agent: its DFs' largest support radius (from the binding)
+        self._incremental_binding = None
         h = min(self.grid.dx, self.grid.dy)
         by_key: dict[tuple[int, int], list[Slot]] = {}
         fps: dict[int, Footprint] = {}
@@ -260,21 +264,24 @@ class Engine:
     def _changed_tiles(self, pos: np.ndarray, th: np.ndarray) -> np.ndarray | None:
         """The tiles to recompute since the last evaluation, or None: all of them."""
         last = self._last
-        if (
-            last is None
-            or last[0].shape != pos.shape
-            or not all(task.is_static for task in self.tasks)
-            or any(grp.code != GAUSSIAN for grp in self.groups)
-        ):
+        if last is None or last[0].shape != pos.shape:
+            return None
+        if self._incremental_binding is None:  # once per binding: is it one tiles can follow?
+            ok = all(t.is_static for t in self.tasks) and all(
+                grp.code == GAUSSIAN for grp in self.groups
+            )
+            cells = sum(len(grp.agents) * _window_cells(grp.prm[3], self.grid)
+                        for grp in self.groups)  # fmt: skip
+            self._incremental_binding = (ok, cells)
+        ok, cells = self._incremental_binding
+        if not ok:
             return None
         if self._reach is None or len(self._reach) != len(pos):
             self._reach = np.zeros(len(pos))
             for grp in self.groups:
                 r = self._reach[grp.agents]
                 self._reach[grp.agents] = np.maximum(r, float(grp.prm[3]))
-        g = self.grid
-        cells = sum(len(grp.agents) * _window_cells(grp.prm[3], g) for grp in self.groups)
-        return incremental.dirty_tiles(g, self.tiles, self._reach, last, (pos, th), cells)
+        return incremental.dirty_tiles(self.grid, self.tiles, self._reach, last, (pos, th), cells)
 
     def _buffer(self, k: int) -> tuple[np.ndarray, PassBuffers | None]:
         """(D, the pass's buffers) for task k: reused with ``reuse_buffers``, else fresh."""

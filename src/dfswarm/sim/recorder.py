@@ -56,12 +56,18 @@ class Recorder:
         if not (force or self.due(state)):
             return
         t = state.time
-        ctx = sim.context  # what the probes read (grid, dt, vehicles), not the simulator
+        # what the probes read (grid, dt, vehicles), not the simulator
+        ctx = sim.context if sim.probes else None
         targets = self._targets(sim, t)
+        # no agent pending when all are active (the common case): a plain copy
+        if state.active.all():
+            positions = np.array(state.positions)
+        else:
+            positions = np.where(state.status[:, None] == PENDING, np.nan, state.positions)
         self.samples.append(
             {
                 "time": t,
-                "positions": np.where(state.status[:, None] == PENDING, np.nan, state.positions),
+                "positions": positions,
                 "headings": np.array(state.headings),
                 "cost": ev.cost,
                 "task_cost": np.array(ev.task_cost),
