@@ -56,8 +56,6 @@ class Recorder:
         if not (force or self.due(state)):
             return
         t = state.time
-        # what the probes read (grid, dt, vehicles), not the simulator
-        ctx = sim.context if sim.probes else None
         targets = self._targets(sim, t)
         # no agent pending when all are active (the common case): a plain copy
         if state.active.all():
@@ -75,7 +73,8 @@ class Recorder:
                 "status": np.array(state.status),
                 "membership": np.array(ev.membership),
                 "targets": targets,
-                "extra": {name: f(ctx, state, ev) for name, f in sim.probes.items()},
+                # the probes read the context (grid, dt, vehicles), not the simulator
+                "extra": _probe(sim, state, ev) if sim.probes else {},
                 "altitudes": None if state.altitudes is None else np.array(state.altitudes),
             }
         )
@@ -152,3 +151,8 @@ class Recorder:
             extra=extra,
             altitudes=alt,
         )
+
+
+def _probe(sim: Simulator, state: SimState, ev: Evaluation) -> dict[str, Any]:
+    ctx = sim.context
+    return {name: f(ctx, state, ev) for name, f in sim.probes.items()}
