@@ -532,7 +532,7 @@ class FieldState:
                 uniq, inv = np.unique(rows, return_inverse=True)
             u = eng.potential(self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d,
                               *self._pf_inputs(k))  # fmt: skip
-            np.add.at(acc, rows, wts[:, None] * u[inv])
+            _accumulate(acc, rows, wts[:, None] * u[inv], distinct=len(uniq) == len(rows))
         return acc
 
     def _pf_inputs(self, k: int) -> tuple:
@@ -546,11 +546,14 @@ class FieldState:
         )
 
 
-def _accumulate(acc: np.ndarray, rows, values: np.ndarray) -> None:
-    """acc[rows] += values, as ``np.add.at`` adds them (0 + x, so −0 becomes +0, as there):
-    a group's rows are distinct, each agent in it holding one DF for the task."""
+def _accumulate(acc: np.ndarray, rows, values: np.ndarray, distinct: bool = False) -> None:
+    """acc[rows] += values, as ``np.add.at`` adds them (0 + x, so −0 becomes +0, as there).
+    ``rows`` a slice, or ``distinct`` (no row repeats): one addition does what ``np.add.at``
+    does, without its slow loop."""
     if isinstance(rows, slice):
         np.add(acc, values, out=acc)
+    elif distinct:
+        acc[rows] += values
     else:
         np.add.at(acc, rows, values)
 

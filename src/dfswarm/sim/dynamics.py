@@ -65,7 +65,9 @@ class SingleIntegrator:
     def move(self, grid, positions, headings, velocities, command, turn, dt):
         """One step of ṗ = u with the speed limit; the step ends on the domain's edge if it would
         leave it. Returns (positions, headings, velocities)."""
-        speed = np.inf if self.max_speed is None else self.max_speed
+        if self.max_speed is None:  # no limit: every scale below is 1, and x·1 = x, bit for bit
+            return grid.clip(positions + dt * command), headings + dt * turn, command.copy()
+        speed = self.max_speed
         norm = np.hypot(command[:, 0], command[:, 1])
         # speed / norm only where it is used: a tiny (subnormal) norm must not overflow
         scale = np.divide(speed, norm, out=np.ones_like(norm), where=norm > speed)

@@ -165,6 +165,10 @@ class Simulator(MissionEdits):
         self._serving = np.zeros((0, len(self.tasks)), dtype=bool)
         self._cache: tuple[SimState, int, Evaluation] | None = None
         self._members: tuple | None = None  # (status, group, (groups, version), members)
+        (x0, x1), (y0, y1) = sc.grid.bounds  # a speed bound far inside the step-length check's
+        self._quick_step_bound = (
+            math.sqrt(2.0) * self.dt / (0.5 * MAX_STEP_IN_DIAGONALS * math.hypot(x1 - x0, y1 - y0))
+        )
         self._slots: list = []
         self._init_aerial()
         self._init_target_ids()
@@ -338,10 +342,8 @@ class Simulator(MissionEdits):
         """A step far longer than the whole domain (MAX_STEP_IN_DIAGONALS times its diagonal)
         means gains far too large for ``dt``: the agent would only be thrown against the
         border, and the run would look fine. Stop instead."""
-        (x0, x1), (y0, y1) = self.grid.bounds
-        limit = MAX_STEP_IN_DIAGONALS * math.hypot(x1 - x0, y1 - y0)
-        # |u| ≤ √2·max|u_x|, |u_y|: far below the limit (every sane step), nothing to check
-        if len(u) == 0 or float(np.abs(u).max()) * math.sqrt(2.0) * self.dt < 0.5 * limit:
+        # |u| ≤ √2·max(|u_x|, |u_y|): far below the limit (every sane step), nothing to check
+        if len(u) == 0 or float(np.abs(u).max()) * self._quick_step_bound < 1.0:
             return
         speed = np.hypot(u[:, 0], u[:, 1])
         cap = getattr(vehicle, "max_speed", None)
@@ -397,7 +399,8 @@ class Simulator(MissionEdits):
         pos = np.array(state.positions)
         th = np.array(state.headings)
         vel = np.array(state.velocities)
-        vel[~act] = 0.0
+        if not every:
+            vel[~act] = 0.0
         for gi, ag in enumerate(ev.members):
             if ag.size:
                 self._check_step_length(state, ag, u[ag], self.vehicles[gi])
