@@ -223,3 +223,38 @@ def test_members_follow_a_status_change():
     lost[1] = dfs.Status.LOST
     np.testing.assert_array_equal(sim.members(st.replace(status=lost))[0], [0, 2, 3, 4])
     np.testing.assert_array_equal(sim.members(st)[0], np.arange(5))
+
+
+def test_whether_tiles_can_follow_is_asked_again_after_a_new_binding_or_new_tasks():
+    """Found once per binding: a binding of disks, then tasks with a moving target, after
+    incremental steps, are each evaluated in full (and right), not on the old answer."""
+    from dfswarm.core.engine import Engine, Slot
+
+    rng = np.random.default_rng(8)
+    grid = dfs.Grid(((0.0, 12.8), (0.0, 12.8)), 0.1)
+    gauss, disk = dfs.GaussianFootprint(1.0, 0.5, 1.0), dfs.DiskFootprint(1.0, 1.0)
+    tasks = [dfs.Task("t", [dfs.Target(gauss, (6.0, 6.0))])]
+    pos = rng.uniform(1, 11, (6, 2))
+    moved = pos.copy()
+    moved[0] += 0.05
+    eng = Engine(grid, tasks, reuse_buffers=True, threads=1)
+    eng.bind([Slot(a, 0, gauss) for a in range(6)])
+    eng.evaluate(pos, np.zeros(6))
+    eng.evaluate(moved, np.zeros(6))
+    assert eng.last_dirty < 0.5  # incremental
+    for slots, new_tasks in (
+        ([Slot(a, 0, disk) for a in range(6)], None),
+        ([Slot(a, 0, gauss) for a in range(6)],
+         [dfs.Task("t", [dfs.Target(gauss, (6.0, 6.0), velocity=(0.1, 0.0))])]),
+    ):  # fmt: skip
+        eng.bind(slots)
+        if new_tasks is not None:
+            eng.set_tasks(new_tasks)
+        eng.evaluate(pos, np.zeros(6))
+        fs = eng.evaluate(moved, np.zeros(6))
+        assert eng.last_dirty == 1.0
+        ref = Engine(grid, new_tasks or tasks, threads=1)
+        ref.bind(slots)
+        want = ref.evaluate(moved, np.zeros(6))
+        np.testing.assert_array_equal(fs.error[0], want.error[0])
+        assert fs.cost == want.cost
