@@ -189,6 +189,10 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
     for k in (1, 2):
         assert _finish(ags[k])[0] == 0, f"agent {k}"
     summ = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # no agent stalls as long as the world waits for it (max_age): kernels compiled on a real
+    # tick once stalled both agents 2.1-2.5 s with an empty compilation cache
+    stats = [json.loads((tmp_path / f"agent_{k}.json").read_text()) for k in (1, 2)]
+    assert all(s["period_max_s"] < 1.5 for s in stats), [s["period_max_s"] for s in stats]
     # the kill: lost after max_age (1.5 s), its target covered again by the spare
     lost = summ["onboard"]["lost_silent"]
     assert [x["agent"] for x in lost] == [0]
@@ -210,7 +214,6 @@ def test_processes_over_dds_faults_and_the_wire_decoded_by_rosbags(
     lag = wall - summ["onboard"]["start_wall_time"] - res["time"].values
     assert np.median(np.abs(lag)) < 0.1, np.median(np.abs(lag))
     # malformed messages: dropped, counted, survived
-    stats = [json.loads((tmp_path / f"agent_{k}.json").read_text()) for k in (1, 2)]
     assert summ["onboard"]["malformed_dropped"] >= 1  # the NaN cmd_vel
     assert all(s["malformed"] >= 1 for s in stats)  # the bad knowledge messages
     # the wire, decoded by rosbags

@@ -220,8 +220,11 @@ def _write(path: Any, text: str) -> None:
 
 
 def warm_up(ob: Any, scenario: Any) -> None:
-    """Decide once alone and once knowing every agent at its initial pose (each compiles or
-    loads its kernels), then forget: the first real tick runs at speed."""
+    """Decide once alone, once knowing every agent at its initial pose and once more with
+    every pose moved by half a cell (each compiles or loads its kernels: the last one those of
+    an incremental step, which a real tick takes next), then forget: the first real tick runs
+    at speed. (Without the third, the incremental step compiled on the first real tick, a
+    stall of one to two seconds with an empty compilation cache.)"""
     p = np.asarray(scenario.initial_positions, float)
     k = ob.agent
     if k >= len(p):
@@ -232,6 +235,9 @@ def warm_up(ob: Any, scenario: Any) -> None:
     ob.stamp[:n0], ob.pos[:n0], ob.head[:n0] = 0.0, p, scenario.initial_headings
     ob.stamp[k] = -np.inf
     ob.decide(0.0, own)
+    nudge = 0.5 * min(scenario.grid.dx, scenario.grid.dy)
+    ob.pos[:n0] = scenario.grid.clip(p + nudge)
+    ob.decide(0.0, (float(ob.pos[k, 0]), float(ob.pos[k, 1]), own[2]))
     ob.stamp[:] = -np.inf
 
 
