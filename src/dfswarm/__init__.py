@@ -62,7 +62,7 @@ _EXPORTS = {
     "Slot": "core.binding",
     "Local": "core.binding",
     "Engine": "core.engine",
-    "FieldState": "core.engine",
+    "FieldState": "core.field_state",
     "GradientLaw": "sim.laws",
     "Law": "sim.laws",
     "LawState": "sim.laws",
@@ -208,7 +208,8 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the same names, imported e
     from .apps.sweep import sweep
     from .core.altitude import AltitudeFootprint, CameraFootprint, Quality, ScaledFootprint
     from .core.binding import Local, Slot
-    from .core.engine import Engine, FieldState
+    from .core.engine import Engine
+    from .core.field_state import FieldState
     from .core.fields import Fields
     from .core.footprints import (
         FOOTPRINTS,
