@@ -117,6 +117,7 @@ API_SECTIONS = {
     "sim.information": "Communication",
     "core.grid": "The grid",
     "core.engine": "The field engine",
+    "core.field_state": "The fields of one instant",
     "core.binding": "Who serves which task",
     "output.io": "Output files",
     "output.metrics": "Metrics",
