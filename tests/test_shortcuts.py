@@ -258,3 +258,25 @@ def test_whether_tiles_can_follow_is_asked_again_after_a_new_binding_or_new_task
         want = ref.evaluate(moved, np.zeros(6))
         np.testing.assert_array_equal(fs.error[0], want.error[0])
         assert fs.cost == want.cost
+
+
+def test_an_agent_with_two_dfs_for_one_task_gets_both_weights_of_the_potential_field():
+    """Rows that repeat (two DFs of one agent for the same task) still add up, as np.add.at
+    adds them. The agents are away from the demand, so their DFs leave ρ as it is and
+    u = (ω1 + ω2)·pull."""
+    from dfswarm.core.engine import Engine, Slot
+
+    grid = dfs.Grid(((0.0, 12.8), (0.0, 12.8)), 0.1)
+    g1, g2 = dfs.GaussianFootprint(1.0, 0.5, 1.0), dfs.GaussianFootprint(0.5, 0.4, 0.8)
+    tasks = [dfs.Task("t", [dfs.Target(g1, (3.0, 3.0)), dfs.Target(g1, (9.0, 8.0))])]
+    pos = np.array([[6.0, 6.0], [10.0, 2.0]])
+    two = Engine(grid, tasks, threads=1)
+    two.bind([Slot(0, 0, g1, 0.3), Slot(0, 0, g2, 0.5), Slot(1, 0, g1, 1.0)])
+    one = Engine(grid, tasks, threads=1)
+    one.bind([Slot(0, 0, g1, 1.0), Slot(1, 0, g1, 1.0)])
+    u2 = two.evaluate(pos, np.zeros(2)).potential(np.arange(2), 1.0, 1e-6)
+    fs1 = one.evaluate(pos, np.zeros(2))
+    pull = fs1.potential(np.arange(2), 1.0, 1e-6)
+    assert np.abs(pull).min() > 0
+    np.testing.assert_allclose(u2, [0.8 * pull[0], pull[1]], rtol=1e-12)
+    np.testing.assert_array_equal(fs1.potential(np.array([1]), 1.0, 1e-6)[0], pull[1])

@@ -103,7 +103,7 @@ class FieldState:
             return
         where = np.full(len(self.positions), -1, dtype=np.int64)
         where[agents] = np.arange(len(agents))
-        for grp in self.engine.groups:
+        for grp in groups:
             rows = where[grp.agents]
             sel = rows >= 0
             if sel.any():
@@ -158,27 +158,26 @@ class FieldState:
         """Σ_k ω_ik ∫ K(q − p_i) max(0, E_k) σ_k dq (Eq. 15 with β = 1) for the agents."""
         agents = np.asarray(agents, dtype=np.int64)
         acc = np.zeros((len(agents), 2))
-        by_task: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        by_task: dict[int, list[tuple[np.ndarray | slice, np.ndarray]]] = {}
         for grp, rows, sel in self._members(agents, slices=True):
             by_task.setdefault(grp.task, []).append((rows, grp.weights[sel]))
         for k, parts in by_task.items():
-            eng = self.engine
-            if len(parts) == 1 and isinstance(parts[0][0], slice):  # every agent, one DF each
-                u = eng.potential(self.density(k), self.positions[agents], gamma_pf, gamma_d,
-                                  *self._pf_inputs(k))  # fmt: skip
-                _accumulate(acc, slice(None), parts[0][1][:, None] * u)
-                continue
-            rows = np.concatenate([r for r, _ in parts])
-            wts = np.concatenate([w for _, w in parts])
+            if len(parts) == 1:  # one group (its rows may be a slice: every agent)
+                rows, wts = parts[0]
+            else:
+                rows = np.concatenate([r for r, _ in parts])
+                wts = np.concatenate([w for _, w in parts])
             # an agent may carry several DFs for one task: evaluate each agent once (rows that
             # already ascend, one DF per agent, are their own unique rows: skip the sort)
-            if len(rows) < 2 or bool(np.all(rows[1:] > rows[:-1])):
-                uniq, inv = rows, np.arange(len(rows))
+            uniq: np.ndarray | slice
+            inv: np.ndarray | slice
+            if isinstance(rows, slice) or len(rows) < 2 or bool(np.all(rows[1:] > rows[:-1])):
+                uniq, inv = rows, slice(None)
             else:
                 uniq, inv = np.unique(rows, return_inverse=True)
-            u = eng.potential(self.density(k), self.positions[agents[uniq]], gamma_pf, gamma_d,
-                              *self._pf_inputs(k))  # fmt: skip
-            _accumulate(acc, rows, wts[:, None] * u[inv], distinct=len(uniq) == len(rows))
+            u = self.engine.potential(self.density(k), self.positions[agents[uniq]], gamma_pf,
+                                      gamma_d, *self._pf_inputs(k))  # fmt: skip
+            _accumulate(acc, rows, wts[:, None] * u[inv], distinct=isinstance(inv, slice))
         return acc
 
     def _pf_inputs(self, k: int) -> tuple:

@@ -98,7 +98,7 @@ class SimState:
         unknown = changes.keys() - _FIELDS
         if unknown:
             return replace(self, **changes)  # its TypeError names the field
-        new = object.__new__(SimState)
+        new = object.__new__(type(self))
         d = new.__dict__
         d.update(self.__dict__)
         if "status" in changes:
