@@ -358,6 +358,15 @@ def test_a_second_world_is_refused_and_ctrl_c_stops_every_process(
         assert not Path(f"/proc/{pid}").exists(), pid
 
 
+def _assert_stops_not_blocked(pid: int) -> None:
+    """SIGINT and SIGTERM are not in the process's blocked mask (/proc/PID/status SigBlk)."""
+    line = next(ln for ln in Path(f"/proc/{pid}/status").read_text().splitlines()
+                if ln.startswith("SigBlk:"))  # fmt: skip
+    blocked = int(line.split()[1], 16)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        assert not blocked >> (sig - 1) & 1, (pid, sig, line)
+
+
 def _children(pid: int) -> set[int]:
     """The pids whose parent is ``pid`` (from /proc/*/stat: field 4 is the parent)."""
     out = set()
@@ -405,6 +414,8 @@ def test_fly_reports_a_crashed_agent_and_restarts_it_when_asked(
     first = next_line("fly: world (pid")
     pids = {name: int(pid) for name, pid in re.findall(r"(world|agent \d+) \(pid (\d+)\)", first)}
     assert set(pids) == {"world", "agent 0", "agent 1", "agent 2"}, first
+    for pid in pids.values():  # fly holds Ctrl-C and SIGTERM while it spawns: not its children
+        _assert_stops_not_blocked(pid)
     _wait_status(status, lambda s: s.running)
     os.kill(pids["agent 1"], signal.SIGKILL)
     line = next_line("fly: agent 1")
@@ -414,6 +425,8 @@ def test_fly_reports_a_crashed_agent_and_restarts_it_when_asked(
     while len(kids := _children(fly.pid)) < 4 and time.monotonic() < end:
         time.sleep(0.05)
     assert pids["agent 1"] not in kids and len(kids) == (4 if restart else 3), (kids, pids)
+    for pid in kids - set(pids.values()):  # the restarted agent
+        _assert_stops_not_blocked(pid)
     assert fly.poll() is None
     os.kill(fly.pid, signal.SIGINT)
     assert fly.wait(timeout=60) == 130

@@ -28,8 +28,16 @@ GRACE_S = 5.0  # s between SIGTERM and SIGKILL
 END_WAIT_S = 15.0  # s the agents get to stop by themselves after the world has finished
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Linux: the child gets SIGTERM when its parent (fly) dies, even by SIGKILL."""
+_STOPS = {signal.SIGINT, signal.SIGTERM}  # what stops fly (Ctrl-C, or a SIGTERM)
+
+
+def _child_setup(mask: set[int | signal.Signals]) -> None:  # pragma: no cover - runs in the child
+    """In the child before exec: the signal mask ``fly`` had before :func:`spawn_into` held
+    its stops (a mask is inherited), and on Linux SIGTERM when its parent dies, even by
+    SIGKILL."""
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    if not sys.platform.startswith("linux"):
+        return
     try:
         import ctypes
 
@@ -38,10 +46,19 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
         pass
 
 
-def spawn(args: list[str]) -> subprocess.Popen:
-    """``python -m dfswarm ARGS`` as a child that dies with this process."""
-    pre = _die_with_parent if sys.platform.startswith("linux") else None
-    return subprocess.Popen([sys.executable, "-m", "dfswarm", *args], preexec_fn=pre)
+def spawn_into(procs: dict[str, subprocess.Popen], name: str, args: list[str]) -> None:
+    """``procs[name]`` = ``python -m dfswarm ARGS``, a child that dies with this process.
+
+    Ctrl-C and SIGTERM are held until the child is in ``procs``: one that came while Popen
+    waited for the child's exec lost the child (never in ``procs``, so never stopped nor
+    reaped; a fresh-clone CI run found a restarted agent still there after ``fly`` ended)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
+    try:
+        procs[name] = subprocess.Popen(
+            [sys.executable, "-m", "dfswarm", *args], preexec_fn=lambda: _child_setup(old)
+        )
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a stop held meanwhile comes now
 
 
 def stop(procs: list[subprocess.Popen], grace: float = GRACE_S) -> None:
@@ -166,9 +183,9 @@ def command() -> click.Command:
             if not no_world:
                 wargs = ["world", mission, "--out", str(out), *timing_w, *common]
                 wargs += ["--overwrite"] if overwrite else []
-                procs["world"] = spawn([*wargs, *(["--no-figure"] if no_figure else [])])
+                spawn_into(procs, "world", [*wargs, *(["--no-figure"] if no_figure else [])])
             for k in ids:
-                procs[f"agent {k}"] = spawn(agent_args(k))
+                spawn_into(procs, f"agent {k}", agent_args(k))
             say(f"fly: {', '.join(f'{n} (pid {p.pid})' for n, p in procs.items())}")
             status = _supervise(procs, agent_args, restart, say)
         except KeyboardInterrupt:
@@ -204,7 +221,7 @@ def _supervise(procs: dict[str, subprocess.Popen], agent_args, restart: bool, sa
                 )
                 if restart and world is not None and world.poll() is None:
                     k = int(name.split()[1])
-                    procs[name] = spawn(agent_args(k))
+                    spawn_into(procs, name, agent_args(k))
                     continue
             reported.add(name)
         if world is not None and world.poll() is not None:
