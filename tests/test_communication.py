@@ -456,3 +456,45 @@ def test_correction_kernels_give_the_same_bits_on_one_thread_and_in_parallel():
     assert np.abs(outs[0][0]).max() > 0 and np.abs(outs[0][1]).max() > 0
     for a, b in zip(*outs, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_splat_lists_are_the_same_on_one_thread_and_in_parallel():
+    """The lists are counted and filled agent by agent in parallel; every agent's rows land
+    where the serial pass puts them (a run with stale, lost and unknown entries)."""
+    from dfswarm.core.jit import use_threads
+
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-4.5, 4.5, (120, 2))
+    comm = Communication("neighbors", range=6.0, loss=0.05)
+    sim, s, _ = run(scenario(positions=pos, comm=comm), 6)
+    view = sim.evaluate(s).informed
+    agents = np.arange(120)
+    got = {}
+    for threads in (1, 2):
+        use_threads(threads)
+        got[threads] = [view.splats(0, agents, None), view.splats(0, agents, np.full(120, 2.0))]
+    use_threads(1)
+    bases = np.concatenate([got[1][0][0], got[1][1][0]])
+    assert got[1][0][2].shape[0] > 120 and (bases == 1).any() and (bases == 0).any()
+    for a, b in zip(got[1], got[2], strict=True):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_components_count_those_of_the_dense_graph(seed):
+    """The round's component count against SciPy's on the dense matrix of the active agents."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from dfswarm.sim.communication import _components, adjacency
+
+    rng = np.random.default_rng(seed)
+    n = 200
+    pos = rng.uniform(0.0, 10.0, (n, 2))
+    active = rng.random(n) > (0.0 if seed == 0 else 0.3)
+    A = adjacency(Communication("neighbors", range=0.9), pos, active)
+    idx = np.flatnonzero(active)
+    want = connected_components(csr_matrix(A[np.ix_(idx, idx)]), directed=False)[0]
+    assert 1 < want < idx.size  # neither one component nor none linked
+    assert _components(A, active, unlimited=False) == want

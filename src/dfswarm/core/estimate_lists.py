@@ -110,30 +110,31 @@ def _on_d(r, a, fill, rows, at, sa, sf, ss, known, tpos, thead, positions, headi
     return n
 
 
-@nb.njit(**_JIT)
+@_PAR
 def splat_lists(agents, sa, sf, ss, known, exact, tpos, thead, positions, headings, reach,
                 true_need, sat, x0, y0, dx, dy):  # fmt: skip
     """(base, ptr, rows): per agent of ``agents`` its base (0: E, 1: D*) and its splats as a
     CSR list of rows (footprint, x, y, θ, sign). ``reach`` of size 0: keep the splats that
     touch D* > 0 (``sat``: its summed-area table, (nx + 1, ny + 1); ``true_need``: that test
-    at each slot's true pose)."""
+    at each slot's true pose). Agents in parallel: each counts, then fills its own rows."""
     na = agents.size
     base = np.zeros(na, dtype=np.int8)
-    ptr = np.zeros(na + 1, dtype=np.int64)
+    count = np.zeros(na, dtype=np.int64)
     rows = np.zeros((0, 5))
-    for r in range(na):  # count
+    for r in nb.prange(na):  # count
         a = agents[r]
         ne, wrong = _on_e(r, a, False, rows, 0, sa, sf, ss, known, exact, tpos, thead,
                           positions, headings, reach, true_need, sat, x0, y0, dx, dy)  # fmt: skip
-        n = 0
         if wrong:  # else a knows every other slot exactly: no splat at all
             nd = _on_d(r, a, False, rows, 0, sa, sf, ss, known, tpos, thead, positions,
                        headings, reach, true_need, sat, x0, y0, dx, dy)  # fmt: skip
             base[r] = 1 if nd < ne else 0
-            n = min(nd, ne)
-        ptr[r + 1] = ptr[r] + n
+            count[r] = min(nd, ne)
+    ptr = np.zeros(na + 1, dtype=np.int64)
+    for r in range(na):
+        ptr[r + 1] = ptr[r] + count[r]
     rows = np.zeros((ptr[na], 5))
-    for r in range(na):  # fill
+    for r in nb.prange(na):  # fill
         if ptr[r + 1] == ptr[r]:
             continue
         if base[r] == 0:
