@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import statistics
+
 import numpy as np
 import pytest
 
@@ -178,9 +180,15 @@ def test_bench_times_the_whole_mission_through_simulate_when_it_fits():
     """With budget to spare, the simulate() column is the mission's own run (every step,
     recorded as the mission says) and its ratio is against the same steps by Simulator.step."""
     case = bench.coverage_case("cc", "switching", 3, cells=64, seed=1)
-    row = bench.time_simulate(case, step_s=1e-3, budget=1e3, reps=1)
+    row = bench.time_simulate(case, step_s=1e-3, budget=1e3, reps=1, max_reps=1)
     assert row["sim_steps"] == 200 and row["sim_record_every"] == 1
     assert row["sim_s"] > 0 and row["steploop_s"] > 0
     assert row["sim_ratio"] == pytest.approx(row["sim_s"] / row["steploop_s"])
+    # a short run: pairs are added while they take under `spend` s, the ratio their median
+    more = bench.time_simulate(case, step_s=1e-3, budget=1e3, reps=2, max_reps=5, spend=60.0)
+    assert more["sim_reps"] == len(more["sim_pair_ratios"]) == 5
+    assert more["sim_ratio"] == statistics.median(more["sim_pair_ratios"])
+    few = bench.time_simulate(case, step_s=1e-3, budget=1e3, reps=2, max_reps=5, spend=0.0)
+    assert few["sim_reps"] == 2
     cut = bench.time_simulate(case, step_s=1.0, budget=5.0, reps=1)
     assert cut["sim_steps"] == 10  # a slow step: the run is cut, to no fewer than 10 steps

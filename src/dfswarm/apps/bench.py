@@ -149,13 +149,17 @@ def _time_steps(fast: FastStep, budget: float) -> list[float]:
     return _times(fast, reps=7, min_total=0.3, max_total=budget)
 
 
-def time_simulate(case: Case, step_s: float, budget: float, reps: int = 3) -> dict[str, Any]:
+def time_simulate(case: Case, step_s: float, budget: float, reps: int = 5,
+                  max_reps: int = 9, spend: float | None = None) -> dict[str, Any]:  # fmt: skip
     """The case's mission through ``simulate()`` (one core, recording every ``record_every``-th
     step as the mission says: the Simulator built, D* drawn, reset, stepped, recorded, the
     Result assembled) against the same steps through ``Simulator.step`` on a simulator built
-    beforehand, alternately, ``reps`` times each. The run is the mission's own duration, cut
-    to about ``budget`` s at ``step_s`` a step (at least 10 steps). Per step: the wall time
-    over the steps taken."""
+    beforehand, in alternating pairs: ``reps`` pairs, and more (up to ``max_reps``) while the
+    pairs so far took under ``spend`` s (None: 4 × ``budget``), since a short run's ratio moves
+    by ±25 % with the load of a shared machine. The run is the mission's own duration, cut to
+    about ``budget`` s at ``step_s`` a step (at least 10 steps). Per step: the wall time over
+    the steps taken; the ratio: the median of the pairs' ratios (each pair ran within a few
+    seconds, under about the same load)."""
     sc = case.scenario()
     steps = int(round(sc.duration / sc.dt))
     steps = max(1, min(steps, max(10, int(budget / max(step_s, 1e-9)))))
@@ -173,7 +177,9 @@ def time_simulate(case: Case, step_s: float, budget: float, reps: int = 3) -> di
     wall: list[float] = []
     step: list[float] = []
     taken = steps
-    for _ in range(reps):
+    spend = 4.0 * budget if spend is None else spend
+    t_start = time.perf_counter()
+    while len(wall) < reps or (len(wall) < max_reps and time.perf_counter() - t_start < spend):
         t0 = time.perf_counter()
         res = simulate(sc, duration=duration, threads=1)
         wall.append((time.perf_counter() - t0) / max(res.steps, 1))
@@ -182,11 +188,13 @@ def time_simulate(case: Case, step_s: float, budget: float, reps: int = 3) -> di
         k = loop()
         step.append((time.perf_counter() - t0) / max(k, 1))
     sim_s, loop_s = statistics.median(wall), statistics.median(step)
-    return {"sim_s": sim_s, "sim_min_s": min(wall), "sim_max_s": max(wall), "sim_reps": reps,
+    pairs = [w / s for w, s in zip(wall, step, strict=True)]
+    ratio = statistics.median(pairs)
+    return {"sim_s": sim_s, "sim_min_s": min(wall), "sim_max_s": max(wall), "sim_reps": len(wall),
             "sim_steps": taken, "sim_record_every": sc.record_every, "steploop_s": loop_s,
-            "sim_ratio": sim_s / loop_s,
+            "sim_ratio": ratio, "sim_pair_ratios": pairs,
             # what a run costs beside its steps (build, D*, first evaluation, recording, Result)
-            "sim_overhead_s": (sim_s - loop_s) * taken}  # fmt: skip
+            "sim_overhead_s": (ratio - 1.0) * loop_s * taken}  # fmt: skip
 
 
 def time_control(case: Case, threads: int) -> dict[str, Any]:
@@ -570,8 +578,9 @@ def format_report(res: dict) -> str:
         "step's, O(G), is in the JSON); RSS = process peak ru_maxrss so far",
         "simulate(): the mission run by simulate() on one core (built, recorded, Result made), "
         "wall time per step over its steps; ×step: that against the same steps by "
-        "Simulator.step (the run: the mission's duration, cut to a time budget; sim_overhead_s in "
-        "the JSON is what a run costs beside its steps)",
+        "Simulator.step (the run: the mission's duration, cut to a time budget; the median of "
+        "5-9 alternating pairs' ratios; sim_overhead_s in the JSON is what a run costs beside "
+        "its steps)",
         "",
     ]
     hdr = (
