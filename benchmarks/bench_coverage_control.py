@@ -6,15 +6,17 @@ Gaussian features, robots uniform in the square, 5 m/s, steps of 1 s); CoverageC
 the same features (it draws the map itself, in float32) and the same starts. dfswarm runs the
 mission a user would write (:meth:`GaussianWorld.scenario` with ``law = "switching"`` at its
 default settings) through ``simulate()`` (built, recorded, Result made: wall time per step)
-and through ``Simulator.step`` (the same steps: mean and median); ClairvoyantCVT runs
-``ComputeActions`` + ``StepActions`` per step (median). Printed per size: the times and
-CoverageControl's over dfswarm's (through ``simulate()`` and through ``Simulator.step``).
+and through ``Simulator.step`` (the same steps: mean and median), in alternating pairs;
+ClairvoyantCVT runs ``ComputeActions`` + ``StepActions`` per step (median). Printed per size:
+the times, simulate()'s ratio to the step (the median of the pairs') and CoverageControl's
+time over dfswarm's (through ``simulate()`` and through ``Simulator.step``).
 
 CoverageControl needs PyTorch; this script does not install anything. Where it is missing it
 says what to install and exits 0 (after timing dfswarm alone). To compare::
 
     pip install coverage-control torch torch_geometric   # CPU wheels are enough
-    python benchmarks/bench_coverage_control.py [--sizes 32,128,512] [--steps 60] [--json out]
+    python benchmarks/bench_coverage_control.py [--sizes 32,128,512] [--steps 200] [--pairs 5]
+        [--json out]
 
 (CoverageControl imports ``torchvision`` and never uses it: a stub module is put in its place
 when it is not installed, as ``benchmarks/bench_baselines.py`` does.)
@@ -40,27 +42,37 @@ from dfswarm.mission.worlds import coverage_control_world
 INSTALL = "pip install coverage-control torch torch_geometric"
 
 
-def dfswarm_times(robots: int, steps: int, seed: int) -> dict[str, float]:
+def dfswarm_times(robots: int, steps: int, seed: int, pairs: int = 5) -> dict[str, float]:
     """The mission through simulate() (wall / steps) and the same steps by Simulator.step on a
-    simulator built beforehand (wall / steps, and the median step), alternately, median of 3."""
+    simulator built beforehand (wall / steps, and the median step), in ``pairs`` alternating
+    pairs after one untimed run of each: medians, and the median of the pairs' ratios (as
+    ``dfswarm bench`` does: a short run's ratio moves with the load of a shared machine)."""
     world = coverage_control_world(robots, seed)
     sc = world.scenario(law="switching", duration=steps * world.dt)
     sim = dfs.Simulator(sc, threads=1)
-    walls, loops, medians = [], [], []
-    dfs.simulate(sc, duration=3 * world.dt, threads=1)  # compiled before timing
-    for _ in range(3):
-        t0 = time.perf_counter()
-        res = dfs.simulate(sc, threads=1)
-        walls.append((time.perf_counter() - t0) / res.steps)
+
+    def loop() -> list[float]:
         state, each = sim.reset(), []
         while not sim.finished(state):
             t0 = time.perf_counter()
             state, _ = sim.step(state)
             each.append(time.perf_counter() - t0)
+        return each
+
+    dfs.simulate(sc, duration=3 * world.dt, threads=1)  # compiled before timing
+    loop()  # the reused simulator's arrays allocated, as a user's second run finds them
+    walls, loops, medians = [], [], []
+    for _ in range(pairs):
+        t0 = time.perf_counter()
+        res = dfs.simulate(sc, threads=1)
+        walls.append((time.perf_counter() - t0) / res.steps)
+        each = loop()
         loops.append(sum(each) / len(each))
         medians.append(statistics.median(each))
+    ratio = statistics.median(w / s for w, s in zip(walls, loops, strict=True))
     return {"simulate_s": statistics.median(walls), "step_s": statistics.median(loops),
-            "step_median_s": statistics.median(medians)}  # fmt: skip
+            "step_median_s": statistics.median(medians), "simulate_ratio": ratio,
+            "pairs": pairs}  # fmt: skip
 
 
 def clairvoyant_time(core, robots: int, steps: int, seed: int) -> float:
@@ -77,7 +89,8 @@ def clairvoyant_time(core, robots: int, steps: int, seed: int) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="32,128,512", help="robots per run, comma-separated")
-    ap.add_argument("--steps", type=int, default=60, help="steps per run (its default: 200)")
+    ap.add_argument("--steps", type=int, default=200, help="steps per run (the mission's 200)")
+    ap.add_argument("--pairs", type=int, default=5, help="simulate() / Simulator.step pairs")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args()
@@ -90,14 +103,15 @@ def main() -> int:
     print(f"machine: {bb.machine()}")
     rows = []
     for n in (int(s) for s in a.sizes.split(",")):
-        row: dict = {"robots": n, "steps": a.steps, **dfswarm_times(n, a.steps, a.seed)}
+        row: dict = {"robots": n, "steps": a.steps, **dfswarm_times(n, a.steps, a.seed, a.pairs)}
         if core is not None:
             cc = clairvoyant_time(core, n, a.steps, a.seed)
             row.update(clairvoyant_s=cc, speedup_simulate=cc / row["simulate_s"],
                        speedup_step=cc / row["step_s"])  # fmt: skip
         rows.append(row)
         text = (f"{n:5d} robots: dfswarm simulate() {row['simulate_s'] * 1e3:8.2f} ms/step, "
-                f"Simulator.step {row['step_s'] * 1e3:8.2f} ms")  # fmt: skip
+                f"Simulator.step {row['step_s'] * 1e3:8.2f} ms "
+                f"({row['simulate_ratio']:.2f}× in pairs)")  # fmt: skip
         if core is not None:
             text += (f"; ClairvoyantCVT {row['clairvoyant_s'] * 1e3:8.2f} ms → "
                      f"{row['speedup_simulate']:.1f}× (simulate), {row['speedup_step']:.1f}× "
