@@ -6,7 +6,7 @@ Gaussian features, robots uniform in the square, 5 m/s, steps of 1 s); CoverageC
 the same features (it draws the map itself, in float32) and the same starts. dfswarm runs the
 mission a user would write (:meth:`GaussianWorld.scenario` with ``law = "switching"`` at its
 default settings) through ``simulate()`` (built, recorded, Result made: wall time per step)
-and through ``Simulator.step`` (the same steps: mean and median), in alternating pairs;
+and through ``Simulator.step`` (the same steps), in alternating pairs, as ``dfswarm bench``;
 ClairvoyantCVT runs ``ComputeActions`` + ``StepActions`` per step (median). Printed per size:
 the times, simulate()'s ratio to the step (the median of the pairs') and CoverageControl's
 time over dfswarm's (through ``simulate()`` and through ``Simulator.step``).
@@ -36,43 +36,20 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before CoverageControl's OpenMP
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_baselines as bb
-import dfswarm as dfs
-from dfswarm.mission.worlds import coverage_control_world
+from dfswarm.apps.bench import time_simulate
+from dfswarm.apps.bench_cases import coverage_case
 
 INSTALL = "pip install coverage-control torch torch_geometric"
 
 
 def dfswarm_times(robots: int, steps: int, seed: int, pairs: int = 5) -> dict[str, float]:
-    """The mission through simulate() (wall / steps) and the same steps by Simulator.step on a
-    simulator built beforehand (wall / steps, and the median step), in ``pairs`` alternating
-    pairs after one untimed run of each: medians, and the median of the pairs' ratios (as
-    ``dfswarm bench`` does: a short run's ratio moves with the load of a shared machine)."""
-    world = coverage_control_world(robots, seed)
-    sc = world.scenario(law="switching", duration=steps * world.dt)
-    sim = dfs.Simulator(sc, threads=1)
-
-    def loop() -> list[float]:
-        state, each = sim.reset(), []
-        while not sim.finished(state):
-            t0 = time.perf_counter()
-            state, _ = sim.step(state)
-            each.append(time.perf_counter() - t0)
-        return each
-
-    dfs.simulate(sc, duration=3 * world.dt, threads=1)  # compiled before timing
-    loop()  # the reused simulator's arrays allocated, as a user's second run finds them
-    walls, loops, medians = [], [], []
-    for _ in range(pairs):
-        t0 = time.perf_counter()
-        res = dfs.simulate(sc, threads=1)
-        walls.append((time.perf_counter() - t0) / res.steps)
-        each = loop()
-        loops.append(sum(each) / len(each))
-        medians.append(statistics.median(each))
-    ratio = statistics.median(w / s for w, s in zip(walls, loops, strict=True))
-    return {"simulate_s": statistics.median(walls), "step_s": statistics.median(loops),
-            "step_median_s": statistics.median(medians), "simulate_ratio": ratio,
-            "pairs": pairs}  # fmt: skip
+    """The mission through simulate() and the same steps by Simulator.step, per step, in
+    ``pairs`` alternating pairs: ``dfswarm bench``'s own measurement
+    (:func:`dfswarm.apps.bench.time_simulate`) on this world."""
+    case = coverage_case(f"CC {robots}", "switching", robots, seed=seed)
+    r = time_simulate(case, 0.0, 0.0, reps=pairs, max_reps=pairs, steps=steps)
+    return {"simulate_s": r["sim_s"], "step_s": r["steploop_s"], "simulate_ratio": r["sim_ratio"],
+            "pairs": r["sim_reps"]}  # fmt: skip
 
 
 def clairvoyant_time(core, robots: int, steps: int, seed: int) -> float:

@@ -190,5 +190,7 @@ def test_bench_times_the_whole_mission_through_simulate_when_it_fits():
     assert more["sim_ratio"] == statistics.median(more["sim_pair_ratios"])
     few = bench.time_simulate(case, step_s=1e-3, budget=1e3, reps=2, max_reps=5, spend=0.0)
     assert few["sim_reps"] == 2
+    told = bench.time_simulate(case, step_s=1.0, budget=5.0, reps=1, max_reps=1, steps=25)
+    assert told["sim_steps"] == 25  # as many steps as asked, whatever the budget
     cut = bench.time_simulate(case, step_s=1.0, budget=5.0, reps=1)
     assert cut["sim_steps"] == 10  # a slow step: the run is cut, to no fewer than 10 steps

@@ -150,19 +150,21 @@ def _time_steps(fast: FastStep, budget: float) -> list[float]:
 
 
 def time_simulate(case: Case, step_s: float, budget: float, reps: int = 5,
-                  max_reps: int = 9, spend: float | None = None) -> dict[str, Any]:  # fmt: skip
+                  max_reps: int = 9, spend: float | None = None,
+                  steps: int | None = None) -> dict[str, Any]:  # fmt: skip
     """The case's mission through ``simulate()`` (one core, recording every ``record_every``-th
     step as the mission says: the Simulator built, D* drawn, reset, stepped, recorded, the
     Result assembled) against the same steps through ``Simulator.step`` on a simulator built
     beforehand, in alternating pairs: ``reps`` pairs, and more (up to ``max_reps``) while the
     pairs so far took under ``spend`` s (None: 4 × ``budget``), since a short run's ratio moves
     by ±25 % with the load of a shared machine. The run is the mission's own duration, cut to
-    about ``budget`` s at ``step_s`` a step (at least 10 steps). Per step: the wall time over
-    the steps taken; the ratio: the median of the pairs' ratios (each pair ran within a few
-    seconds, under about the same load)."""
+    about ``budget`` s at ``step_s`` a step (at least 10 steps), unless ``steps`` says how
+    many. Per step: the wall time over the steps taken; the ratio: the median of the pairs'
+    ratios (each pair ran within a few seconds, under about the same load)."""
     sc = case.scenario()
-    steps = int(round(sc.duration / sc.dt))
-    steps = max(1, min(steps, max(10, int(budget / max(step_s, 1e-9)))))
+    if steps is None:
+        steps = int(round(sc.duration / sc.dt))
+        steps = max(1, min(steps, max(10, int(budget / max(step_s, 1e-9)))))
     duration = steps * sc.dt
     sim = Simulator(sc, duration=duration, threads=1)
 
